@@ -1,0 +1,155 @@
+//! `lidar`: the sensor model (`[lidar]` in the task file); scans, the simulator and
+//! scan readers follow in later issues.
+//!
+//! # Units
+//! Beam angles in radians in the robot frame (0 = forward, counter-clockwise
+//! positive); ranges in metres.
+
+use serde::{Deserialize, Serialize};
+
+/// A 2D lidar: beam layout, range and noise. Every key has a default that
+/// matches the paper's sensor (0.17°... see each field) closely enough to just work.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LidarModel {
+    /// Angle between adjacent beams, degrees.
+    pub angular_resolution_deg: f64,
+    /// Angle of the first beam in the robot frame, degrees.
+    pub first_beam_deg: f64,
+    /// Field of view covered from the first beam counter-clockwise, degrees.
+    pub fov_deg: f64,
+    /// Longest range that returns, metres.
+    pub max_range_m: f64,
+    /// Shortest range that returns, metres.
+    pub min_range_m: f64,
+    /// Standard deviation of the range noise, metres.
+    pub range_sigma_m: f64,
+    /// Intensity at or above which a return is reflector film.
+    pub intensity_threshold: f64,
+    /// Beams that must hit a reflector first for it to count as visible.
+    pub min_reflector_hits: usize,
+}
+
+impl Default for LidarModel {
+    fn default() -> Self {
+        LidarModel {
+            angular_resolution_deg: 0.25,
+            first_beam_deg: -180.0,
+            fov_deg: 360.0,
+            max_range_m: 30.0,
+            min_range_m: 0.05,
+            range_sigma_m: 0.010,
+            intensity_threshold: 200.0,
+            min_reflector_hits: 3,
+        }
+    }
+}
+
+impl LidarModel {
+    /// Checks the values; the message names the offending key.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |v: f64, k: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("[lidar] {k} must be a positive number, got {v}"))
+            }
+        };
+        pos(self.angular_resolution_deg, "angular_resolution_deg")?;
+        pos(self.fov_deg, "fov_deg")?;
+        pos(self.max_range_m, "max_range_m")?;
+        if self.fov_deg > 360.0 {
+            return Err(format!(
+                "[lidar] fov_deg must be at most 360, got {}",
+                self.fov_deg
+            ));
+        }
+        if !self.first_beam_deg.is_finite() {
+            return Err("[lidar] first_beam_deg must be a finite number".into());
+        }
+        if !(self.min_range_m.is_finite()
+            && self.min_range_m >= 0.0
+            && self.min_range_m < self.max_range_m)
+        {
+            return Err(format!(
+                "[lidar] min_range_m must be in [0, max_range_m), got {}",
+                self.min_range_m
+            ));
+        }
+        if !(self.range_sigma_m.is_finite() && self.range_sigma_m >= 0.0) {
+            return Err(format!(
+                "[lidar] range_sigma_m must be >= 0, got {}",
+                self.range_sigma_m
+            ));
+        }
+        if self.min_reflector_hits == 0 {
+            return Err("[lidar] min_reflector_hits must be at least 1".into());
+        }
+        if self.beam_count() > 1_000_000 {
+            return Err(
+                "[lidar] more than a million beams per scan: check angular_resolution_deg".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// Number of beams per scan. A 360° scan does not repeat its first beam.
+    pub fn beam_count(&self) -> usize {
+        let n = self.fov_deg / self.angular_resolution_deg;
+        let full = (self.fov_deg - 360.0).abs() < 1e-9;
+        let k = (n + 1e-9).floor() as usize;
+        if full { k.max(1) } else { k + 1 }
+    }
+
+    /// Angle of beam `i` in the robot frame, radians.
+    pub fn beam_angle(&self, i: usize) -> f64 {
+        (self.first_beam_deg + i as f64 * self.angular_resolution_deg).to_radians()
+    }
+
+    /// All beam angles, radians.
+    pub fn beam_angles(&self) -> Vec<f64> {
+        (0..self.beam_count()).map(|i| self.beam_angle(i)).collect()
+    }
+
+    /// Angular resolution in radians.
+    pub fn resolution_rad(&self) -> f64 {
+        self.angular_resolution_deg.to_radians()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beam_layout_counts_full_and_partial_fov() {
+        let full = LidarModel {
+            angular_resolution_deg: 0.25,
+            ..Default::default()
+        };
+        assert_eq!(full.beam_count(), 1440);
+        let paper = LidarModel {
+            angular_resolution_deg: 0.17,
+            ..Default::default()
+        };
+        assert_eq!(paper.beam_count(), 2117);
+        let sick = LidarModel {
+            angular_resolution_deg: 0.5,
+            first_beam_deg: -135.0,
+            fov_deg: 270.0,
+            ..Default::default()
+        };
+        assert_eq!(sick.beam_count(), 541);
+        assert!((sick.beam_angle(540) - 135f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let bad = LidarModel {
+            max_range_m: -1.0,
+            ..Default::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("max_range_m"));
+        assert!(LidarModel::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,207 @@
+//! `plan`: a 1:1 DXF site drawing → [`SitePlan`], the site model every later stage reads.
+//!
+//! # Units
+//! DXF coordinates are in the drawing's units (`$INSUNITS`, or the task file's
+//! override); everything in a [`SitePlan`] is metres and radians.
+//!
+//! # Roles
+//! Each modelspace entity gets a role from its layer name ([`LayerRoles`]):
+//! walls (built during the sequence), reflectors (retro-reflective columns),
+//! stations (planned robot poses) and fixed structures (always present).
+//! Entities on other layers are counted but not used.
+
+mod error;
+mod layers;
+mod read;
+mod units;
+mod write;
+
+pub use error::PlanError;
+pub use layers::{LayerRoles, Role, normalise_layer_name};
+pub use read::{ImportOptions, InspectReport, inspect};
+pub use units::Units;
+pub use write::{PlanWriter, WriteEntity};
+
+use crate::geom::{Aabb, Point, Segment};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// The outline of a wall or fixed structure, in metres.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Geometry {
+    /// A chain of points; `closed` joins the last back to the first (a wall
+    /// outline polygon). Open chains are thin faces. Arcs are already tessellated.
+    Polyline {
+        /// Vertices in metres, drawing frame.
+        points: Vec<Point>,
+        /// True for a closed outline.
+        closed: bool,
+    },
+    /// A circle (a round column).
+    Circle {
+        /// Centre in metres.
+        center: Point,
+        /// Radius in metres.
+        radius: f64,
+    },
+}
+
+impl Geometry {
+    /// The straight segments of a polyline (closing segment included); empty for a circle.
+    pub fn segments(&self) -> Vec<Segment> {
+        match self {
+            Geometry::Polyline { points, closed } => {
+                let mut s: Vec<Segment> = points
+                    .windows(2)
+                    .map(|w| Segment::new(w[0], w[1]))
+                    .collect();
+                if *closed && points.len() > 2 {
+                    s.push(Segment::new(points[points.len() - 1], points[0]));
+                }
+                s
+            }
+            Geometry::Circle { .. } => Vec::new(),
+        }
+    }
+
+    /// Bounding box.
+    pub fn aabb(&self) -> Aabb {
+        let mut b = Aabb::empty();
+        match self {
+            Geometry::Polyline { points, .. } => points.iter().for_each(|p| b.extend(p)),
+            Geometry::Circle { center, radius } => {
+                b.extend(&Point::new(center.x - radius, center.y - radius));
+                b.extend(&Point::new(center.x + radius, center.y + radius));
+            }
+        }
+        b
+    }
+
+    /// Length of the outline in metres (perimeter for closed shapes).
+    pub fn length(&self) -> f64 {
+        match self {
+            Geometry::Polyline { .. } => self.segments().iter().map(Segment::length).sum(),
+            Geometry::Circle { radius, .. } => std::f64::consts::TAU * radius,
+        }
+    }
+}
+
+/// Where an item came from in the drawing: layer and entity handle.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Source {
+    /// Layer name as written in the file.
+    pub layer: String,
+    /// DXF entity handle (hex, upper case). For entities expanded from a block
+    /// INSERT: `<insert handle>/<entity handle in the block>`.
+    pub handle: String,
+}
+
+/// A wall that is built during the sequence.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Wall {
+    /// Unique id: the DXF handle (see [`Source::handle`]).
+    pub id: String,
+    /// Layer and handle.
+    pub source: Source,
+    /// Outline in metres.
+    pub geometry: Geometry,
+}
+
+/// A retro-reflective column used as an artificial landmark.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Reflector {
+    /// Id: the `ID`/`NAME` attribute of its block INSERT, else the handle.
+    pub id: String,
+    /// Layer and handle.
+    pub source: Source,
+    /// Centre in metres.
+    pub center: Point,
+    /// Diameter in metres.
+    pub diameter: f64,
+}
+
+/// A planned robot station.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Station {
+    /// Id: the `ID`/`NAME` attribute of its INSERT, else the handle.
+    pub id: String,
+    /// Layer and handle.
+    pub source: Source,
+    /// Planned position in metres.
+    pub position: Point,
+    /// Planned heading in radians (INSERT rotation); `None` for a POINT station,
+    /// whose heading must come from the task file.
+    pub heading: Option<f64>,
+}
+
+/// A structure that stands for the whole sequence (column, fence, existing wall).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Fixed {
+    /// Unique id: the DXF handle.
+    pub id: String,
+    /// Layer and handle.
+    pub source: Source,
+    /// Outline in metres.
+    pub geometry: Geometry,
+}
+
+/// One layer of the drawing as used in modelspace.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LayerInfo {
+    /// Layer name as written in the file.
+    pub name: String,
+    /// Modelspace entities on it (INSERT counted once).
+    pub entities: usize,
+    /// The role its name maps to, if any.
+    pub role: Option<Role>,
+}
+
+/// The site model: what the drawing says, in metres.
+#[derive(Clone, Debug, Serialize)]
+pub struct SitePlan {
+    /// The DXF file it was read from.
+    pub path: PathBuf,
+    /// `$ACADVER` as a name such as `R2018` (`unknown` when the header has none).
+    pub version: String,
+    /// The units the coordinates were read in.
+    pub units: Units,
+    /// True when `units` came from the task file, not `$INSUNITS`.
+    pub units_overridden: bool,
+    /// Metres per drawing unit.
+    pub scale_to_m: f64,
+    /// Extents of all modelspace geometry that was read, in metres.
+    pub extents: Aabb,
+    /// Walls built during the sequence.
+    pub walls: Vec<Wall>,
+    /// Reflector columns.
+    pub reflectors: Vec<Reflector>,
+    /// Planned stations.
+    pub stations: Vec<Station>,
+    /// Fixed structures.
+    pub fixed: Vec<Fixed>,
+    /// Layers used in modelspace.
+    pub layers: Vec<LayerInfo>,
+    /// Modelspace entity counts by DXF type name (INSERT counted once).
+    pub entity_counts: BTreeMap<String, usize>,
+    /// Things the import skipped or could not use, one sentence each.
+    pub warnings: Vec<String>,
+}
+
+impl SitePlan {
+    /// Loads and converts a DXF drawing. Never panics on bad input.
+    pub fn load(path: impl Into<PathBuf>, opts: &ImportOptions) -> Result<SitePlan, PlanError> {
+        read::load(path.into(), opts)
+    }
+
+    /// The wall with this id (handle).
+    pub fn wall(&self, id: &str) -> Option<&Wall> {
+        self.walls.iter().find(|w| w.id.eq_ignore_ascii_case(id))
+    }
+
+    /// The station with this id.
+    pub fn station(&self, id: &str) -> Option<&Station> {
+        self.stations.iter().find(|s| s.id == id)
+    }
+}

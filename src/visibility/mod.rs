@@ -1,0 +1,1 @@
+//! `visibility`: from the scene at task k, predict what the lidar sees at a pose.
