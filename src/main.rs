@@ -1,1 +1,120 @@
-fn main() {}
+//! The `plansight` command line: parses arguments, calls the library, prints.
+//! Exit codes: 0 success, 1 a check failed (verification, unlocalizable
+//! station), 2 an error (bad input, I/O).
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use plansight::plan::{self, ImportOptions, Units};
+use plansight::sequence::Project;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// plansight — keeps a construction robot localized against the site drawing
+/// while the building grows around it.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Opts {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Summarize a DXF drawing: version, units, extents, entities, roles, ids.
+    Inspect {
+        /// The DXF drawing.
+        plan: PathBuf,
+        /// Read coordinates in these units instead of $INSUNITS (mm, cm, m, in, ft).
+        #[arg(long)]
+        units: Option<Units>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the build sequence of a task file: stations, planned poses, walls.
+    Plan {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// What a command wants the process to exit with.
+enum Outcome {
+    Ok,
+    CheckFailed,
+}
+
+fn main() -> ExitCode {
+    // The dxf crate panics on ambiguous local times in some zones (ixmilia/dxf-rs#93);
+    // set before any thread starts.
+    // SAFETY: single-threaded at this point.
+    unsafe { std::env::set_var("TZ", "UTC") };
+    let opts = Opts::parse();
+    match run(opts) {
+        Ok(Outcome::Ok) => ExitCode::SUCCESS,
+        Ok(Outcome::CheckFailed) => ExitCode::from(1),
+        Err(e) => {
+            if is_broken_pipe(&e) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("plansight: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain()
+        .filter_map(|c| c.downcast_ref::<std::io::Error>())
+        .any(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+}
+
+fn run(opts: Opts) -> Result<Outcome> {
+    match opts.command {
+        Command::Inspect {
+            plan: path,
+            units,
+            json,
+        } => {
+            let opts = ImportOptions {
+                units_override: units,
+                ..ImportOptions::default()
+            };
+            let report = plan::inspect(&path, &opts)?;
+            if json {
+                print_json(&report)?;
+            } else {
+                print_json(&report)?; // text form lands with the DXF import
+            }
+            Ok(Outcome::Ok)
+        }
+        Command::Plan { tasks, json } => {
+            let project = Project::load(&tasks)?;
+            let summary = project.summary();
+            if json {
+                print_json(&summary)?;
+            } else {
+                print_text(&summary.render_table())?;
+            }
+            Ok(Outcome::Ok)
+        }
+    }
+}
+
+fn print_json(v: &impl serde::Serialize) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, v).context("writing JSON to stdout")?;
+    writeln!(out)?;
+    Ok(())
+}
+
+fn print_text(s: &str) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(s.as_bytes())?;
+    out.flush()?;
+    Ok(())
+}

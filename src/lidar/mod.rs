@@ -5,6 +5,10 @@
 //! Beam angles in radians in the robot frame (0 = forward, counter-clockwise
 //! positive); ranges in metres.
 
+mod scan;
+
+pub use scan::{Scan, ScanError};
+
 use serde::{Deserialize, Serialize};
 
 /// A 2D lidar: beam layout, range and noise. Every key has a default that
