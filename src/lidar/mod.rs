@@ -5,8 +5,10 @@
 //! Beam angles in radians in the robot frame (0 = forward, counter-clockwise
 //! positive); ranges in metres.
 
+mod csv;
 mod scan;
 
+pub use csv::{ScanFileError, parse_scan_csv, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
 
 use serde::{Deserialize, Serialize};
