@@ -14,6 +14,7 @@
 
 pub mod geom;
 pub mod lidar;
+pub mod localize;
 pub mod plan;
 pub mod sequence;
 pub mod verify;

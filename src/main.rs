@@ -45,7 +45,6 @@ enum Command {
 /// What a command wants the process to exit with.
 enum Outcome {
     Ok,
-    CheckFailed,
 }
 
 fn main() -> ExitCode {
@@ -56,7 +55,6 @@ fn main() -> ExitCode {
     let opts = Opts::parse();
     match run(opts) {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
-        Ok(Outcome::CheckFailed) => ExitCode::from(1),
         Err(e) => {
             if is_broken_pipe(&e) {
                 return ExitCode::SUCCESS;

@@ -1,0 +1,240 @@
+//! Exact nearest-segment lookup in O(1): a uniform grid over the model whose
+//! cells list every segment that can be the nearest within the gate distance.
+//! Built once per scene state; queried for every scan point at every iteration.
+
+use crate::geom::{Aabb, Point, Segment};
+
+/// A model segment with its unit normal, ready for point-to-line residuals.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelSegment {
+    /// The segment (metres, drawing frame).
+    pub segment: Segment,
+    /// Unit normal (left of a→b).
+    pub normal: crate::geom::Vec2,
+    /// Index of the structure it belongs to in the caller's list.
+    pub owner: usize,
+}
+
+/// The grid. Cells hold indices into `segments`.
+#[derive(Clone, Debug)]
+pub struct SegmentGrid {
+    segments: Vec<ModelSegment>,
+    origin: Point,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// `starts[c]..starts[c + 1]` indexes `items` for cell `c` (CSR layout: one allocation).
+    starts: Vec<u32>,
+    items: Vec<u32>,
+    gate: f64,
+}
+
+impl SegmentGrid {
+    /// Builds the grid for segments `(segment, owner)`. `gate` is the largest
+    /// point-to-segment distance a query will accept; `cell` the cell size (metres).
+    /// Zero-length segments are dropped (they carry no normal).
+    pub fn new(
+        segments: impl IntoIterator<Item = (Segment, usize)>,
+        gate: f64,
+        cell: f64,
+    ) -> SegmentGrid {
+        let segments: Vec<ModelSegment> = segments
+            .into_iter()
+            .filter_map(|(s, owner)| {
+                let d = s.b - s.a;
+                let l = d.norm();
+                (l > 1e-9 && l.is_finite()).then(|| ModelSegment {
+                    segment: s,
+                    normal: crate::geom::Vec2::new(-d.y / l, d.x / l),
+                    owner,
+                })
+            })
+            .collect();
+        let mut bounds = Aabb::empty();
+        for s in &segments {
+            bounds.extend(&s.segment.a);
+            bounds.extend(&s.segment.b);
+        }
+        if bounds.is_empty() {
+            bounds.extend(&Point::origin());
+        }
+        let cell = cell.max(1e-3);
+        // Cap the grid size so a huge sparse drawing cannot exhaust memory.
+        let size = bounds.size();
+        let cell = cell.max(((size.x + 2.0 * gate) * (size.y + 2.0 * gate) / 4.0e6).sqrt());
+        let origin = Point::new(bounds.min.x - gate - cell, bounds.min.y - gate - cell);
+        let nx = ((size.x + 2.0 * gate) / cell).ceil() as usize + 3;
+        let ny = ((size.y + 2.0 * gate) / cell).ceil() as usize + 3;
+
+        // For each cell, the segments within (gate + half-diagonal) of its centre, pruned
+        // to those that can be nearest for some point of the cell: a segment farther
+        // from the centre than (nearest + diagonal) never wins.
+        let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
+        let mut per_cell: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+        for (i, s) in segments.iter().enumerate() {
+            let mut b = Aabb::empty();
+            b.extend(&s.segment.a);
+            b.extend(&s.segment.b);
+            let reach = gate + half_diag;
+            let (x0, y0) =
+                Self::cell_of(origin, cell, &Point::new(b.min.x - reach, b.min.y - reach));
+            let (x1, y1) =
+                Self::cell_of(origin, cell, &Point::new(b.max.x + reach, b.max.y + reach));
+            for cy in y0..=y1.min(ny - 1) {
+                for cx in x0..=x1.min(nx - 1) {
+                    let c = Point::new(
+                        origin.x + (cx as f64 + 0.5) * cell,
+                        origin.y + (cy as f64 + 0.5) * cell,
+                    );
+                    if s.segment.distance(&c) <= reach {
+                        per_cell[cy * nx + cx].push(i as u32);
+                    }
+                }
+            }
+        }
+        let mut starts = Vec::with_capacity(nx * ny + 1);
+        let mut items = Vec::new();
+        for (ci, list) in per_cell.iter_mut().enumerate() {
+            starts.push(items.len() as u32);
+            if list.len() > 1 {
+                let (cx, cy) = (ci % nx, ci / nx);
+                let c = Point::new(
+                    origin.x + (cx as f64 + 0.5) * cell,
+                    origin.y + (cy as f64 + 0.5) * cell,
+                );
+                let best = list
+                    .iter()
+                    .map(|&i| segments[i as usize].segment.distance(&c))
+                    .fold(f64::INFINITY, f64::min);
+                list.retain(|&i| {
+                    segments[i as usize].segment.distance(&c) <= best + 2.0 * half_diag + 1e-12
+                });
+            }
+            items.extend_from_slice(list);
+        }
+        starts.push(items.len() as u32);
+        SegmentGrid {
+            segments,
+            origin,
+            cell,
+            nx,
+            ny,
+            starts,
+            items,
+            gate,
+        }
+    }
+
+    fn cell_of(origin: Point, cell: f64, p: &Point) -> (usize, usize) {
+        let fx = ((p.x - origin.x) / cell).floor().max(0.0);
+        let fy = ((p.y - origin.y) / cell).floor().max(0.0);
+        (fx as usize, fy as usize)
+    }
+
+    /// All model segments.
+    pub fn segments(&self) -> &[ModelSegment] {
+        &self.segments
+    }
+
+    /// The gate distance the grid was built for.
+    pub fn gate(&self) -> f64 {
+        self.gate
+    }
+
+    /// The nearest segment to `p` within the gate: its index and distance.
+    /// `None` outside the grid or when nothing is within the gate.
+    pub fn nearest(&self, p: &Point) -> Option<(usize, f64)> {
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return None;
+        }
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        if fx < 0.0 || fy < 0.0 || fx >= self.nx as f64 || fy >= self.ny as f64 {
+            return None;
+        }
+        let c = fy as usize * self.nx + fx as usize;
+        let mut best: Option<(usize, f64)> = None;
+        for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
+            let d = self.segments[i as usize].segment.distance(p);
+            if d <= self.gate && best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((i as usize, d));
+            }
+        }
+        best
+    }
+
+    /// Like [`nearest`](Self::nearest), but only among segments `accept` allows
+    /// (e.g. faces turned toward the sensor).
+    pub fn nearest_where(
+        &self,
+        p: &Point,
+        accept: impl Fn(&ModelSegment) -> bool,
+    ) -> Option<(usize, f64)> {
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return None;
+        }
+        let c = fy as usize * self.nx + fx as usize;
+        let mut best: Option<(usize, f64)> = None;
+        for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
+            let s = &self.segments[i as usize];
+            if !accept(s) {
+                continue;
+            }
+            let d = s.segment.distance(p);
+            if d <= self.gate && best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((i as usize, d));
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn grid_nearest_equals_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let segs: Vec<(Segment, usize)> = (0..200)
+            .map(|i| {
+                let a = Point::new(rng.random_range(0.0..20.0), rng.random_range(0.0..12.0));
+                let b = a + crate::geom::Vec2::new(
+                    rng.random_range(-2.0..2.0),
+                    rng.random_range(-2.0..2.0),
+                );
+                (Segment::new(a, b), i)
+            })
+            .collect();
+        let gate = 0.5;
+        let grid = SegmentGrid::new(segs.clone(), gate, 0.1);
+        for _ in 0..5000 {
+            let p = Point::new(rng.random_range(-1.0..21.0), rng.random_range(-1.0..13.0));
+            let brute = segs
+                .iter()
+                .map(|(s, _)| s.distance(&p))
+                .fold(f64::INFINITY, f64::min);
+            match grid.nearest(&p) {
+                Some((_, d)) => assert!((d - brute).abs() < 1e-12, "grid {d} brute {brute}"),
+                None => assert!(brute > gate, "missed a segment at {brute}"),
+            }
+        }
+    }
+
+    #[test]
+    fn empty_model_and_bad_points_find_nothing() {
+        let g = SegmentGrid::new(Vec::new(), 0.3, 0.05);
+        assert!(g.nearest(&Point::new(0.0, 0.0)).is_none());
+        let g = SegmentGrid::new(
+            [(Segment::new(Point::new(0.0, 0.0), Point::new(1.0, 0.0)), 0)],
+            0.3,
+            0.05,
+        );
+        assert!(g.nearest(&Point::new(f64::NAN, 0.0)).is_none());
+        assert!(g.nearest(&Point::new(1e9, 0.0)).is_none());
+        assert_eq!(g.nearest(&Point::new(0.5, 0.2)).map(|x| x.0), Some(0));
+    }
+}

@@ -1,0 +1,10 @@
+//! Scan registration: the paper's point-to-point ICP family and plansight's
+//! model-aided point-to-line Gb-ICP against the drawing.
+
+mod grid;
+mod point_to_line;
+
+pub use grid::{ModelSegment, SegmentGrid};
+pub use point_to_line::{
+    Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
+};

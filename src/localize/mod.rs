@@ -1,0 +1,3 @@
+//! `localize`: pose estimation from reflectors, from walls, and their fusion.
+
+pub mod icp;
