@@ -3,8 +3,13 @@
 
 mod grid;
 mod point_to_line;
+mod point_to_point;
 
 pub use grid::{ModelSegment, SegmentGrid};
 pub use point_to_line::{
     Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
+};
+pub use point_to_point::{
+    NeighbourSearch, PointIcpError, PointRegistration, PointToPointParams,
+    register_points_to_points,
 };

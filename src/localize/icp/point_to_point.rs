@@ -1,0 +1,318 @@
+//! The paper's point-to-point ICP (§3.2.1, eqs. 13–21): nearest-neighbour
+//! pairs, centroids removed, the rotation from the SVD of the cross-covariance,
+//! the translation from the centroids. Used scan-to-scan between adjacent
+//! stations (`all-icp`, `all-kdt-icp`, `gb-kdt-icp`).
+
+use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Matrix2, Matrix3, Rotation2};
+
+/// How nearest neighbours are found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NeighbourSearch {
+    /// Every target point is tried (`all-icp`).
+    BruteForce,
+    /// A kd-tree over the target (`*-kdt-icp`): kiddo's immutable tree, which
+    /// copes with the many equal coordinates of straight CAD walls.
+    KdTree,
+}
+
+/// Knobs of the point-to-point ICP.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointToPointParams {
+    /// Pairs farther apart than this are not used, metres.
+    pub max_pair_distance_m: f64,
+    /// Iteration limit (point-to-point converges linearly: ~30 iterations).
+    pub max_iterations: usize,
+    /// Stop when the translation step is below this, metres ...
+    pub tol_translation_m: f64,
+    /// ... and the rotation step below this, radians.
+    pub tol_rotation_rad: f64,
+    /// Neighbour search.
+    pub search: NeighbourSearch,
+}
+
+impl Default for PointToPointParams {
+    fn default() -> Self {
+        PointToPointParams {
+            max_pair_distance_m: 0.3,
+            max_iterations: 50,
+            tol_translation_m: 1e-6,
+            tol_rotation_rad: 1e-7,
+            search: NeighbourSearch::KdTree,
+        }
+    }
+}
+
+/// The result of a point-to-point registration.
+#[derive(Clone, Debug)]
+pub struct PointRegistration {
+    /// Estimated `target_from_source` (with a world-frame target: `world_from_robot`).
+    pub pose: Pose,
+    /// Iterations run.
+    pub iterations: usize,
+    /// True when the step fell below the tolerances.
+    pub converged: bool,
+    /// Mean nearest-neighbour distance of the final pairs, metres: the paper's V_s,m (eq. 25).
+    pub mean_pair_distance: f64,
+    /// RMS pair distance, metres.
+    pub rms_pair_distance: f64,
+    /// Pairs used in the last iteration.
+    pub pairs: usize,
+    /// Covariance of (x, y, θ) from the point-to-point Hessian and the residuals
+    /// (optimistic: neighbouring scan points are not independent samples).
+    pub covariance: Matrix3<f64>,
+}
+
+/// Why a point-to-point registration produced nothing.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
+pub enum PointIcpError {
+    /// Too few pairs within the distance limit.
+    #[error("only {0} point pairs within the distance limit (need at least 3)")]
+    TooFewPairs(usize),
+    /// A cloud is empty or the prior is not finite.
+    #[error("{0}")]
+    BadInput(&'static str),
+}
+
+enum Search<'a> {
+    Brute(&'a [Point]),
+    Tree(ImmutableKdTree<f64, 2>, &'a [Point]),
+}
+
+impl Search<'_> {
+    fn nearest(&self, p: &Point) -> (usize, f64) {
+        match self {
+            Search::Brute(t) => t
+                .iter()
+                .enumerate()
+                .map(|(i, q)| (i, (q - p).norm_squared()))
+                .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a }),
+            Search::Tree(tree, _) => {
+                let n = tree
+                    .query(&[p.x, p.y])
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
+                (n.item as usize, n.distance)
+            }
+        }
+    }
+
+    fn point(&self, i: usize) -> Point {
+        match self {
+            Search::Brute(t) | Search::Tree(_, t) => t[i],
+        }
+    }
+}
+
+/// Registers `source` (e.g. the current scan, robot frame) to `target` (e.g. the
+/// previous scan in the world frame) from `prior`.
+pub fn register_points_to_points(
+    source: &[Point],
+    target: &[Point],
+    prior: &Pose,
+    params: &PointToPointParams,
+) -> Result<PointRegistration, PointIcpError> {
+    if source.len() < 3 || target.len() < 3 {
+        return Err(PointIcpError::BadInput(
+            "a point cloud has fewer than 3 points",
+        ));
+    }
+    let (mut x, mut y, mut th) = (
+        prior.translation.x,
+        prior.translation.y,
+        prior.rotation.angle(),
+    );
+    if !(x.is_finite() && y.is_finite() && th.is_finite()) {
+        return Err(PointIcpError::BadInput("the prior pose is not finite"));
+    }
+    let search = match params.search {
+        NeighbourSearch::BruteForce => Search::Brute(target),
+        NeighbourSearch::KdTree => {
+            let flat: Vec<[f64; 2]> = target.iter().map(|p| [p.x, p.y]).collect();
+            let tree = ImmutableKdTree::new_from_slice(&flat)
+                .map_err(|_| PointIcpError::BadInput("cannot build a kd-tree over the target"))?;
+            Search::Tree(tree, target)
+        }
+    };
+    let max_d2 = params.max_pair_distance_m.powi(2);
+    let mut pairs: Vec<(Point, Point)> = Vec::with_capacity(source.len());
+    let mut iterations = 0;
+    let mut converged = false;
+    loop {
+        let cur = pose(x, y, th);
+        pairs.clear();
+        for s in source {
+            let w = cur * s;
+            let (i, d2) = search.nearest(&w);
+            if d2 <= max_d2 {
+                pairs.push((*s, search.point(i)));
+            }
+        }
+        if pairs.len() < 3 {
+            return Err(PointIcpError::TooFewPairs(pairs.len()));
+        }
+        if converged || iterations == params.max_iterations {
+            break;
+        }
+        let (r, t) = closed_form_step(&pairs);
+        iterations += 1;
+        let new_th = r.angle();
+        let (dx, dy, dth) = (t.x - x, t.y - y, wrap_angle(new_th - th));
+        x = t.x;
+        y = t.y;
+        th = wrap_angle(new_th);
+        converged = Vec2::new(dx, dy).norm() < params.tol_translation_m
+            && dth.abs() < params.tol_rotation_rad;
+    }
+    let cur = pose(x, y, th);
+    let dists: Vec<f64> = pairs.iter().map(|(s, q)| (cur * s - q).norm()).collect();
+    let n = dists.len() as f64;
+    let mean = dists.iter().sum::<f64>() / n;
+    let rms = (dists.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
+    Ok(PointRegistration {
+        pose: cur,
+        iterations,
+        converged,
+        mean_pair_distance: mean,
+        rms_pair_distance: rms,
+        pairs: pairs.len(),
+        covariance: point_covariance(&pairs, &cur, rms),
+    })
+}
+
+/// Eqs. (14)–(20): the optimal rigid transform of paired points in closed form.
+/// Returns the rotation and translation mapping source onto target.
+fn closed_form_step(pairs: &[(Point, Point)]) -> (Rotation2<f64>, Vec2) {
+    let n = pairs.len() as f64;
+    // Eq. (14): centroids.
+    let s_bar = pairs.iter().fold(Vec2::zeros(), |a, (s, _)| a + s.coords) / n;
+    let p_bar = pairs.iter().fold(Vec2::zeros(), |a, (_, p)| a + p.coords) / n;
+    // Eq. (19): W = Σ P′ S′ᵀ over centred points.
+    let mut w = Matrix2::zeros();
+    for (s, p) in pairs {
+        w += (p.coords - p_bar) * (s.coords - s_bar).transpose();
+    }
+    // Eq. (20): R = U Vᵀ from the SVD W = U D Vᵀ, with the reflection case fixed
+    // (det = −1 would mirror the scan).
+    let svd = w.svd(true, true);
+    let rot = match (svd.u, svd.v_t) {
+        (Some(u), Some(v_t)) => {
+            let mut r = u * v_t;
+            if r.determinant() < 0.0 {
+                let fix = Matrix2::new(1.0, 0.0, 0.0, -1.0);
+                r = u * fix * v_t;
+            }
+            Rotation2::from_matrix_unchecked(r)
+        }
+        _ => Rotation2::identity(),
+    };
+    // Eq. (20): t = P̄ − R S̄.
+    let t = p_bar - rot * s_bar;
+    (rot, t)
+}
+
+fn point_covariance(pairs: &[(Point, Point)], cur: &Pose, rms: f64) -> Matrix3<f64> {
+    let mut h = Matrix3::zeros();
+    for (s, _) in pairs {
+        let rs = cur.rotation * s.coords;
+        // ∂(R s + t)/∂(x, y, θ): the identity on x, y and R′s on θ.
+        let jx = nalgebra::Vector3::new(1.0, 0.0, -rs.y);
+        let jy = nalgebra::Vector3::new(0.0, 1.0, rs.x);
+        h += jx * jx.transpose() + jy * jy.transpose();
+    }
+    let var = (rms * rms / 2.0).max(1e-12);
+    h.try_inverse()
+        .map(|i| i * var)
+        .unwrap_or_else(|| Matrix3::from_diagonal_element(1e6))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn l_shape() -> Vec<Point> {
+        let mut v = Vec::new();
+        for i in 0..200 {
+            v.push(Point::new(i as f64 * 0.02, 0.0));
+            v.push(Point::new(0.0, 0.3 + i as f64 * 0.015));
+            v.push(Point::new(4.0, 0.1 + i as f64 * 0.01));
+        }
+        v
+    }
+
+    #[test]
+    fn closed_form_recovers_a_known_transform_in_one_step() {
+        let src = l_shape();
+        let truth = pose(0.3, -0.2, 10f64.to_radians());
+        let pairs: Vec<(Point, Point)> = src.iter().map(|s| (*s, truth * s)).collect();
+        let (r, t) = closed_form_step(&pairs);
+        assert!((r.angle() - 10f64.to_radians()).abs() < 1e-12);
+        assert!((t - truth.translation.vector).norm() < 1e-12);
+    }
+
+    #[test]
+    fn brute_force_and_kdtree_agree_and_recover_small_offsets_exactly() {
+        let src = l_shape();
+        // Small enough that every nearest neighbour is the true partner.
+        let truth = pose(0.002, 0.001, 0.02f64.to_radians());
+        let tgt: Vec<Point> = src.iter().map(|s| truth * s).collect();
+        for search in [NeighbourSearch::BruteForce, NeighbourSearch::KdTree] {
+            let p = PointToPointParams {
+                search,
+                ..Default::default()
+            };
+            let r = register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap();
+            assert!(r.converged);
+            let err = (r.pose.translation.vector - truth.translation.vector).norm();
+            assert!(err < 1e-9, "{search:?}: {err} m after {} iterations", r.iterations);
+            assert!(r.mean_pair_distance < 1e-9);
+        }
+    }
+
+    #[test]
+    fn larger_offsets_converge_against_a_dense_target() {
+        // Against a 1 mm-dense target the nearest neighbour approximates the
+        // projection on the line, so sampling no longer creates false minima.
+        let src = l_shape();
+        let truth = pose(0.05, -0.03, 2f64.to_radians());
+        let dense: Vec<Point> = (0..4000)
+            .flat_map(|i| {
+                let f = i as f64 * 0.001;
+                [Point::new(f, 0.0), Point::new(0.0, f), Point::new(4.0, f)]
+            })
+            .map(|q| truth * q)
+            .collect();
+        let r = register_points_to_points(
+            &src,
+            &dense,
+            &Pose::identity(),
+            &PointToPointParams {
+                max_iterations: 200,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            (r.pose.translation.vector - truth.translation.vector).norm() < 2e-3,
+            "{:?}",
+            r.pose
+        );
+        assert!((r.pose.rotation.angle() - 2f64.to_radians()).abs() < 0.05f64.to_radians());
+    }
+
+    #[test]
+    fn degenerate_inputs_are_errors() {
+        let p = PointToPointParams::default();
+        assert!(register_points_to_points(&[], &l_shape(), &Pose::identity(), &p).is_err());
+        let far: Vec<Point> = l_shape()
+            .iter()
+            .map(|q| q + Vec2::new(100.0, 0.0))
+            .collect();
+        assert!(matches!(
+            register_points_to_points(&l_shape(), &far, &Pose::identity(), &p),
+            Err(PointIcpError::TooFewPairs(_))
+        ));
+    }
+}
