@@ -266,7 +266,11 @@ mod tests {
             let r = register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap();
             assert!(r.converged);
             let err = (r.pose.translation.vector - truth.translation.vector).norm();
-            assert!(err < 1e-9, "{search:?}: {err} m after {} iterations", r.iterations);
+            assert!(
+                err < 1e-9,
+                "{search:?}: {err} m after {} iterations",
+                r.iterations
+            );
             assert!(r.mean_pair_distance < 1e-9);
         }
     }
