@@ -1,5 +1,9 @@
 //! `verify`: placement of the robot against the drawing (`[tolerance]`).
 
+mod placement;
+
+pub use placement::{Correction, Placement, Verdict, verify_placement};
+
 use serde::{Deserialize, Serialize};
 
 /// Placement tolerance: how far the robot may stand from its planned pose.
