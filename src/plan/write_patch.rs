@@ -7,11 +7,16 @@
 //! leak into modelspace as loose entities. Plansight's attributes are single
 //! line, so the embedded MTEXT is dropped and the flag set to 0 (single line),
 //! which is what AutoCAD writes for a plain attribute.
+//!
+//! It also writes transparency `440 0` on every entity, which is not a valid
+//! transparency value (ezdxf's audit flags each one); an absent 440 means
+//! "by layer", so those pairs are dropped.
 
 /// Rewrites the code pairs of an ASCII DXF (`code\r\nvalue\r\n` …): drops the
 /// MTEXT that directly follows an ATTRIB or ATTDEF and zeroes that
 /// attribute's MText flag (the first group 70 after its `AcDbXrecord` marker).
-/// Anything that does not look like the dxf crate's layout is left unchanged.
+/// Drops `440 0` pairs. Anything that does not look like the dxf crate's
+/// layout is left unchanged.
 pub(super) fn single_line_attributes(ascii: &[u8]) -> Vec<u8> {
     let text = String::from_utf8_lossy(ascii);
     let lines: Vec<&str> = text.split("\r\n").collect();
@@ -34,7 +39,7 @@ pub(super) fn single_line_attributes(ascii: &[u8]) -> Vec<u8> {
                 current = value;
             }
         }
-        if skipping {
+        if skipping || (code_n == "440" && value.trim() == "0") {
             continue;
         }
         let is_attribute = current == "ATTRIB" || current == "ATTDEF";
@@ -74,6 +79,7 @@ mod tests {
             ("  0", "INSERT"),
             ("  2", "B"),
             ("  0", "ATTRIB"),
+            ("440", "        0"),
             ("100", "AcDbXrecord"),
             ("280", "     0"),
             (" 70", "     2"),
@@ -103,7 +109,12 @@ mod tests {
 
     #[test]
     fn other_input_is_unchanged() {
-        let input = dxf(&[("  0", "LINE"), (" 70", "     2"), ("  0", "EOF")]);
+        let input = dxf(&[
+            ("  0", "LINE"),
+            (" 70", "     2"),
+            ("440", " 33554636"),
+            ("  0", "EOF"),
+        ]);
         let got = single_line_attributes(input.as_bytes());
         assert_eq!(got, input.as_bytes());
     }
