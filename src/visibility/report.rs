@@ -1,0 +1,226 @@
+//! The report of `plansight predict`: one [`TaskPrediction`] per task, as JSON
+//! (`{"tasks": [...]}`) or as a readable table.
+//!
+//! # Units
+//! Metres and radians, drawing frame; bearings in the robot frame.
+
+use super::predict::{Blocker, Interval, Prediction, ReflectorState, WorkingCondition};
+use crate::geom::{Pose, PoseXYT};
+use serde::Serialize;
+
+/// The predictions of a whole task sequence.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PredictionReport {
+    /// One entry per task, in sequence order.
+    pub tasks: Vec<TaskPrediction>,
+}
+
+/// The prediction at one task's pose.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TaskPrediction {
+    /// Task id.
+    pub task: String,
+    /// Station id; `None` when the task gives a pose directly.
+    pub station: Option<String>,
+    /// Pose predicted for: metres, radians, drawing frame.
+    pub pose: PoseXYT,
+    /// Working condition 0–3 (paper §4; 0 = cannot be localized).
+    pub condition: WorkingCondition,
+    /// Reflectors in state `visible`.
+    pub reflectors_visible: usize,
+    /// Walls with enough hits to count as visible.
+    pub walls_visible: usize,
+    /// Beams that return from anything.
+    pub total_hits: usize,
+    /// Beams in the scan.
+    pub beams: usize,
+    /// Every reflector of the drawing, hidden ones too.
+    pub reflectors: Vec<ReflectorReport>,
+    /// Every standing wall.
+    pub walls: Vec<SurfaceReport>,
+    /// Every fixed structure.
+    pub fixed: Vec<SurfaceReport>,
+}
+
+/// One reflector in the report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReflectorReport {
+    /// Reflector id.
+    pub id: String,
+    /// `visible`, `occluded`, `out_of_range` or `outside_fov`.
+    pub state: String,
+    /// Beams that return from it first.
+    pub hits: usize,
+    /// Beams pointing at its disc.
+    pub beams_toward: usize,
+    /// Distance to its centre, metres.
+    pub range: f64,
+    /// Bearing of its centre in the robot frame, radians.
+    pub bearing: f64,
+    /// What blocks it (`null` unless occluded, and when occluded by nothing:
+    /// too few beams reach it).
+    pub occluded_by: Option<Blocker>,
+}
+
+/// One wall or fixed structure in the report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SurfaceReport {
+    /// Id (DXF handle).
+    pub id: String,
+    /// Beams that return from it first.
+    pub hits: usize,
+    /// Visible part of the outline, in [0, 1].
+    pub visible_fraction: f64,
+    /// Outline length, metres.
+    pub length: f64,
+    /// Visible stretches along the outline.
+    pub intervals: Vec<Interval>,
+}
+
+impl TaskPrediction {
+    /// Builds the entry of one task from its prediction.
+    pub fn new(task_id: &str, station: Option<&str>, pose: &Pose, p: &Prediction) -> Self {
+        let surfaces = |v: &[super::predict::SurfaceVisibility]| {
+            v.iter()
+                .map(|s| SurfaceReport {
+                    id: s.id.clone(),
+                    hits: s.hits,
+                    visible_fraction: s.visible_fraction,
+                    length: s.length,
+                    intervals: s.intervals.clone(),
+                })
+                .collect()
+        };
+        TaskPrediction {
+            task: task_id.to_string(),
+            station: station.map(str::to_string),
+            pose: PoseXYT::from(pose),
+            condition: p.condition,
+            reflectors_visible: p.reflectors_visible,
+            walls_visible: p.walls_visible,
+            total_hits: p.returns,
+            beams: p.beams,
+            reflectors: p
+                .reflectors
+                .iter()
+                .map(|r| ReflectorReport {
+                    id: r.id.clone(),
+                    state: r.state.name().to_string(),
+                    hits: r.hits,
+                    beams_toward: r.beams_toward,
+                    range: r.range,
+                    bearing: r.bearing,
+                    occluded_by: match &r.state {
+                        ReflectorState::Occluded { by } => by.clone(),
+                        _ => None,
+                    },
+                })
+                .collect(),
+            walls: surfaces(&p.walls),
+            fixed: surfaces(&p.fixed),
+        }
+    }
+
+    /// Hidden reflectors as `id(reason)`: the blocker's id, `few` (too few
+    /// beams, nothing in front), `range` or `fov`.
+    fn hidden(&self) -> String {
+        let v: Vec<String> = self
+            .reflectors
+            .iter()
+            .filter(|r| r.state != "visible")
+            .map(|r| {
+                let why = match (r.state.as_str(), &r.occluded_by) {
+                    ("occluded", Some(b)) => b.id.as_str(),
+                    ("occluded", None) => "few",
+                    ("out_of_range", _) => "range",
+                    _ => "fov",
+                };
+                format!("{}({why})", r.id)
+            })
+            .collect();
+        dash_if_empty(v.join(","))
+    }
+
+    fn visible(&self) -> String {
+        let v: Vec<&str> = self
+            .reflectors
+            .iter()
+            .filter(|r| r.state == "visible")
+            .map(|r| r.id.as_str())
+            .collect();
+        dash_if_empty(v.join(","))
+    }
+}
+
+fn dash_if_empty(s: String) -> String {
+    if s.is_empty() { "-".into() } else { s }
+}
+
+impl PredictionReport {
+    /// A readable table: one row per task (condition, visible and hidden
+    /// reflectors, visible walls, total hits), then a loud line for every
+    /// task that cannot be localized.
+    pub fn render_table(&self) -> String {
+        let header = [
+            "task",
+            "station",
+            "condition",
+            "reflectors visible",
+            "reflectors hidden (why)",
+            "walls visible",
+            "hits",
+        ];
+        let rows: Vec<[String; 7]> = self
+            .tasks
+            .iter()
+            .map(|t| {
+                let marker = if t.condition == WorkingCondition::Unlocalizable {
+                    " !!"
+                } else {
+                    ""
+                };
+                [
+                    t.task.clone(),
+                    t.station.clone().unwrap_or_else(|| "-".into()),
+                    format!("{}{marker}", t.condition.label()),
+                    t.visible(),
+                    t.hidden(),
+                    format!("{}/{}", t.walls_visible, t.walls.len()),
+                    t.total_hits.to_string(),
+                ]
+            })
+            .collect();
+        let mut width: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
+        for r in &rows {
+            for (w, c) in width.iter_mut().zip(r) {
+                *w = (*w).max(c.chars().count());
+            }
+        }
+        let line = |cells: Vec<&str>| {
+            let s: Vec<String> = cells
+                .iter()
+                .zip(&width)
+                .map(|(c, w)| format!("{c:<w$}"))
+                .collect();
+            s.join("  ").trim_end().to_string() + "\n"
+        };
+        let mut out = line(header.to_vec());
+        for r in &rows {
+            out += &line(r.iter().map(String::as_str).collect());
+        }
+        let lost: Vec<&str> = self
+            .tasks
+            .iter()
+            .filter(|t| t.condition == WorkingCondition::Unlocalizable)
+            .map(|t| t.task.as_str())
+            .collect();
+        if !lost.is_empty() {
+            out += &format!(
+                "!! UNLOCALIZABLE at {} task(s): {} (no visible reflector and no visible built wall)\n",
+                lost.len(),
+                lost.join(", ")
+            );
+        }
+        out
+    }
+}

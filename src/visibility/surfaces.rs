@@ -1,0 +1,168 @@
+//! Per wall / fixed structure: hits, visible intervals along the outline and the
+//! visible fraction, from one noise-free scan.
+//!
+//! An interval is the stretch between two consecutive beams that return from
+//! the same segment (something thinner than the beam gap could hide in it;
+//! at beam resolution that is unknowable). A lone hit is a zero-length interval.
+
+use super::caster::{Hit, Target};
+use super::predict::{Interval, SurfaceVisibility};
+use crate::geom::{Point, Segment};
+use crate::plan::Geometry;
+use crate::sequence::Scene;
+use std::f64::consts::TAU;
+
+/// Which outlines to summarise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SurfaceKind {
+    Wall,
+    Fixed,
+}
+
+impl SurfaceKind {
+    fn index_of(self, t: Target) -> Option<usize> {
+        match (self, t) {
+            (SurfaceKind::Wall, Target::Wall(i)) | (SurfaceKind::Fixed, Target::Fixed(i)) => {
+                Some(i)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// A raw interval: (item index, segment, t0, t1).
+type Raw = (usize, usize, f64, f64);
+
+/// One [`SurfaceVisibility`] per wall (or fixed structure) of `scene`, in order.
+/// `wraps`: the last beam is adjacent to the first (a 360° scan).
+pub(crate) fn surface_visibility(
+    scene: &Scene,
+    scan: &[Option<Hit>],
+    kind: SurfaceKind,
+    min_range: f64,
+    wraps: bool,
+) -> Vec<SurfaceVisibility> {
+    let items: Vec<(&str, &Geometry)> = match kind {
+        SurfaceKind::Wall => scene.walls.iter().map(|w| (w.id.as_str(), &w.geometry)).collect(),
+        SurfaceKind::Fixed => scene.fixed.iter().map(|f| (f.id.as_str(), &f.geometry)).collect(),
+    };
+    // Returns on this kind: (item, segment, param, is circle).
+    let on = |h: &Option<Hit>| {
+        let h = h.as_ref().filter(|h| h.range >= min_range)?;
+        let i = kind.index_of(h.target).filter(|&i| i < items.len())?;
+        let circle = matches!(items[i].1, Geometry::Circle { .. });
+        Some((i, h.part, h.param, circle))
+    };
+    let mut hits = vec![0usize; items.len()];
+    let mut raw: Vec<Raw> = Vec::new();
+    let n = scan.len();
+    for b in 0..n {
+        let Some((i, part, t, circle)) = on(&scan[b]) else {
+            continue;
+        };
+        hits[i] += 1;
+        raw.push((i, part, t, t));
+        let next = if b + 1 < n {
+            b + 1
+        } else if wraps && n > 1 {
+            0
+        } else {
+            continue;
+        };
+        if let Some((j, part2, t2, _)) = on(&scan[next]) {
+            if (j, part2) == (i, part) {
+                let (lo, hi) = (t.min(t2), t.max(t2));
+                // On a circle, a pair more than half a turn apart crosses the seam at 0.
+                if circle && hi - lo > 0.5 {
+                    raw.push((i, part, hi, 1.0));
+                    raw.push((i, part, 0.0, lo));
+                } else {
+                    raw.push((i, part, lo, hi));
+                }
+            }
+        }
+    }
+    raw.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
+    let merged = merge(raw);
+
+    let mut out: Vec<SurfaceVisibility> = items
+        .iter()
+        .enumerate()
+        .map(|(i, (id, g))| SurfaceVisibility {
+            index: i,
+            id: id.to_string(),
+            hits: hits[i],
+            length: g.length(),
+            visible_fraction: 0.0,
+            intervals: Vec::new(),
+        })
+        .collect();
+    let mut segments: Option<(usize, Vec<Segment>)> = None;
+    let mut seen = vec![0.0f64; items.len()];
+    for (i, part, t0, t1) in merged {
+        let g = items[i].1;
+        if segments.as_ref().is_none_or(|(k, _)| *k != i) {
+            segments = Some((i, g.segments()));
+        }
+        let segs = &segments.as_ref().expect("just set").1;
+        let (from, to, part_len) = match g {
+            Geometry::Circle { center, radius } => {
+                let at = |t: f64| center + nalgebra::Vector2::new((TAU * t).cos(), (TAU * t).sin()) * *radius;
+                (at(t0), at(t1), TAU * radius)
+            }
+            Geometry::Polyline { .. } => match segs.get(part) {
+                Some(s) => (s.at(t0), s.at(t1), s.length()),
+                None => (Point::origin(), Point::origin(), 0.0),
+            },
+        };
+        seen[i] += (t1 - t0) * part_len;
+        out[i].intervals.push(Interval {
+            segment: part,
+            t0,
+            t1,
+            from,
+            to,
+        });
+    }
+    for (o, s) in out.iter_mut().zip(seen) {
+        if o.length > 0.0 {
+            o.visible_fraction = (s / o.length).clamp(0.0, 1.0);
+        }
+    }
+    out
+}
+
+/// Merges sorted raw intervals that overlap or touch on the same segment.
+fn merge(raw: Vec<Raw>) -> Vec<Raw> {
+    let mut out: Vec<Raw> = Vec::with_capacity(raw.len() / 2);
+    for r in raw {
+        match out.last_mut() {
+            Some(last) if (last.0, last.1) == (r.0, r.1) && r.2 <= last.3 + 1e-12 => {
+                last.3 = last.3.max(r.3);
+            }
+            _ => out.push(r),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_joins_overlaps_and_keeps_gaps() {
+        let m = merge(vec![
+            (0, 0, 0.1, 0.2),
+            (0, 0, 0.2, 0.3),
+            (0, 0, 0.25, 0.26),
+            (0, 0, 0.5, 0.5),
+            (0, 1, 0.0, 0.1),
+            (1, 0, 0.0, 0.1),
+        ]);
+        assert_eq!(
+            m,
+            vec![(0, 0, 0.1, 0.3), (0, 0, 0.5, 0.5), (0, 1, 0.0, 0.1), (1, 0, 0.0, 0.1)]
+        );
+    }
+}
