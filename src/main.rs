@@ -6,6 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use plansight::plan::{self, ImportOptions, Units};
 use plansight::sequence::Project;
+use plansight::visibility::{self, PredictionReport, SceneCaster, TaskPrediction};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -40,11 +41,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Predict, for every task, which reflectors and wall faces the lidar will see
+    /// at the planned station, and the working condition (exit 1 when a station
+    /// has condition 0: nothing to localize on).
+    Predict {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// Only this task.
+        #[arg(long)]
+        task: Option<String>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// What a command wants the process to exit with.
 enum Outcome {
     Ok,
+    CheckFailed,
 }
 
 fn main() -> ExitCode {
@@ -55,6 +70,7 @@ fn main() -> ExitCode {
     let opts = Opts::parse();
     match run(opts) {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
+        Ok(Outcome::CheckFailed) => ExitCode::from(1),
         Err(e) => {
             if is_broken_pipe(&e) {
                 return ExitCode::SUCCESS;
@@ -100,7 +116,53 @@ fn run(opts: Opts) -> Result<Outcome> {
             }
             Ok(Outcome::Ok)
         }
+        Command::Predict { tasks, task, json } => predict(&tasks, task.as_deref(), json),
     }
+}
+
+fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Outcome> {
+    let project = Project::load(tasks)?;
+    let indices: Vec<usize> = match only {
+        Some(id) => vec![project.task_index(id).with_context(|| {
+            let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
+            format!(
+                "no task `{id}` in {} (tasks: {})",
+                tasks.display(),
+                ids.join(", ")
+            )
+        })?],
+        None => (0..project.tasks.len()).collect(),
+    };
+    let mut report = PredictionReport {
+        tasks: Vec::with_capacity(indices.len()),
+    };
+    for k in indices {
+        let task = &project.tasks[k];
+        let scene = project.scene_at(k);
+        let caster = SceneCaster::new(&scene);
+        let p = visibility::predict(&scene, &caster, &task.planned, &project.lidar);
+        report.tasks.push(TaskPrediction::new(
+            &task.id,
+            task.station.as_deref(),
+            &task.planned,
+            &p,
+        ));
+    }
+    if json {
+        print_json(&report)?;
+    } else {
+        print_text(&report.render_table())?;
+    }
+    let unlocalizable = report
+        .tasks
+        .iter()
+        .filter(|t| t.condition.number() == 0)
+        .count();
+    if unlocalizable > 0 {
+        eprintln!("plansight: {unlocalizable} station(s) in condition 0: nothing to localize on");
+        return Ok(Outcome::CheckFailed);
+    }
+    Ok(Outcome::Ok)
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {

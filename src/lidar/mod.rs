@@ -7,9 +7,11 @@
 
 mod csv;
 mod scan;
+mod simulate;
 
 pub use csv::{ScanFileError, parse_scan_csv, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
+pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
 
 use serde::{Deserialize, Serialize};
 

@@ -144,7 +144,12 @@ impl SceneCaster {
             push_geometry(&mut leaves, &f.geometry, Target::Fixed(i));
         }
         for (i, r) in scene.reflectors.iter().enumerate() {
-            push_circle(&mut leaves, to_glam(&r.center), r.diameter / 2.0, Target::Reflector(i));
+            push_circle(
+                &mut leaves,
+                to_glam(&r.center),
+                r.diameter / 2.0,
+                Target::Reflector(i),
+            );
         }
         let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
@@ -164,7 +169,11 @@ impl SceneCaster {
         if !(n > 0.0 && n.is_finite() && max_range > 0.0) {
             return None;
         }
-        self.cast_unit(to_glam(origin), Vector::new(dir.x / n, dir.y / n), max_range)
+        self.cast_unit(
+            to_glam(origin),
+            Vector::new(dir.x / n, dir.y / n),
+            max_range,
+        )
     }
 
     fn cast_unit(&self, origin: Vector, dir: Vector, max_range: f64) -> Option<Hit> {
@@ -173,7 +182,9 @@ impl SceneCaster {
         }
         let ray = Ray::new(origin, dir);
         let (leaf_id, toi) = self.bvh.cast_ray(&ray, max_range, |id, best| {
-            self.leaves[id as usize].cast(origin, dir, best).map(|h| h.toi)
+            self.leaves[id as usize]
+                .cast(origin, dir, best)
+                .map(|h| h.toi)
         })?;
         let leaf = &self.leaves[leaf_id as usize];
         // Recompute the winner's details (the BVH callback only carries the distance).
@@ -212,17 +223,27 @@ fn push_geometry(leaves: &mut Vec<Leaf>, g: &Geometry, target: Target) {
                 let (a, b) = (to_glam(&s.a), to_glam(&s.b));
                 if a.is_finite() && b.is_finite() {
                     let shape = Shape::Segment { a, b };
-                    leaves.push(Leaf { shape, target, part });
+                    leaves.push(Leaf {
+                        shape,
+                        target,
+                        part,
+                    });
                 }
             }
         }
-        Geometry::Circle { center, radius } => push_circle(leaves, to_glam(center), *radius, target),
+        Geometry::Circle { center, radius } => {
+            push_circle(leaves, to_glam(center), *radius, target)
+        }
     }
 }
 
 fn push_circle(leaves: &mut Vec<Leaf>, center: Vector, radius: f64, target: Target) {
     if center.is_finite() && radius.is_finite() && radius > 0.0 {
         let shape = Shape::Circle { center, radius };
-        leaves.push(Leaf { shape, target, part: 0 });
+        leaves.push(Leaf {
+            shape,
+            target,
+            part: 0,
+        });
     }
 }

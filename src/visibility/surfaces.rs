@@ -43,8 +43,16 @@ pub(crate) fn surface_visibility(
     wraps: bool,
 ) -> Vec<SurfaceVisibility> {
     let items: Vec<(&str, &Geometry)> = match kind {
-        SurfaceKind::Wall => scene.walls.iter().map(|w| (w.id.as_str(), &w.geometry)).collect(),
-        SurfaceKind::Fixed => scene.fixed.iter().map(|f| (f.id.as_str(), &f.geometry)).collect(),
+        SurfaceKind::Wall => scene
+            .walls
+            .iter()
+            .map(|w| (w.id.as_str(), &w.geometry))
+            .collect(),
+        SurfaceKind::Fixed => scene
+            .fixed
+            .iter()
+            .map(|f| (f.id.as_str(), &f.geometry))
+            .collect(),
     };
     // Returns on this kind: (item, segment, param, is circle).
     let on = |h: &Option<Hit>| {
@@ -69,16 +77,16 @@ pub(crate) fn surface_visibility(
         } else {
             continue;
         };
-        if let Some((j, part2, t2, _)) = on(&scan[next]) {
-            if (j, part2) == (i, part) {
-                let (lo, hi) = (t.min(t2), t.max(t2));
-                // On a circle, a pair more than half a turn apart crosses the seam at 0.
-                if circle && hi - lo > 0.5 {
-                    raw.push((i, part, hi, 1.0));
-                    raw.push((i, part, 0.0, lo));
-                } else {
-                    raw.push((i, part, lo, hi));
-                }
+        if let Some((j, part2, t2, _)) = on(&scan[next])
+            && (j, part2) == (i, part)
+        {
+            let (lo, hi) = (t.min(t2), t.max(t2));
+            // On a circle, a pair more than half a turn apart crosses the seam at 0.
+            if circle && hi - lo > 0.5 {
+                raw.push((i, part, hi, 1.0));
+                raw.push((i, part, 0.0, lo));
+            } else {
+                raw.push((i, part, lo, hi));
             }
         }
     }
@@ -107,7 +115,9 @@ pub(crate) fn surface_visibility(
         let segs = &segments.as_ref().expect("just set").1;
         let (from, to, part_len) = match g {
             Geometry::Circle { center, radius } => {
-                let at = |t: f64| center + nalgebra::Vector2::new((TAU * t).cos(), (TAU * t).sin()) * *radius;
+                let at = |t: f64| {
+                    center + nalgebra::Vector2::new((TAU * t).cos(), (TAU * t).sin()) * *radius
+                };
                 (at(t0), at(t1), TAU * radius)
             }
             Geometry::Polyline { .. } => match segs.get(part) {
@@ -162,7 +172,12 @@ mod tests {
         ]);
         assert_eq!(
             m,
-            vec![(0, 0, 0.1, 0.3), (0, 0, 0.5, 0.5), (0, 1, 0.0, 0.1), (1, 0, 0.0, 0.1)]
+            vec![
+                (0, 0, 0.1, 0.3),
+                (0, 0, 0.5, 0.5),
+                (0, 1, 0.0, 0.1),
+                (1, 0, 0.0, 0.1)
+            ]
         );
     }
 }
