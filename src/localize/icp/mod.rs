@@ -2,10 +2,12 @@
 //! model-aided point-to-line Gb-ICP against the drawing.
 
 mod grid;
+mod model;
 mod point_to_line;
 mod point_to_point;
 
 pub use grid::{ModelSegment, SegmentGrid};
+pub use model::{ModelOwner, WallModel, building_points, locate_on_walls};
 pub use point_to_line::{
     Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
 };

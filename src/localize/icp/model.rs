@@ -1,0 +1,114 @@
+//! The drawing as a registration target: the segments of the walls standing at
+//! a task (and optionally the fixed structures), in an O(1) lookup grid built
+//! once per scene state.
+
+use super::grid::SegmentGrid;
+use super::point_to_line::{IcpError, PointToLineParams, Registration, register_points_to_lines};
+use crate::geom::{Point, Pose, Segment};
+use crate::lidar::Scan;
+use crate::sequence::Scene;
+
+/// Which structure a model segment belongs to.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ModelOwner {
+    /// `scene.walls[i]`.
+    Wall(usize, String),
+    /// `scene.fixed[i]`.
+    Fixed(usize, String),
+}
+
+impl ModelOwner {
+    /// The wall or fixed-structure id.
+    pub fn id(&self) -> &str {
+        match self {
+            ModelOwner::Wall(_, id) | ModelOwner::Fixed(_, id) => id,
+        }
+    }
+}
+
+/// Circles (round columns) become polygons with this many sides for matching.
+const CIRCLE_SIDES: usize = 32;
+
+/// The registration target of `gb-model`.
+#[derive(Clone, Debug)]
+pub struct WallModel {
+    grid: SegmentGrid,
+    owners: Vec<ModelOwner>,
+}
+
+impl WallModel {
+    /// The model of the walls standing in `scene`, plus its fixed structures
+    /// when `include_fixed` (they are in the drawing too), leaving out the walls
+    /// whose ids are in `exclude` (e.g. flagged as built off-plan).
+    pub fn new(scene: &Scene, include_fixed: bool, exclude: &[String], gate_m: f64) -> WallModel {
+        let mut owners = Vec::new();
+        let mut segs: Vec<(Segment, usize)> = Vec::new();
+        let mut add = |owner: ModelOwner, g: &crate::plan::Geometry| {
+            let k = owners.len();
+            owners.push(owner);
+            match g {
+                crate::plan::Geometry::Circle { center, radius } => {
+                    let pts: Vec<Point> = (0..=CIRCLE_SIDES)
+                        .map(|i| {
+                            let a = i as f64 * std::f64::consts::TAU / CIRCLE_SIDES as f64;
+                            Point::new(center.x + radius * a.cos(), center.y + radius * a.sin())
+                        })
+                        .collect();
+                    segs.extend(pts.windows(2).map(|w| (Segment::new(w[0], w[1]), k)));
+                }
+                _ => segs.extend(g.segments().into_iter().map(|s| (s, k))),
+            }
+        };
+        for (i, w) in scene.walls.iter().enumerate() {
+            if !exclude.iter().any(|e| e == &w.id) {
+                add(ModelOwner::Wall(i, w.id.clone()), &w.geometry);
+            }
+        }
+        if include_fixed {
+            for (i, f) in scene.fixed.iter().enumerate() {
+                add(ModelOwner::Fixed(i, f.id.clone()), &f.geometry);
+            }
+        }
+        WallModel {
+            grid: SegmentGrid::new(segs, gate_m, 0.05),
+            owners,
+        }
+    }
+
+    /// True when the model has no segment.
+    pub fn is_empty(&self) -> bool {
+        self.grid.segments().is_empty()
+    }
+
+    /// The structure behind an owner index of a [`Registration`].
+    pub fn owner(&self, k: usize) -> &ModelOwner {
+        &self.owners[k]
+    }
+
+    /// The lookup grid.
+    pub fn grid(&self) -> &SegmentGrid {
+        &self.grid
+    }
+}
+
+/// The scan points that may lie on buildings: returns below the reflector
+/// intensity threshold, in scan order (robot frame).
+pub fn building_points(scan: &Scan, intensity_threshold: f64) -> Vec<Point> {
+    (0..scan.len())
+        // Unknown intensity (NaN) counts as a building point.
+        .filter(|&i| scan.intensities[i].is_nan() || scan.intensities[i] < intensity_threshold)
+        .filter_map(|i| scan.point(i))
+        .collect()
+}
+
+/// `gb-model`: registers the scan's building points to the drawing's standing walls.
+pub fn locate_on_walls(
+    model: &WallModel,
+    scan: &Scan,
+    prior: &Pose,
+    intensity_threshold: f64,
+    params: &PointToLineParams,
+) -> Result<Registration, IcpError> {
+    let pts = building_points(scan, intensity_threshold);
+    register_points_to_lines(&pts, model.grid(), prior, params)
+}
