@@ -1,0 +1,176 @@
+//! DXF file → [`SitePlan`].
+//!
+//! # Units
+//! Input coordinates are in drawing units (`$INSUNITS`, or
+//! [`ImportOptions::units_override`]); everything produced is metres and
+//! radians. Arcs and bulges become polylines with ≤ 1 mm chord error (in metres,
+//! after scaling).
+//!
+//! # What is accepted
+//! A file must be a complete drawing: not empty, with an ENTITIES section and
+//! the closing `0/EOF` (checked on the raw bytes, because the reader accepts a
+//! truncated file and drops what is missing). An empty ENTITIES section is a
+//! valid drawing and loads with no entities; deciding that a plan without
+//! reflectors is useless is the task file's job, not the importer's.
+//! Only modelspace is read. INSERTs are expanded recursively (depth ≤ 16,
+//! cycles refused); entities on layer `0` inside a block take the INSERT's layer.
+
+mod convert;
+mod names;
+mod repair;
+mod report;
+mod shapes;
+mod source;
+mod warn;
+mod xform;
+
+pub use report::InspectReport;
+
+use super::{LayerInfo, LayerRoles, PlanError, Role, SitePlan, Units};
+use convert::{Converter, Frame};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// How to read a drawing.
+#[derive(Clone, Debug, Default)]
+pub struct ImportOptions {
+    /// Units to use instead of `$INSUNITS` (several real drawings lie about theirs).
+    pub units_override: Option<Units>,
+    /// Layer → role patterns.
+    pub roles: LayerRoles,
+}
+
+/// Reads a drawing for `plansight inspect`: the [`SitePlan`] summarised.
+pub fn inspect(path: &Path, opts: &ImportOptions) -> Result<InspectReport, PlanError> {
+    Ok(InspectReport::from_plan(&load(path.to_path_buf(), opts)?))
+}
+
+pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, PlanError> {
+    let bytes = source::read_limited(&path)?;
+    let raw = source::check_structure(&path, &bytes)?;
+    let mut warnings = Vec::new();
+    let drawing = match source::parse(&path, &bytes) {
+        Ok(d) => d,
+        Err(first) => {
+            // Retry ASCII files without the parts the reader chokes on.
+            let fixed = raw
+                .counts
+                .as_ref()
+                .and_then(|_| repair::repair_ascii(&bytes));
+            let Some(fixed) = fixed else {
+                return Err(first);
+            };
+            let d = source::parse(&path, &fixed).map_err(|_| first)?;
+            warnings.push(
+                "The DXF reader rejected the file as written; it was read after dropping extended data (XDATA) and stray LWPOLYLINE width codes.".to_string(),
+            );
+            d
+        }
+    };
+    drop(bytes);
+
+    let (units, scale_to_m) = units_of(&drawing, opts, &mut warnings);
+    let version = if raw.has_version {
+        names::version_name(drawing.header.version)
+    } else {
+        "unknown".to_string()
+    };
+
+    let mut conv = Converter::new(&drawing, &opts.roles);
+    let root = Frame::root(scale_to_m);
+    let mut read_counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut layers: BTreeMap<String, usize> = BTreeMap::new();
+    let modelspace = drawing.entities().filter(|e| !e.common.is_in_paper_space);
+    for (i, e) in modelspace.enumerate() {
+        *read_counts
+            .entry(names::type_name(&e.specific).to_string())
+            .or_default() += 1;
+        *layers.entry(e.common.layer.clone()).or_default() += 1;
+        conv.visit(e, i, &root);
+    }
+    let entity_counts = merge_counts(read_counts, raw.counts, &mut warnings);
+    warnings.extend(conv.warnings.into_sentences());
+    let out = conv.out;
+
+    Ok(SitePlan {
+        path,
+        version,
+        units,
+        units_overridden: opts.units_override.is_some(),
+        scale_to_m,
+        extents: out.extents,
+        walls: out.walls,
+        reflectors: out.reflectors,
+        stations: out.stations,
+        fixed: out.fixed,
+        layers: layer_infos(layers, &opts.roles),
+        entity_counts,
+        warnings,
+    })
+}
+
+/// Units from the override or `$INSUNITS`; units no site uses read as unitless.
+fn units_of(d: &dxf::Drawing, opts: &ImportOptions, warnings: &mut Vec<String>) -> (Units, f64) {
+    if let Some(u) = opts.units_override {
+        return (u, u.scale_to_m());
+    }
+    let code = d.header.default_drawing_units as i32;
+    let units = Units::from_insunits(code).unwrap_or_else(|| {
+        warnings.push(format!(
+            "$INSUNITS {code} ({:?}) is not a site unit; coordinates are read as unitless (metres). Set the units in the task file.",
+            d.header.default_drawing_units
+        ));
+        Units::Unitless
+    });
+    (units, units.scale_to_m())
+}
+
+/// Counts for the report: the reader's for the geometry types (that is what was
+/// converted), the raw ENTITIES scan's for the rest, which the reader partly drops.
+fn merge_counts(
+    read: BTreeMap<String, usize>,
+    raw: Option<BTreeMap<String, usize>>,
+    warnings: &mut Vec<String>,
+) -> BTreeMap<String, usize> {
+    let Some(raw) = raw else { return read };
+    let mut merged = raw.clone();
+    for (name, &n_raw) in &raw {
+        let n_read = read.get(name).copied().unwrap_or(0);
+        if n_read < n_raw {
+            warnings.push(format!(
+                "The DXF reader read {n_read} of the {n_raw} {name} entities in modelspace; the others are not used."
+            ));
+        }
+    }
+    for name in names::GEOMETRY_TYPES {
+        match read.get(name) {
+            Some(&n) => merged.insert(name.to_string(), n),
+            None => merged.remove(name),
+        };
+    }
+    for (name, n) in read {
+        merged.entry(name).or_insert(n);
+    }
+    merged
+}
+
+fn layer_infos(layers: BTreeMap<String, usize>, roles: &LayerRoles) -> Vec<LayerInfo> {
+    layers
+        .into_iter()
+        .map(|(name, entities)| LayerInfo {
+            role: roles.role_of(&name),
+            name,
+            entities,
+        })
+        .collect()
+}
+
+/// Lower-case role name used as a report key.
+fn role_key(r: Role) -> &'static str {
+    match r {
+        Role::Wall => "wall",
+        Role::Reflector => "reflector",
+        Role::Station => "station",
+        Role::Fixed => "fixed",
+    }
+}
