@@ -1,6 +1,8 @@
 //! Modelspace entities → walls, reflectors, stations and fixed structures, with
 //! block INSERTs expanded recursively.
 
+use super::names::type_name;
+use super::raw_scan::{AsciiScan, RawEntity, align};
 use super::shapes::{self, Chain, PolylineKind, ocs_of};
 use super::warn::Warnings;
 use super::xform::Xf;
@@ -48,6 +50,8 @@ impl Frame {
 /// Walks entities; holds the block table and the results.
 pub(super) struct Converter<'a> {
     blocks: HashMap<String, &'a dxf::Block>,
+    /// Block name (upper case) → the id of each of its entities.
+    block_ids: HashMap<String, Vec<String>>,
     roles: &'a LayerRoles,
     ids: HashSet<String>,
     expanded: usize,
@@ -56,12 +60,23 @@ pub(super) struct Converter<'a> {
 }
 
 impl<'a> Converter<'a> {
-    pub fn new(drawing: &'a dxf::Drawing, roles: &'a LayerRoles) -> Self {
+    /// `raw` is the scan of an ASCII file, for the file's own handles.
+    pub fn new(drawing: &'a dxf::Drawing, raw: Option<&AsciiScan>, roles: &'a LayerRoles) -> Self {
+        let block_ids = drawing
+            .blocks()
+            .map(|b| {
+                let key = b.name.to_ascii_uppercase();
+                let raw_block = raw.map(|r| r.blocks.get(&key).map_or(&[][..], Vec::as_slice));
+                let ents: Vec<&Entity> = b.entities.iter().collect();
+                (key, entity_ids(&ents, raw_block))
+            })
+            .collect();
         Converter {
             blocks: drawing
                 .blocks()
                 .map(|b| (b.name.to_ascii_uppercase(), b))
                 .collect(),
+            block_ids,
             roles,
             ids: HashSet::new(),
             expanded: 0,
@@ -76,17 +91,11 @@ impl<'a> Converter<'a> {
         }
     }
 
-    /// Converts one entity; `index` (0-based, in its container) names entities
-    /// that have no handle (R12), so ids stay stable across loads.
-    pub fn visit(&mut self, e: &'a Entity, index: usize, frame: &Frame) {
+    /// Converts one entity whose own id (handle) is `own`.
+    pub fn visit(&mut self, e: &'a Entity, own: &str, frame: &Frame) {
         let layer = match &frame.layer {
             Some(parent) if e.common.layer == "0" => parent.clone(),
             _ => e.common.layer.clone(),
-        };
-        let own = if e.common.handle.is_empty() {
-            format!("E{}", index + 1)
-        } else {
-            e.common.handle.as_string()
         };
         let source = Source {
             layer,
@@ -94,7 +103,7 @@ impl<'a> Converter<'a> {
         };
         let role = self.roles.role_of(&source.layer);
         let xf = &frame.xf;
-        let kind = super::names::type_name(&e.specific);
+        let kind = type_name(&e.specific);
         match &e.specific {
             EntityType::Line(l) => {
                 let chain = Chain {
@@ -344,13 +353,18 @@ impl<'a> Converter<'a> {
                         prefix: format!("{}{cell}/", source.handle),
                         blocks,
                     };
-                    for (i, e) in block.entities.iter().enumerate() {
+                    let ids = self
+                        .block_ids
+                        .get(&block.name.to_ascii_uppercase())
+                        .cloned()
+                        .unwrap_or_default();
+                    for (e, own) in block.entities.iter().zip(&ids) {
                         self.expanded += 1;
                         if self.expanded > MAX_EXPANDED {
                             self.warnings.add("limit", format!("Stopped expanding blocks after {MAX_EXPANDED} entities; the rest of the drawing's block content is missing."));
                             return;
                         }
-                        self.visit(e, i, &inner);
+                        self.visit(e, own, &inner);
                     }
                 }
             }
@@ -440,6 +454,28 @@ impl<'a> Converter<'a> {
                 format!("{role:?}").to_lowercase()
             ),
         );
+    }
+}
+
+/// The id of each entity in a container: the file's handle when the raw scan
+/// has it (the reader renumbers block entities), else the reader's handle for
+/// binary files, else `E<n>` (1-based position), which is stable across loads.
+pub(super) fn entity_ids(entities: &[&Entity], raw: Option<&[RawEntity]>) -> Vec<String> {
+    let synth = |i: usize| format!("E{}", i + 1);
+    match raw {
+        Some(raw) => align(raw, entities.iter().map(|e| type_name(&e.specific)))
+            .into_iter()
+            .enumerate()
+            .map(|(i, h)| h.unwrap_or_else(|| synth(i)))
+            .collect(),
+        None => entities
+            .iter()
+            .enumerate()
+            .map(|(i, e)| match e.common.handle.is_empty() {
+                true => synth(i),
+                false => e.common.handle.as_string(),
+            })
+            .collect(),
     }
 }
 

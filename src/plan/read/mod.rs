@@ -17,6 +17,7 @@
 
 mod convert;
 mod names;
+mod raw_scan;
 mod repair;
 mod report;
 mod shapes;
@@ -54,7 +55,7 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
         Err(first) => {
             // Retry ASCII files without the parts the reader chokes on.
             let fixed = raw
-                .counts
+                .ascii
                 .as_ref()
                 .and_then(|_| repair::repair_ascii(&bytes));
             let Some(fixed) = fixed else {
@@ -76,19 +77,28 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
         "unknown".to_string()
     };
 
-    let mut conv = Converter::new(&drawing, &opts.roles);
+    let mut conv = Converter::new(&drawing, raw.ascii.as_ref(), &opts.roles);
+    let all: Vec<&dxf::entities::Entity> = drawing.entities().collect();
+    let ids = convert::entity_ids(&all, raw.ascii.as_ref().map(|a| a.entities.as_slice()));
     let root = Frame::root(scale_to_m);
     let mut read_counts: BTreeMap<String, usize> = BTreeMap::new();
     let mut layers: BTreeMap<String, usize> = BTreeMap::new();
-    let modelspace = drawing.entities().filter(|e| !e.common.is_in_paper_space);
-    for (i, e) in modelspace.enumerate() {
+    let modelspace = all
+        .iter()
+        .zip(&ids)
+        .filter(|(e, _)| !e.common.is_in_paper_space);
+    for (e, id) in modelspace {
         *read_counts
             .entry(names::type_name(&e.specific).to_string())
             .or_default() += 1;
         *layers.entry(e.common.layer.clone()).or_default() += 1;
-        conv.visit(e, i, &root);
+        conv.visit(e, id, &root);
     }
-    let entity_counts = merge_counts(read_counts, raw.counts, &mut warnings);
+    let raw_counts = raw
+        .ascii
+        .as_ref()
+        .map(raw_scan::AsciiScan::modelspace_counts);
+    let entity_counts = merge_counts(read_counts, raw_counts, &mut warnings);
     warnings.extend(conv.warnings.into_sentences());
     let out = conv.out;
 

@@ -2,24 +2,21 @@
 //! limit, structural checks on the raw bytes, and a panic guard around the reader.
 
 use super::super::PlanError;
-use std::collections::BTreeMap;
+use super::raw_scan::{AsciiScan, scan_ascii};
 use std::io::Read;
 use std::path::Path;
 
 /// Largest drawing plansight reads (256 MiB); real site plans are a few MiB.
 pub(super) const MAX_BYTES: u64 = 256 << 20;
 const BINARY_SENTINEL: &[u8] = b"AutoCAD Binary DXF\r\n\x1a\0";
-/// Sub-entities that belong to the entity before them, not counted on their own.
-const SUB_ENTITIES: [&str; 3] = ["VERTEX", "SEQEND", "ATTRIB"];
 
 /// What a look at the raw bytes tells before the reader runs.
 #[derive(Debug, Default)]
 pub(super) struct RawFacts {
     /// `$ACADVER` is present (there is a header with a version).
     pub has_version: bool,
-    /// Modelspace entity counts by type from a scan of the ASCII ENTITIES
-    /// section (`None` for binary files).
-    pub counts: Option<BTreeMap<String, usize>>,
+    /// The scan of an ASCII file (`None` for binary files).
+    pub ascii: Option<AsciiScan>,
 }
 
 /// Reads the file, enforcing [`MAX_BYTES`].
@@ -76,7 +73,7 @@ pub(super) fn check_structure(path: &Path, bytes: &[u8]) -> Result<RawFacts, Pla
         }
         return Ok(RawFacts {
             has_version,
-            counts: None,
+            ascii: None,
         });
     }
     let scan = scan_ascii(bytes);
@@ -88,72 +85,12 @@ pub(super) fn check_structure(path: &Path, bytes: &[u8]) -> Result<RawFacts, Pla
     }
     Ok(RawFacts {
         has_version,
-        counts: Some(scan.counts),
+        ascii: Some(scan),
     })
 }
 
 fn contains(hay: &[u8], needle: &[u8]) -> bool {
     hay.windows(needle.len()).any(|w| w == needle)
-}
-
-struct AsciiScan {
-    has_entities: bool,
-    has_eof: bool,
-    counts: BTreeMap<String, usize>,
-}
-
-/// One pass over the code/value line pairs. Stops at `0/EOF`, like the reader.
-fn scan_ascii(bytes: &[u8]) -> AsciiScan {
-    let text = String::from_utf8_lossy(bytes);
-    let mut lines = text.lines().map(str::trim);
-    let mut scan = AsciiScan {
-        has_entities: false,
-        has_eof: false,
-        counts: BTreeMap::new(),
-    };
-    let (mut in_entities, mut after_section) = (false, false);
-    // The entity being read: its type and whether it is in paper space (67/1).
-    let mut current: Option<(String, bool)> = None;
-    let flush = |cur: &mut Option<(String, bool)>, counts: &mut BTreeMap<String, usize>| {
-        if let Some((name, paper)) = cur.take()
-            && !paper
-        {
-            *counts.entry(name).or_default() += 1;
-        }
-    };
-    while let (Some(code), Some(value)) = (lines.next(), lines.next()) {
-        match code {
-            "0" => {
-                flush(&mut current, &mut scan.counts);
-                match value {
-                    "EOF" => {
-                        scan.has_eof = true;
-                        break;
-                    }
-                    "SECTION" => after_section = true,
-                    "ENDSEC" => in_entities = false,
-                    name if in_entities && !SUB_ENTITIES.contains(&name) => {
-                        current = Some((name.to_string(), false));
-                    }
-                    _ => {}
-                }
-            }
-            "2" if after_section => {
-                after_section = false;
-                if value == "ENTITIES" {
-                    in_entities = true;
-                    scan.has_entities = true;
-                }
-            }
-            "67" => {
-                if let Some((_, paper)) = current.as_mut() {
-                    *paper = value == "1";
-                }
-            }
-            _ => after_section = false,
-        }
-    }
-    scan
 }
 
 /// Runs the `dxf` reader on the bytes, turning its errors and panics into
@@ -222,22 +159,5 @@ mod quiet {
         fn drop(&mut self) {
             SILENT.with(|s| s.set(self.0));
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn scan_counts_modelspace_and_skips_sub_entities() {
-        let text = "0\nSECTION\n2\nENTITIES\n0\nLINE\n8\n0\n0\nPOLYLINE\n0\nVERTEX\n0\nSEQEND\n\
-                    0\nHATCH\n67\n1\n0\nHATCH\n0\nENDSEC\n0\nEOF\ntrash\n0\nLINE\n";
-        let s = scan_ascii(text.as_bytes());
-        assert!(s.has_entities && s.has_eof);
-        assert_eq!(s.counts.get("LINE"), Some(&1));
-        assert_eq!(s.counts.get("POLYLINE"), Some(&1));
-        assert_eq!(s.counts.get("HATCH"), Some(&1));
-        assert!(!s.counts.contains_key("VERTEX"));
     }
 }
