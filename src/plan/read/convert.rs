@@ -6,15 +6,15 @@ use super::raw_scan::{AsciiScan, RawEntity, align};
 use super::shapes::{self, Chain, PolylineKind, ocs_of};
 use super::warn::Warnings;
 use super::xform::Xf;
-use crate::geom::{Aabb, Point, Vec2};
+use crate::geom::{Aabb, Point};
 use crate::plan::{Fixed, Geometry, LayerRoles, Reflector, Role, Source, Station, Wall};
-use dxf::entities::{Entity, EntityType, Insert};
+use dxf::entities::{Entity, EntityType};
 use std::collections::{HashMap, HashSet};
 
 /// Deepest block nesting followed (real drawings use 1–3 levels).
-const MAX_DEPTH: usize = 16;
+pub(super) const MAX_DEPTH: usize = 16;
 /// Most block entities expanded in total, against MINSERT/nesting blow-ups.
-const MAX_EXPANDED: usize = 2_000_000;
+pub(super) const MAX_EXPANDED: usize = 2_000_000;
 
 /// What the conversion produced.
 pub(super) struct Output {
@@ -29,10 +29,10 @@ pub(super) struct Output {
 /// a `0`-layer entity inherits, and the handle path so far.
 #[derive(Clone)]
 pub(super) struct Frame {
-    xf: Xf,
-    layer: Option<String>,
-    prefix: String,
-    blocks: Vec<String>,
+    pub(super) xf: Xf,
+    pub(super) layer: Option<String>,
+    pub(super) prefix: String,
+    pub(super) blocks: Vec<String>,
 }
 
 impl Frame {
@@ -49,12 +49,12 @@ impl Frame {
 
 /// Walks entities; holds the block table and the results.
 pub(super) struct Converter<'a> {
-    blocks: HashMap<String, &'a dxf::Block>,
+    pub(super) blocks: HashMap<String, &'a dxf::Block>,
     /// Block name (upper case) → the id of each of its entities.
-    block_ids: HashMap<String, Vec<String>>,
+    pub(super) block_ids: HashMap<String, Vec<String>>,
     roles: &'a LayerRoles,
-    ids: HashSet<String>,
-    expanded: usize,
+    pub(super) ids: HashSet<String>,
+    pub(super) expanded: usize,
     pub out: Output,
     pub warnings: Warnings,
 }
@@ -216,7 +216,7 @@ impl<'a> Converter<'a> {
     }
 
     /// A CIRCLE (local centre and radius; `xf` includes its OCS).
-    fn circle(&mut self, source: Source, role: Option<Role>, c: Point, r: f64, xf: &Xf) {
+    pub(super) fn circle(&mut self, source: Source, role: Option<Role>, c: Point, r: f64, xf: &Xf) {
         if !(r.is_finite() && r > 0.0) {
             if role.is_some() {
                 self.skip("CIRCLE", &source, &format!("has radius {r}"));
@@ -264,154 +264,7 @@ impl<'a> Converter<'a> {
         }
     }
 
-    fn insert(&mut self, ins: &'a Insert, source: Source, role: Option<Role>, frame: &Frame) {
-        let Some(block) = self.blocks.get(&ins.name.to_ascii_uppercase()).copied() else {
-            self.skip(
-                "INSERT",
-                &source,
-                &format!("refers to a missing block `{}`", ins.name),
-            );
-            return;
-        };
-        let cells = insert_cells(ins);
-        let base = &block.base_point;
-        let cell_xf = |col: f64, row: f64| {
-            frame
-                .xf
-                .then_after(&ocs_of(&ins.extrusion_direction))
-                .then_after(&Xf::translate(ins.location.x, ins.location.y))
-                .then_after(&Xf::rotate(ins.rotation.to_radians()))
-                .then_after(&Xf::translate(
-                    col * ins.column_spacing,
-                    row * ins.row_spacing,
-                ))
-                .then_after(&Xf::scale_xy(ins.x_scale_factor, ins.y_scale_factor))
-                .then_after(&Xf::translate(-base.x, -base.y))
-        };
-        match role {
-            Some(Role::Station) | Some(Role::Reflector) if cells.len() > 1 => {
-                self.skip(
-                    "INSERT",
-                    &source,
-                    "is a MINSERT array; a station or reflector must be a single INSERT",
-                );
-            }
-            Some(Role::Station) => {
-                let xf = cell_xf(0.0, 0.0);
-                let position = xf.apply(base.x, base.y);
-                // Heading = direction of the block's +x axis in the drawing,
-                // so mirroring and OCS flips turn it as they turn the symbol.
-                let dir = xf.apply_vec(Vec2::new(1.0, 0.0));
-                let heading = dir.y.atan2(dir.x);
-                if !(position.x.is_finite() && position.y.is_finite() && heading.is_finite()) {
-                    self.skip("INSERT", &source, "has non-finite position or rotation");
-                    return;
-                }
-                self.out.extents.extend(&position);
-                let id = self.unique_id(attribute_id(ins).unwrap_or_else(|| source.handle.clone()));
-                self.out.stations.push(Station {
-                    id,
-                    source,
-                    position,
-                    heading: Some(crate::geom::wrap_angle(heading)),
-                });
-            }
-            Some(Role::Reflector) => self.reflector_insert(ins, block, source, &cell_xf(0.0, 0.0)),
-            _ => {
-                if frame.blocks.len() >= MAX_DEPTH {
-                    self.skip(
-                        "INSERT",
-                        &source,
-                        &format!("nests blocks deeper than {MAX_DEPTH} levels"),
-                    );
-                    return;
-                }
-                if frame
-                    .blocks
-                    .iter()
-                    .any(|b| b.eq_ignore_ascii_case(&block.name))
-                {
-                    self.skip(
-                        "INSERT",
-                        &source,
-                        &format!("makes block `{}` contain itself", block.name),
-                    );
-                    return;
-                }
-                let multi = cells.len() > 1;
-                for (row, col) in cells {
-                    let cell = if multi {
-                        format!("@{row},{col}")
-                    } else {
-                        String::new()
-                    };
-                    let mut blocks = frame.blocks.clone();
-                    blocks.push(block.name.clone());
-                    let inner = Frame {
-                        xf: cell_xf(col as f64, row as f64),
-                        layer: Some(source.layer.clone()),
-                        prefix: format!("{}{cell}/", source.handle),
-                        blocks,
-                    };
-                    let ids = self
-                        .block_ids
-                        .get(&block.name.to_ascii_uppercase())
-                        .cloned()
-                        .unwrap_or_default();
-                    for (e, own) in block.entities.iter().zip(&ids) {
-                        self.expanded += 1;
-                        if self.expanded > MAX_EXPANDED {
-                            self.warnings.add("limit", format!("Stopped expanding blocks after {MAX_EXPANDED} entities; the rest of the drawing's block content is missing."));
-                            return;
-                        }
-                        self.visit(e, own, &inner);
-                    }
-                }
-            }
-        }
-    }
-
-    /// A reflector drawn as a block: the largest CIRCLE directly in the block.
-    fn reflector_insert(&mut self, ins: &Insert, block: &dxf::Block, source: Source, xf: &Xf) {
-        let largest = block
-            .entities
-            .iter()
-            .filter_map(|e| match &e.specific {
-                EntityType::Circle(c) if c.radius.is_finite() && c.radius > 0.0 => Some(c),
-                _ => None,
-            })
-            .max_by(|a, b| a.radius.total_cmp(&b.radius));
-        let Some(c) = largest else {
-            self.skip(
-                "INSERT",
-                &source,
-                &format!(
-                    "is on a reflector layer but block `{}` has no CIRCLE",
-                    block.name
-                ),
-            );
-            return;
-        };
-        let id = attribute_id(ins);
-        let before = self.out.reflectors.len();
-        let cxf = xf.then_after(&ocs_of(&c.normal));
-        self.circle(
-            source,
-            Some(Role::Reflector),
-            Point::new(c.center.x, c.center.y),
-            c.radius,
-            &cxf,
-        );
-        if let (Some(id), Some(r)) = (id, self.out.reflectors.get(before)) {
-            // Swap the handle id for the attribute id now that it is placed.
-            let handle_id = r.id.clone();
-            self.ids.remove(&handle_id);
-            let id = self.unique_id(id);
-            self.out.reflectors[before].id = id;
-        }
-    }
-
-    fn unique_id(&mut self, id: String) -> String {
+    pub(super) fn unique_id(&mut self, id: String) -> String {
         if self.ids.insert(id.clone()) {
             return id;
         }
@@ -429,7 +282,7 @@ impl<'a> Converter<'a> {
         }
     }
 
-    fn skip(&mut self, kind: &str, source: &Source, why: &str) {
+    pub(super) fn skip(&mut self, kind: &str, source: &Source, why: &str) {
         self.warnings.add(
             &format!("skip {kind} {why}"),
             format!(
@@ -477,23 +330,4 @@ pub(super) fn entity_ids(entities: &[&Entity], raw: Option<&[RawEntity]>) -> Vec
             })
             .collect(),
     }
-}
-
-/// (row, column) of every copy: one for an INSERT, rows × columns for a MINSERT.
-fn insert_cells(ins: &Insert) -> Vec<(usize, usize)> {
-    let rows = ins.row_count.max(1) as usize;
-    let cols = ins.column_count.max(1) as usize;
-    (0..rows)
-        .flat_map(|r| (0..cols).map(move |c| (r, c)))
-        .collect()
-}
-
-/// The value of an `ID` (preferred) or `NAME` attribute, case-insensitive.
-fn attribute_id(ins: &Insert) -> Option<String> {
-    ["ID", "NAME"].iter().find_map(|tag| {
-        ins.attributes()
-            .find(|a| a.attribute_tag.trim().eq_ignore_ascii_case(tag))
-            .map(|a| a.value.trim().to_string())
-            .filter(|v| !v.is_empty())
-    })
 }

@@ -16,6 +16,7 @@
 //! cycles refused); entities on layer `0` inside a block take the INSERT's layer.
 
 mod convert;
+mod insert;
 mod names;
 mod raw_scan;
 mod repair;
@@ -52,21 +53,7 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
     let mut warnings = Vec::new();
     let drawing = match source::parse(&path, &bytes) {
         Ok(d) => d,
-        Err(first) => {
-            // Retry ASCII files without the parts the reader chokes on.
-            let fixed = raw
-                .ascii
-                .as_ref()
-                .and_then(|_| repair::repair_ascii(&bytes));
-            let Some(fixed) = fixed else {
-                return Err(first);
-            };
-            let d = source::parse(&path, &fixed).map_err(|_| first)?;
-            warnings.push(
-                "The DXF reader rejected the file as written; it was read after dropping extended data (XDATA) and stray LWPOLYLINE width codes.".to_string(),
-            );
-            d
-        }
+        Err(first) => retry(&path, &bytes, raw.ascii.is_some(), first, &mut warnings)?,
     };
     drop(bytes);
 
@@ -117,6 +104,37 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
         entity_counts,
         warnings,
     })
+}
+
+/// Second attempt for ASCII files the reader rejected over parts plansight does
+/// not use. A corrupt header date stays an error; a date the reader cannot
+/// place in the local time zone (`TZ`) is dropped.
+fn retry(
+    path: &Path,
+    bytes: &[u8],
+    ascii: bool,
+    first: PlanError,
+    warnings: &mut Vec<String>,
+) -> Result<dxf::Drawing, PlanError> {
+    let tz_panic = matches!(&first, PlanError::ReaderPanicked { message, .. }
+        if message.contains("Ambiguous local time"));
+    let (fixed, note) = match (ascii, tz_panic) {
+        (false, _) => return Err(first),
+        (true, true) => (
+            repair::strip_dates(bytes).map(|b| repair::repair_ascii(&b).unwrap_or(b)),
+            "The DXF reader cannot read the drawing's dates in this time zone; they and the OBJECTS section were ignored (set TZ=UTC to avoid this).",
+        ),
+        (true, false) => (
+            repair::repair_ascii(bytes),
+            "The DXF reader rejected the file as written; it was read after dropping extended data (XDATA) and stray LWPOLYLINE width codes.",
+        ),
+    };
+    let Some(fixed) = fixed else {
+        return Err(first);
+    };
+    let d = source::parse(path, &fixed).map_err(|_| first)?;
+    warnings.push(note.to_string());
+    Ok(d)
 }
 
 /// Units from the override or `$INSUNITS`; units no site uses read as unitless.
