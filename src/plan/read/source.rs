@@ -1,0 +1,163 @@
+//! Getting a [`dxf::Drawing`] out of a file without trusting the file: size
+//! limit, structural checks on the raw bytes, and a panic guard around the reader.
+
+use super::super::PlanError;
+use super::raw_scan::{AsciiScan, scan_ascii};
+use std::io::Read;
+use std::path::Path;
+
+/// Largest drawing plansight reads (256 MiB); real site plans are a few MiB.
+pub(super) const MAX_BYTES: u64 = 256 << 20;
+const BINARY_SENTINEL: &[u8] = b"AutoCAD Binary DXF\r\n\x1a\0";
+
+/// What a look at the raw bytes tells before the reader runs.
+#[derive(Debug, Default)]
+pub(super) struct RawFacts {
+    /// `$ACADVER` is present (there is a header with a version).
+    pub has_version: bool,
+    /// The scan of an ASCII file (`None` for binary files).
+    pub ascii: Option<AsciiScan>,
+}
+
+/// Reads the file, enforcing [`MAX_BYTES`].
+pub(super) fn read_limited(path: &Path) -> Result<Vec<u8>, PlanError> {
+    let io = |source| PlanError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let size = file.metadata().map_err(io)?.len();
+    if size > MAX_BYTES {
+        return Err(PlanError::TooLarge {
+            path: path.to_path_buf(),
+            size,
+            limit: MAX_BYTES,
+        });
+    }
+    let mut bytes = Vec::with_capacity(size as usize);
+    // `take` guards against a file that grows while being read.
+    file.take(MAX_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_BYTES {
+        return Err(PlanError::TooLarge {
+            path: path.to_path_buf(),
+            size: bytes.len() as u64,
+            limit: MAX_BYTES,
+        });
+    }
+    Ok(bytes)
+}
+
+/// Rejects bytes that are not a complete drawing: empty, no ENTITIES section,
+/// or no `0/EOF` (a truncated file: the reader would return the sections it
+/// got and silently drop the rest).
+pub(super) fn check_structure(path: &Path, bytes: &[u8]) -> Result<RawFacts, PlanError> {
+    let empty = |reason: &str| PlanError::Empty {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    };
+    if bytes.iter().all(u8::is_ascii_whitespace) {
+        return Err(empty("the file is empty"));
+    }
+    let has_version = contains(bytes, b"$ACADVER");
+    if let Some(body) = bytes.strip_prefix(BINARY_SENTINEL) {
+        // Binary DXF: strings are NUL-terminated after a 1- or 2-byte group code.
+        if !contains(body, b"ENTITIES\0") {
+            return Err(empty("the binary DXF has no ENTITIES section"));
+        }
+        if !contains(body, b"\0EOF\0") {
+            return Err(empty(
+                "the binary DXF has no EOF marker: the file is truncated",
+            ));
+        }
+        return Ok(RawFacts {
+            has_version,
+            ascii: None,
+        });
+    }
+    let scan = scan_ascii(bytes);
+    if !scan.has_entities {
+        return Err(empty("there is no ENTITIES section"));
+    }
+    if !scan.has_eof {
+        return Err(empty("there is no 0/EOF at the end: the file is truncated"));
+    }
+    Ok(RawFacts {
+        has_version,
+        ascii: Some(scan),
+    })
+}
+
+fn contains(hay: &[u8], needle: &[u8]) -> bool {
+    hay.windows(needle.len()).any(|w| w == needle)
+}
+
+/// Runs the `dxf` reader on the bytes, turning its errors and panics into
+/// [`PlanError`]s. The crate panics on some header date values (`$TDCREATE`
+/// 40 `1e20`) and, under some time zones, on any date.
+pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<dxf::Drawing, PlanError> {
+    quiet::install();
+    let result = std::panic::catch_unwind(|| {
+        let _guard = quiet::Silence::new();
+        let mut reader = bytes;
+        dxf::Drawing::load(&mut reader)
+    });
+    match result {
+        Ok(Ok(d)) => Ok(d),
+        Ok(Err(e)) => Err(PlanError::Dxf {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }),
+        Err(payload) => {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_string());
+            Err(PlanError::ReaderPanicked {
+                path: path.to_path_buf(),
+                message,
+            })
+        }
+    }
+}
+
+/// Keeps the default panic message off stderr while the reader runs on this
+/// thread. The hook is installed once and chains to the previous one, and the
+/// switch is thread-local, so panics elsewhere still print and nothing races.
+mod quiet {
+    use std::cell::Cell;
+    use std::sync::Once;
+
+    thread_local! {
+        static SILENT: Cell<bool> = const { Cell::new(false) };
+    }
+
+    pub fn install() {
+        static ONCE: Once = Once::new();
+        ONCE.call_once(|| {
+            let previous = std::panic::take_hook();
+            std::panic::set_hook(Box::new(move |info| {
+                if !SILENT.with(Cell::get) {
+                    previous(info);
+                }
+            }));
+        });
+    }
+
+    /// Silences this thread until dropped (also when unwinding).
+    pub struct Silence(bool);
+
+    impl Silence {
+        pub fn new() -> Silence {
+            Silence(SILENT.with(|s| s.replace(true)))
+        }
+    }
+
+    impl Drop for Silence {
+        fn drop(&mut self) {
+            SILENT.with(|s| s.set(self.0));
+        }
+    }
+}
