@@ -102,7 +102,7 @@ fn run(opts: Opts) -> Result<Outcome> {
             if json {
                 print_json(&report)?;
             } else {
-                print_json(&report)?; // text form lands with the DXF import
+                print_text(&report.render_text())?;
             }
             Ok(Outcome::Ok)
         }

@@ -26,7 +26,7 @@ mod source;
 mod warn;
 mod xform;
 
-pub use report::InspectReport;
+pub use report::{InspectIds, InspectReport};
 
 use super::{LayerInfo, LayerRoles, PlanError, Role, SitePlan, Units};
 use convert::{Converter, Frame};
