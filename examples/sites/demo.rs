@@ -325,7 +325,11 @@ pub fn site() -> Site {
             },
         ],
         lidar: vec![
-            ("angular_resolution_deg", "0.1".into(), "a 0.1° navigation lidar: 100 mm reflectors stay resolvable to ~19 m"),
+            (
+                "angular_resolution_deg",
+                "0.1".into(),
+                "a 0.1° navigation lidar: 100 mm reflectors stay resolvable to ~19 m",
+            ),
             ("first_beam_deg", "-180.0".into(), "default"),
             ("fov_deg", "360.0".into(), "default"),
             ("max_range_m", "30.0".into(), "default"),

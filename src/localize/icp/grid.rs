@@ -13,6 +13,30 @@ pub struct ModelSegment {
     pub normal: crate::geom::Vec2,
     /// Index of the structure it belongs to in the caller's list.
     pub owner: usize,
+    /// For a face of a closed outline, its outward normal: the face is only
+    /// seen from that side. `None` for a thin face, seen from both sides.
+    pub outward: Option<crate::geom::Vec2>,
+}
+
+impl ModelSegment {
+    /// A face; `outward_left` says which side is outside for a closed outline
+    /// (`Some(true)`: the left of a→b), `None` for a two-sided thin face.
+    /// `None` for a zero-length or non-finite segment (it has no normal).
+    pub fn new(segment: Segment, owner: usize, outward_left: Option<bool>) -> Option<ModelSegment> {
+        let d = segment.b - segment.a;
+        let l = d.norm();
+        if !(l > 1e-9 && l.is_finite()) {
+            return None;
+        }
+        let normal = crate::geom::Vec2::new(-d.y / l, d.x / l);
+        let outward = outward_left.map(|left| if left { normal } else { -normal });
+        Some(ModelSegment {
+            segment,
+            normal,
+            owner,
+            outward,
+        })
+    }
 }
 
 /// The grid. Cells hold indices into `segments`.
@@ -38,18 +62,15 @@ impl SegmentGrid {
         gate: f64,
         cell: f64,
     ) -> SegmentGrid {
-        let segments: Vec<ModelSegment> = segments
+        let segments = segments
             .into_iter()
-            .filter_map(|(s, owner)| {
-                let d = s.b - s.a;
-                let l = d.norm();
-                (l > 1e-9 && l.is_finite()).then(|| ModelSegment {
-                    segment: s,
-                    normal: crate::geom::Vec2::new(-d.y / l, d.x / l),
-                    owner,
-                })
-            })
+            .filter_map(|(s, owner)| ModelSegment::new(s, owner, None))
             .collect();
+        Self::from_segments(segments, gate, cell)
+    }
+
+    /// Builds the grid over prepared faces (see [`ModelSegment::new`]).
+    pub fn from_segments(segments: Vec<ModelSegment>, gate: f64, cell: f64) -> SegmentGrid {
         let mut bounds = Aabb::empty();
         for s in &segments {
             bounds.extend(&s.segment.a);

@@ -1,11 +1,13 @@
 //! Scan registration: the paper's point-to-point ICP family and plansight's
 //! model-aided point-to-line Gb-ICP against the drawing.
 
+mod crlb;
 mod grid;
 mod model;
 mod point_to_line;
 mod point_to_point;
 
+pub use crlb::{wall_crlb, wall_fisher_information};
 pub use grid::{ModelSegment, SegmentGrid};
 pub use model::{ModelOwner, WallModel, building_points, locate_on_walls};
 pub use point_to_line::{

@@ -2,7 +2,7 @@
 //! a task (and optionally the fixed structures), in an O(1) lookup grid built
 //! once per scene state.
 
-use super::grid::SegmentGrid;
+use super::grid::{ModelSegment, SegmentGrid};
 use super::point_to_line::{IcpError, PointToLineParams, Registration, register_points_to_lines};
 use crate::geom::{Point, Pose, Segment};
 use crate::lidar::Scan;
@@ -42,7 +42,7 @@ impl WallModel {
     /// whose ids are in `exclude` (e.g. flagged as built off-plan).
     pub fn new(scene: &Scene, include_fixed: bool, exclude: &[String], gate_m: f64) -> WallModel {
         let mut owners = Vec::new();
-        let mut segs: Vec<(Segment, usize)> = Vec::new();
+        let mut segs: Vec<ModelSegment> = Vec::new();
         let mut add = |owner: ModelOwner, g: &crate::plan::Geometry| {
             let k = owners.len();
             owners.push(owner);
@@ -54,9 +54,22 @@ impl WallModel {
                             Point::new(center.x + radius * a.cos(), center.y + radius * a.sin())
                         })
                         .collect();
-                    segs.extend(pts.windows(2).map(|w| (Segment::new(w[0], w[1]), k)));
+                    // Counter-clockwise: the outside is on the right.
+                    segs.extend(pts.windows(2).filter_map(|w| {
+                        ModelSegment::new(Segment::new(w[0], w[1]), k, Some(false))
+                    }));
                 }
-                _ => segs.extend(g.segments().into_iter().map(|s| (s, k))),
+                crate::plan::Geometry::Polyline { points, closed } => {
+                    // A closed outline is seen from outside only; which side that is
+                    // follows from its winding. A thin open face is seen from both.
+                    let outward_left =
+                        (*closed && points.len() > 2).then(|| signed_area(points) < 0.0);
+                    segs.extend(
+                        g.segments()
+                            .into_iter()
+                            .filter_map(|s| ModelSegment::new(s, k, outward_left)),
+                    );
+                }
             }
         };
         for (i, w) in scene.walls.iter().enumerate() {
@@ -70,7 +83,7 @@ impl WallModel {
             }
         }
         WallModel {
-            grid: SegmentGrid::new(segs, gate_m, 0.05),
+            grid: SegmentGrid::from_segments(segs, gate_m, 0.05),
             owners,
         }
     }
@@ -89,6 +102,18 @@ impl WallModel {
     pub fn grid(&self) -> &SegmentGrid {
         &self.grid
     }
+}
+
+/// Shoelace area: positive for counter-clockwise outlines.
+fn signed_area(points: &[Point]) -> f64 {
+    let n = points.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (points[i], points[(i + 1) % n]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum::<f64>()
+        / 2.0
 }
 
 /// The scan points that may lie on buildings: returns below the reflector

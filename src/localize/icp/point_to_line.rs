@@ -26,6 +26,9 @@ pub struct PointToLineParams {
     pub min_cos_incidence: f64,
     /// Floor of cos²β in the ML weight 1/(σ² cos²β): caps the weight of grazing points
     /// (uncapped, corner points matched to the wrong wall bias the result: notes §3a).
+    /// 0.01 caps it at 100× the head-on weight: low enough to stay within 1.2× of the
+    /// Cramér–Rao bound on the demo floor (0.25 gave up to 1.95× in heading), safe
+    /// because the tangent and facing checks keep corner points off the wrong wall.
     pub weight_cos2_floor: f64,
     /// Largest angle between the local scan line and the matched segment, radians.
     pub max_normal_angle_rad: f64,
@@ -44,8 +47,8 @@ impl Default for PointToLineParams {
             initial_gate_m: 0.3,
             min_gate_m: 0.05,
             huber_k: 3.0,
-            min_cos_incidence: 0.1,
-            weight_cos2_floor: 0.25,
+            min_cos_incidence: 0.02,
+            weight_cos2_floor: 0.01,
             max_normal_angle_rad: 30f64.to_radians(),
             max_iterations: 30,
             tol_translation_m: 1e-6,
@@ -120,6 +123,8 @@ pub enum IcpError {
 }
 
 const MIN_MATCHES: usize = 6;
+/// Largest rotation of one Gauss–Newton step, radians.
+const MAX_ROTATION_STEP: f64 = 0.05;
 
 /// One matched point.
 struct Match {
@@ -145,7 +150,7 @@ pub fn register_points_to_lines(
     if !(x.is_finite() && y.is_finite() && th.is_finite()) {
         return Err(IcpError::BadPrior);
     }
-    let tangents = scan_tangents(points, 0.1);
+    let tangents = scan_tangents(points, (5.0 * params.sigma_m).max(0.02), 0.1);
     let mean_range =
         (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
@@ -172,7 +177,14 @@ pub fn register_points_to_lines(
         if converged || iterations == params.max_iterations {
             break h;
         }
-        let step = -solve_truncated(&h, &g, mean_range);
+        let mut step = -solve_truncated(&h, &g, mean_range);
+        // A trust region: one step never moves further than the gate or turns more
+        // than a few degrees, so a poor association cannot throw the pose away.
+        let (dt, dr) = (Vec2::new(step.x, step.y).norm(), step.z.abs());
+        let shrink = (gate / dt.max(1e-300))
+            .min(MAX_ROTATION_STEP / dr.max(1e-300))
+            .min(1.0);
+        step *= shrink;
         iterations += 1;
         x += step.x;
         y += step.y;
@@ -221,27 +233,51 @@ fn normal_equations(matches: &[Match]) -> (Matrix3<f64>, Vector3<f64>) {
     (h, g)
 }
 
-/// Unit tangent of the scan line at each point from its neighbours (None at
-/// breaks), for the normal-compatibility gate.
-fn scan_tangents(points: &[Point], max_gap: f64) -> Vec<Option<Vec2>> {
-    (0..points.len())
+/// Unit tangent of the scan line at each point, from a principal-axis fit over
+/// the neighbours within `half_span` (so that range noise, not beam spacing,
+/// sets the baseline). `None` where the neighbourhood is not a line (a corner,
+/// clutter, a break in the scan): the normal check is then skipped.
+fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<Vec2>> {
+    let n = points.len();
+    (0..n)
         .map(|i| {
-            let prev = i
-                .checked_sub(1)
-                .map(|j| points[j])
-                .filter(|q| (q - points[i]).norm() < max_gap);
-            let next = points
-                .get(i + 1)
-                .copied()
-                .filter(|q| (q - points[i]).norm() < max_gap);
-            let d = match (prev, next) {
-                (Some(a), Some(b)) => b - a,
-                (Some(a), None) => points[i] - a,
-                (None, Some(b)) => b - points[i],
-                (None, None) => return None,
-            };
-            let l = d.norm();
-            (l > 1e-9).then(|| d / l)
+            let c = points[i];
+            let mut lo = i;
+            while lo > 0
+                && (points[lo - 1] - points[lo]).norm() < max_gap
+                && (points[lo - 1] - c).norm() <= half_span
+            {
+                lo -= 1;
+            }
+            let mut hi = i;
+            while hi + 1 < n
+                && (points[hi + 1] - points[hi]).norm() < max_gap
+                && (points[hi + 1] - c).norm() <= half_span
+            {
+                hi += 1;
+            }
+            let w = &points[lo..=hi];
+            if w.len() < 5 {
+                return None;
+            }
+            let k = w.len() as f64;
+            let m = w.iter().fold(Vec2::zeros(), |a, p| a + p.coords) / k;
+            let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+            for p in w {
+                let d = p.coords - m;
+                sxx += d.x * d.x;
+                sxy += d.x * d.y;
+                syy += d.y * d.y;
+            }
+            // Eigen-decomposition of the 2×2 scatter matrix.
+            let tr = sxx + syy;
+            let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
+            let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
+            if l1.is_nan() || l1 <= 0.0 || l2 > 0.1 * l1 {
+                return None;
+            }
+            let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+            Some(Vec2::new(angle.cos(), angle.sin()))
         })
         .collect()
 }
@@ -269,7 +305,11 @@ fn collect_matches(
             // The face must be seen from the sensor side, not grazing, and run
             // along the local scan line.
             let cos_inc = seg.normal.dot(&beam).abs();
-            let facing = seg.normal.dot(&(sensor - seg.segment.a)).abs() > 1e-9;
+            let side = sensor - seg.segment.a;
+            let facing = match seg.outward {
+                Some(o) => o.dot(&side) > 1e-9,
+                None => seg.normal.dot(&side).abs() > 1e-9,
+            };
             let along = tangent.is_none_or(|t| {
                 seg.normal.dot(&t).abs() <= (1.0 - cos_max_normal * cos_max_normal).sqrt()
             });
