@@ -64,7 +64,12 @@ fn lidar(res_deg: f64) -> LidarModel {
 }
 
 fn state_of(p: &plansight::visibility::Prediction, id: &str) -> ReflectorState {
-    p.reflectors.iter().find(|r| r.id == id).unwrap().state.clone()
+    p.reflectors
+        .iter()
+        .find(|r| r.id == id)
+        .unwrap()
+        .state
+        .clone()
 }
 
 fn occluder(p: &plansight::visibility::Prediction, id: &str) -> Option<(TargetKind, String)> {
@@ -102,16 +107,19 @@ fn bvh_first_hit_matches_brute_force_on_random_rays() {
         let ray = Ray::new(to_v(o), to_v(Point::from(d)));
         let mut best: Option<(f64, Target)> = None;
         let mut keep = |t: Option<f64>, target| {
-            if let Some(t) = t.filter(|&t| t > 1e-7) {
-                if best.is_none_or(|(b, _)| t < b) {
-                    best = Some((t, target));
-                }
+            if let Some(t) = t.filter(|&t| t > 1e-7)
+                && best.is_none_or(|(b, _)| t < b)
+            {
+                best = Some((t, target));
             }
         };
         for (i, w) in s.walls.iter().enumerate() {
             let seg = w.geometry.segments()[0];
             let shape = parry2d_f64::shape::Segment::new(to_v(seg.a), to_v(seg.b));
-            keep(shape.cast_ray(&Default::default(), &ray, max, true), Target::Wall(i));
+            keep(
+                shape.cast_ray(&Default::default(), &ray, max, true),
+                Target::Wall(i),
+            );
         }
         for (i, r) in s.reflectors.iter().enumerate() {
             let ball = parry2d_f64::shape::Ball::new(r.diameter / 2.0);
@@ -131,7 +139,10 @@ fn bvh_first_hit_matches_brute_force_on_random_rays() {
             (g, b) => panic!("ray from {o} at {a}: caster {g:?}, brute force {b:?}"),
         }
     }
-    assert!(hits > 1000, "too few rays hit anything ({hits}): test is weak");
+    assert!(
+        hits > 1000,
+        "too few rays hit anything ({hits}): test is weak"
+    );
 }
 
 #[test]
@@ -139,7 +150,11 @@ fn empty_scene_every_beam_misses_and_is_unlocalizable() {
     let s = scene(vec![], vec![], vec![]);
     let c = SceneCaster::new(&s);
     let l = lidar(0.5);
-    assert!(c.cast_scan(&pose(1.0, 2.0, 0.3), &l).iter().all(Option::is_none));
+    assert!(
+        c.cast_scan(&pose(1.0, 2.0, 0.3), &l)
+            .iter()
+            .all(Option::is_none)
+    );
     let p = predict(&s, &c, &pose(0.0, 0.0, 0.0), &l);
     assert_eq!(p.condition, WorkingCondition::Unlocalizable);
     assert_eq!((p.returns, p.beams), (0, 720));
@@ -152,7 +167,12 @@ fn wall_between_station_and_reflector_occludes_it() {
         vec![reflector("R1", 10.0, 0.0, 0.1)],
         vec![],
     );
-    let p = predict(&s, &SceneCaster::new(&s), &pose(0.0, 0.0, 0.0), &lidar(0.17));
+    let p = predict(
+        &s,
+        &SceneCaster::new(&s),
+        &pose(0.0, 0.0, 0.0),
+        &lidar(0.17),
+    );
     assert_eq!(occluder(&p, "R1"), Some((TargetKind::Wall, "W1".into())));
     assert_eq!(p.reflectors[0].hits, 0);
     assert!(p.reflectors[0].beams_toward >= 2);
@@ -165,12 +185,23 @@ fn wall_between_station_and_reflector_occludes_it() {
 fn reflector_behind_another_reflector_is_occluded_by_it() {
     let s = scene(
         vec![],
-        vec![reflector("front", 5.0, 0.0, 0.3), reflector("back", 10.0, 0.0, 0.1)],
+        vec![
+            reflector("front", 5.0, 0.0, 0.3),
+            reflector("back", 10.0, 0.0, 0.1),
+        ],
         vec![],
     );
-    let p = predict(&s, &SceneCaster::new(&s), &pose(0.0, 0.0, 0.0), &lidar(0.17));
+    let p = predict(
+        &s,
+        &SceneCaster::new(&s),
+        &pose(0.0, 0.0, 0.0),
+        &lidar(0.17),
+    );
     assert_eq!(state_of(&p, "front"), ReflectorState::Visible);
-    assert_eq!(occluder(&p, "back"), Some((TargetKind::Reflector, "front".into())));
+    assert_eq!(
+        occluder(&p, "back"),
+        Some((TargetKind::Reflector, "front".into()))
+    );
     assert_eq!(p.condition, WorkingCondition::ReflectorsOnly);
 }
 
@@ -180,7 +211,10 @@ fn reflector_just_inside_and_just_outside_max_range() {
     // Near surfaces at 29.90 m and 30.05 m.
     let s = scene(
         vec![],
-        vec![reflector("in", 30.15, 0.0, 0.5), reflector("out", 0.0, 30.30, 0.5)],
+        vec![
+            reflector("in", 30.15, 0.0, 0.5),
+            reflector("out", 0.0, 30.30, 0.5),
+        ],
         vec![],
     );
     let p = predict(&s, &SceneCaster::new(&s), &pose(0.0, 0.0, 0.0), &l);
@@ -206,12 +240,21 @@ fn reflector_just_inside_and_just_outside_a_270_degree_fov() {
     // Half-width at 5 m: asin(0.1/5) = 1.15°.
     let s = scene(
         vec![],
-        vec![at(133.5, "inside"), at(136.5, "outside"), at(-137.0, "outside2"), at(135.6, "edge")],
+        vec![
+            at(133.5, "inside"),
+            at(136.5, "outside"),
+            at(-137.0, "outside2"),
+            at(135.6, "edge"),
+        ],
         vec![],
     );
     let p = predict(&s, &SceneCaster::new(&s), &pose(0.0, 0.0, heading), &l);
     assert_eq!(state_of(&p, "inside"), ReflectorState::Visible);
-    assert_relative_eq!(p.reflectors[0].bearing, 133.5f64.to_radians(), epsilon = 1e-9);
+    assert_relative_eq!(
+        p.reflectors[0].bearing,
+        133.5f64.to_radians(),
+        epsilon = 1e-9
+    );
     assert_eq!(state_of(&p, "outside"), ReflectorState::OutsideFov);
     assert_eq!(state_of(&p, "outside2"), ReflectorState::OutsideFov);
     // Straddles the edge: in the FOV, only the beams up to 135° reach it.
@@ -224,7 +267,11 @@ fn reflector_just_inside_and_just_outside_a_270_degree_fov() {
 #[test]
 fn grazing_wall_gives_near_90_degree_incidence_and_consistent_ranges() {
     // A thin face parallel to beam 0, 0.5 m to the left.
-    let s = scene(vec![wall("G", &[(1.0, 0.5), (40.0, 0.5)], false)], vec![], vec![]);
+    let s = scene(
+        vec![wall("G", &[(1.0, 0.5), (40.0, 0.5)], false)],
+        vec![],
+        vec![],
+    );
     let c = SceneCaster::new(&s);
     let l = lidar(0.1);
     let scan = c.cast_scan(&pose(0.0, 0.0, 0.0), &l);
@@ -261,7 +308,11 @@ fn robot_touching_or_inside_a_wall_gets_no_zero_range_hits() {
     // Beam 0° crosses the wall and meets its far face.
     assert_relative_eq!(touching[720].unwrap().range, 0.2, epsilon = 1e-12);
     let inside = c.cast_scan(&pose(0.1, 0.0, 0.0), &l);
-    assert!(inside.iter().all(|h| h.is_some_and(|h| h.range >= 0.1 - 1e-12)));
+    assert!(
+        inside
+            .iter()
+            .all(|h| h.is_some_and(|h| h.range >= 0.1 - 1e-12))
+    );
 }
 
 #[test]
@@ -338,7 +389,10 @@ fn visible_fraction_is_the_facing_side_only() {
     assert_relative_eq!(w.visible_fraction, 4.0 / 8.4, epsilon = 0.005);
     // A wall hidden behind another one: hits 0, fraction 0.
     let s2 = scene(
-        vec![rect("near", -3.0, -1.0, 3.0, -0.8), rect("far", -1.0, 2.0, 1.0, 2.2)],
+        vec![
+            rect("near", -3.0, -1.0, 3.0, -0.8),
+            rect("far", -1.0, 2.0, 1.0, 2.2),
+        ],
         vec![],
         vec![],
     );
@@ -351,7 +405,12 @@ fn visible_fraction_is_the_facing_side_only() {
 fn each_working_condition_comes_from_a_hand_made_scene() {
     let l = lidar(0.17);
     let at = pose(0.0, 0.0, 0.0);
-    let refl = || vec![reflector("R1", 8.0, 0.0, 0.1), reflector("R2", 0.0, 8.0, 0.1)];
+    let refl = || {
+        vec![
+            reflector("R1", 8.0, 0.0, 0.1),
+            reflector("R2", 0.0, 8.0, 0.1),
+        ]
+    };
     let column = Fixed {
         id: "C".into(),
         source: source("C"),
@@ -362,8 +421,14 @@ fn each_working_condition_comes_from_a_hand_made_scene() {
     };
     let cases = [
         // Only a fixed column: fixed structures do not count.
-        (scene(vec![], vec![], vec![column.clone()]), WorkingCondition::Unlocalizable),
-        (scene(vec![], refl(), vec![]), WorkingCondition::ReflectorsOnly),
+        (
+            scene(vec![], vec![], vec![column.clone()]),
+            WorkingCondition::Unlocalizable,
+        ),
+        (
+            scene(vec![], refl(), vec![]),
+            WorkingCondition::ReflectorsOnly,
+        ),
         (
             scene(vec![rect("W", -1.0, -4.0, 1.0, -3.8)], refl(), vec![]),
             WorkingCondition::ReflectorsAndWalls,
@@ -387,7 +452,10 @@ fn each_working_condition_comes_from_a_hand_made_scene() {
 fn report_json_and_table_carry_every_reflector_and_a_loud_condition_0() {
     let s = scene(
         vec![rect("W1", 5.0, -1.0, 5.2, 1.0)],
-        vec![reflector("R1", 10.0, 0.0, 0.1), reflector("R2", 0.0, 6.0, 0.1)],
+        vec![
+            reflector("R1", 10.0, 0.0, 0.1),
+            reflector("R2", 0.0, 6.0, 0.1),
+        ],
         vec![],
     );
     let empty = scene(vec![], vec![reflector("R9", 100.0, 0.0, 0.1)], vec![]);
@@ -430,4 +498,46 @@ fn report_json_and_table_carry_every_reflector_and_a_loud_condition_0() {
     assert!(lines[1].starts_with("t1") && lines[1].contains("R1(W1)") && lines[1].contains("R2"));
     assert!(lines[2].contains("0 UNLOCALIZABLE") && lines[2].contains("R9(range)"));
     assert!(lines[3].contains("UNLOCALIZABLE") && lines[3].contains("t2"));
+}
+
+#[test]
+fn round_column_visible_arc_across_the_seam_matches_tangent_geometry() {
+    // Seen from +x, the visible arc of a circle spans polar angle 0 (the seam):
+    // half-angle acos(r/d), so fraction acos(r/d)/π.
+    let (r, d) = (0.5, 4.0);
+    let column = Fixed {
+        id: "C".into(),
+        source: source("C"),
+        geometry: Geometry::Circle {
+            center: Point::new(0.0, 0.0),
+            radius: r,
+        },
+    };
+    let s = scene(vec![], vec![], vec![column]);
+    // Heading 0 puts the column on beam 0: the run also wraps round the scan.
+    for heading in [1.0, 0.0, 0.0004, -0.0004] {
+        let p = predict(
+            &s,
+            &SceneCaster::new(&s),
+            &pose(d, 0.0, heading),
+            &lidar(0.05),
+        );
+        let f = &p.fixed[0];
+        let exact = (r / d).acos() / std::f64::consts::PI;
+        // Near a tangent point the beams thin out: the arc between the tangent and
+        // the last beam is at most sqrt(2·r·L·Δφ) (L the tangent length) per end.
+        let res = 0.05f64.to_radians();
+        let gap =
+            2.0 * (2.0 * r * (d * d - r * r).sqrt() * res).sqrt() / (std::f64::consts::TAU * r);
+        assert!(
+            f.visible_fraction <= exact + 1e-9 && f.visible_fraction >= exact - gap,
+            "fraction {} not in [{}, {exact}]",
+            f.visible_fraction,
+            exact - gap
+        );
+        assert_eq!(f.intervals.len(), 2, "{:?}", f.intervals);
+        assert_relative_eq!(f.intervals[0].t0, 0.0);
+        assert_relative_eq!(f.intervals[1].t1, 1.0);
+        assert!(p.walls.is_empty() && p.condition == WorkingCondition::Unlocalizable);
+    }
 }

@@ -13,7 +13,6 @@ use crate::sequence::Scene;
 use parry2d_f64::bounding_volume::Aabb;
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
-use parry2d_f64::query::Ray;
 use serde::Serialize;
 
 /// What a beam hit, by index into the scene's vectors.
@@ -144,7 +143,12 @@ impl SceneCaster {
             push_geometry(&mut leaves, &f.geometry, Target::Fixed(i));
         }
         for (i, r) in scene.reflectors.iter().enumerate() {
-            push_circle(&mut leaves, to_glam(&r.center), r.diameter / 2.0, Target::Reflector(i));
+            push_circle(
+                &mut leaves,
+                to_glam(&r.center),
+                r.diameter / 2.0,
+                Target::Reflector(i),
+            );
         }
         let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
@@ -164,20 +168,29 @@ impl SceneCaster {
         if !(n > 0.0 && n.is_finite() && max_range > 0.0) {
             return None;
         }
-        self.cast_unit(to_glam(origin), Vector::new(dir.x / n, dir.y / n), max_range)
+        self.cast_unit(
+            to_glam(origin),
+            Vector::new(dir.x / n, dir.y / n),
+            max_range,
+        )
     }
 
     fn cast_unit(&self, origin: Vector, dir: Vector, max_range: f64) -> Option<Hit> {
         if self.leaves.is_empty() || !origin.is_finite() {
             return None;
         }
-        let ray = Ray::new(origin, dir);
-        let (leaf_id, toi) = self.bvh.cast_ray(&ray, max_range, |id, best| {
-            self.leaves[id as usize].cast(origin, dir, best).map(|h| h.toi)
-        })?;
+        // Best-first BVH search with our own slab test: the reciprocal direction
+        // is computed once per ray (parry's generic `Aabb` ray cast does not).
+        let inv = Vector::ONE / dir;
+        let (leaf_id, (_, h)) = self.bvh.find_best(
+            max_range,
+            |node, best| slab(node.mins(), node.maxs(), origin, inv, best),
+            |id, best| {
+                let h = self.leaves[id as usize].cast(origin, dir, best)?;
+                Some((h.toi, h))
+            },
+        )?;
         let leaf = &self.leaves[leaf_id as usize];
-        // Recompute the winner's details (the BVH callback only carries the distance).
-        let h = leaf.cast(origin, dir, toi * (1.0 + 1e-12) + 1e-12)?;
         let cos = (-dir.dot(h.normal)).clamp(0.0, 1.0);
         Some(Hit {
             range: h.toi,
@@ -205,6 +218,19 @@ impl SceneCaster {
     }
 }
 
+/// Entry distance of the ray `origin + t·dir` (`inv` = 1/dir per axis) into the
+/// box, if it enters within `[0, best)`; `f64::MAX` otherwise (the BVH's "miss").
+#[inline]
+fn slab(mins: Vector, maxs: Vector, origin: Vector, inv: Vector, best: f64) -> f64 {
+    let t1 = (mins - origin) * inv;
+    let t2 = (maxs - origin) * inv;
+    // f64::min/max drop a NaN (0 · ∞ on a parallel axis with the origin on the
+    // box plane): the leaves are padded, so such a ray cannot reach a leaf anyway.
+    let lo = t1.x.min(t2.x).max(t1.y.min(t2.y)).max(0.0);
+    let hi = t1.x.max(t2.x).min(t1.y.max(t2.y)).min(best);
+    if lo <= hi { lo } else { f64::MAX }
+}
+
 fn push_geometry(leaves: &mut Vec<Leaf>, g: &Geometry, target: Target) {
     match g {
         Geometry::Polyline { .. } => {
@@ -212,17 +238,27 @@ fn push_geometry(leaves: &mut Vec<Leaf>, g: &Geometry, target: Target) {
                 let (a, b) = (to_glam(&s.a), to_glam(&s.b));
                 if a.is_finite() && b.is_finite() {
                     let shape = Shape::Segment { a, b };
-                    leaves.push(Leaf { shape, target, part });
+                    leaves.push(Leaf {
+                        shape,
+                        target,
+                        part,
+                    });
                 }
             }
         }
-        Geometry::Circle { center, radius } => push_circle(leaves, to_glam(center), *radius, target),
+        Geometry::Circle { center, radius } => {
+            push_circle(leaves, to_glam(center), *radius, target)
+        }
     }
 }
 
 fn push_circle(leaves: &mut Vec<Leaf>, center: Vector, radius: f64, target: Target) {
     if center.is_finite() && radius.is_finite() && radius > 0.0 {
         let shape = Shape::Circle { center, radius };
-        leaves.push(Leaf { shape, target, part: 0 });
+        leaves.push(Leaf {
+            shape,
+            target,
+            part: 0,
+        });
     }
 }

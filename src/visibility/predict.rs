@@ -213,7 +213,13 @@ pub fn predict(
     world_from_robot: &Pose,
     lidar: &LidarModel,
 ) -> Prediction {
-    predict_with(scene, caster, world_from_robot, lidar, &PredictParams::default())
+    predict_with(
+        scene,
+        caster,
+        world_from_robot,
+        lidar,
+        &PredictParams::default(),
+    )
 }
 
 /// Casts the scan at `world_from_robot` and predicts from it.

@@ -18,10 +18,10 @@ pub(crate) fn classify_reflectors(
 ) -> Vec<ReflectorVisibility> {
     let mut hits = vec![0usize; scene.reflectors.len()];
     for h in scan.iter().flatten() {
-        if let (Target::Reflector(i), true) = (h.target, h.range >= lidar.min_range_m) {
-            if let Some(n) = hits.get_mut(i) {
-                *n += 1;
-            }
+        if let (Target::Reflector(i), true) = (h.target, h.range >= lidar.min_range_m)
+            && let Some(n) = hits.get_mut(i)
+        {
+            *n += 1;
         }
     }
     let robot_from_world = world_from_robot.inverse();
@@ -78,7 +78,7 @@ fn fov_overlaps(lidar: &LidarModel, bearing: f64, half: f64) -> bool {
 fn beams_toward(lidar: &LidarModel, bearing: f64, half: f64) -> Vec<usize> {
     let n = lidar.beam_count();
     let res = lidar.resolution_rad();
-    if n == 0 || !(res > 0.0) {
+    if n == 0 || res.is_nan() || res <= 0.0 {
         return Vec::new();
     }
     let within = |i: usize| wrap_angle(lidar.beam_angle(i) - bearing).abs() <= half;
@@ -105,7 +105,10 @@ fn beams_toward(lidar: &LidarModel, bearing: f64, half: f64) -> Vec<usize> {
 /// the nearest hit). `None` when no such beam hit anything else.
 fn blocker(scene: &Scene, scan: &[Option<Hit>], toward: &[usize], me: usize) -> Option<Blocker> {
     let mut by: BTreeMap<Target, (usize, f64)> = BTreeMap::new();
-    for h in toward.iter().filter_map(|&b| scan.get(b).copied().flatten()) {
+    for h in toward
+        .iter()
+        .filter_map(|&b| scan.get(b).copied().flatten())
+    {
         if h.target != Target::Reflector(me) {
             let e = by.entry(h.target).or_insert((0, f64::INFINITY));
             e.0 += 1;

@@ -43,8 +43,16 @@ pub(crate) fn surface_visibility(
     wraps: bool,
 ) -> Vec<SurfaceVisibility> {
     let items: Vec<(&str, &Geometry)> = match kind {
-        SurfaceKind::Wall => scene.walls.iter().map(|w| (w.id.as_str(), &w.geometry)).collect(),
-        SurfaceKind::Fixed => scene.fixed.iter().map(|f| (f.id.as_str(), &f.geometry)).collect(),
+        SurfaceKind::Wall => scene
+            .walls
+            .iter()
+            .map(|w| (w.id.as_str(), &w.geometry))
+            .collect(),
+        SurfaceKind::Fixed => scene
+            .fixed
+            .iter()
+            .map(|f| (f.id.as_str(), &f.geometry))
+            .collect(),
     };
     // Returns on this kind: (item, segment, param, is circle).
     let on = |h: &Option<Hit>| {
@@ -56,33 +64,49 @@ pub(crate) fn surface_visibility(
     let mut hits = vec![0usize; items.len()];
     let mut raw: Vec<Raw> = Vec::new();
     let n = scan.len();
-    for b in 0..n {
-        let Some((i, part, t, circle)) = on(&scan[b]) else {
-            continue;
-        };
-        hits[i] += 1;
-        raw.push((i, part, t, t));
-        let next = if b + 1 < n {
-            b + 1
-        } else if wraps && n > 1 {
-            0
-        } else {
-            continue;
-        };
-        if let Some((j, part2, t2, _)) = on(&scan[next]) {
-            if (j, part2) == (i, part) {
-                let (lo, hi) = (t.min(t2), t.max(t2));
-                // On a circle, a pair more than half a turn apart crosses the seam at 0.
-                if circle && hi - lo > 0.5 {
-                    raw.push((i, part, hi, 1.0));
-                    raw.push((i, part, 0.0, lo));
+    // A run: consecutive beams returning from the same segment (key = item, part).
+    // Each run is one interval; a run of one beam is a zero-length interval.
+    let mut run: Option<((usize, usize), f64, f64, f64)> = None; // key, lo, hi, last t
+    for beam in scan {
+        let cur = on(beam);
+        if let Some((i, _, _, _)) = cur {
+            hits[i] += 1;
+        }
+        run = match (run, cur) {
+            (Some((key, lo, hi, last)), Some((i, part, t, circle))) if key == (i, part) => {
+                if circle && (t - last).abs() > 0.5 {
+                    // The run crosses a circle's seam at parameter 0 ≡ 1.
+                    let (end, start) = if last > t { (1.0, 0.0) } else { (0.0, 1.0) };
+                    raw.push((key.0, key.1, lo.min(end), hi.max(end)));
+                    Some((key, t.min(start), t.max(start), t))
                 } else {
-                    raw.push((i, part, lo, hi));
+                    Some((key, lo.min(t), hi.max(t), t))
                 }
             }
+            (old, cur) => {
+                if let Some((key, lo, hi, _)) = old {
+                    raw.push((key.0, key.1, lo, hi));
+                }
+                cur.map(|(i, part, t, _)| ((i, part), t, t, t))
+            }
+        };
+    }
+    if let Some((key, lo, hi, _)) = run {
+        raw.push((key.0, key.1, lo, hi));
+    }
+    // A 360° scan: the last and first beams are neighbours too.
+    if let (true, Some((i, p, t0, c)), Some((j, q, t1, _))) =
+        (wraps && n > 1, on(&scan[0]), on(&scan[n - 1]))
+    {
+        let (lo, hi) = (t0.min(t1), t0.max(t1));
+        if (i, p) == (j, q) && c && hi - lo > 0.5 {
+            raw.push((i, p, hi, 1.0));
+            raw.push((i, p, 0.0, lo));
+        } else if (i, p) == (j, q) {
+            raw.push((i, p, lo, hi));
         }
     }
-    raw.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
+    raw.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
     let merged = merge(raw);
 
     let mut out: Vec<SurfaceVisibility> = items
@@ -107,7 +131,9 @@ pub(crate) fn surface_visibility(
         let segs = &segments.as_ref().expect("just set").1;
         let (from, to, part_len) = match g {
             Geometry::Circle { center, radius } => {
-                let at = |t: f64| center + nalgebra::Vector2::new((TAU * t).cos(), (TAU * t).sin()) * *radius;
+                let at = |t: f64| {
+                    center + nalgebra::Vector2::new((TAU * t).cos(), (TAU * t).sin()) * *radius
+                };
                 (at(t0), at(t1), TAU * radius)
             }
             Geometry::Polyline { .. } => match segs.get(part) {
@@ -162,7 +188,12 @@ mod tests {
         ]);
         assert_eq!(
             m,
-            vec![(0, 0, 0.1, 0.3), (0, 0, 0.5, 0.5), (0, 1, 0.0, 0.1), (1, 0, 0.0, 0.1)]
+            vec![
+                (0, 0, 0.1, 0.3),
+                (0, 0, 0.5, 0.5),
+                (0, 1, 0.0, 0.1),
+                (1, 0, 0.0, 0.1)
+            ]
         );
     }
 }
