@@ -13,7 +13,6 @@ use crate::sequence::Scene;
 use parry2d_f64::bounding_volume::Aabb;
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
-use parry2d_f64::query::Ray;
 use serde::Serialize;
 
 /// What a beam hit, by index into the scene's vectors.
@@ -180,15 +179,18 @@ impl SceneCaster {
         if self.leaves.is_empty() || !origin.is_finite() {
             return None;
         }
-        let ray = Ray::new(origin, dir);
-        let (leaf_id, toi) = self.bvh.cast_ray(&ray, max_range, |id, best| {
-            self.leaves[id as usize]
-                .cast(origin, dir, best)
-                .map(|h| h.toi)
-        })?;
+        // Best-first BVH search with our own slab test: the reciprocal direction
+        // is computed once per ray (parry's generic `Aabb` ray cast does not).
+        let inv = Vector::ONE / dir;
+        let (leaf_id, (_, h)) = self.bvh.find_best(
+            max_range,
+            |node, best| slab(node.mins(), node.maxs(), origin, inv, best),
+            |id, best| {
+                let h = self.leaves[id as usize].cast(origin, dir, best)?;
+                Some((h.toi, h))
+            },
+        )?;
         let leaf = &self.leaves[leaf_id as usize];
-        // Recompute the winner's details (the BVH callback only carries the distance).
-        let h = leaf.cast(origin, dir, toi * (1.0 + 1e-12) + 1e-12)?;
         let cos = (-dir.dot(h.normal)).clamp(0.0, 1.0);
         Some(Hit {
             range: h.toi,
@@ -214,6 +216,19 @@ impl SceneCaster {
             })
             .collect()
     }
+}
+
+/// Entry distance of the ray `origin + t·dir` (`inv` = 1/dir per axis) into the
+/// box, if it enters within `[0, best)`; `f64::MAX` otherwise (the BVH's "miss").
+#[inline]
+fn slab(mins: Vector, maxs: Vector, origin: Vector, inv: Vector, best: f64) -> f64 {
+    let t1 = (mins - origin) * inv;
+    let t2 = (maxs - origin) * inv;
+    // f64::min/max drop a NaN (0 · ∞ on a parallel axis with the origin on the
+    // box plane): the leaves are padded, so such a ray cannot reach a leaf anyway.
+    let lo = t1.x.min(t2.x).max(t1.y.min(t2.y)).max(0.0);
+    let hi = t1.x.max(t2.x).min(t1.y.max(t2.y)).min(best);
+    if lo <= hi { lo } else { f64::MAX }
 }
 
 fn push_geometry(leaves: &mut Vec<Leaf>, g: &Geometry, target: Target) {
