@@ -13,7 +13,9 @@
 #![warn(missing_docs)]
 
 pub mod geom;
+pub mod landmarks;
 pub mod lidar;
+pub mod localize;
 pub mod plan;
 pub mod sequence;
 pub mod verify;

@@ -1,0 +1,409 @@
+//! Reflector extraction (paper §3.1.1): median filter → polar to Cartesian →
+//! adaptive breakpoint clustering → intensity gating → known-radius centre fit.
+//!
+//! # Units
+//! Scan in the robot frame (radians, metres); detections in the robot frame.
+//!
+//! Choices where the paper is silent:
+//! - The median filter is only used to decide cluster breaks; the centre is
+//!   fitted on the RAW ranges, because the median of a curved surface biases the
+//!   arc and correlates neighbouring beams (the fit's covariance assumes
+//!   independent beams).
+//! - Inside a cluster, each contiguous run of beams at or above the intensity
+//!   threshold is one candidate (a reflector column taped on a wall sits in the
+//!   wall's cluster; only its bright beams belong to the circle).
+//! - Δφ in the breakpoint threshold is the actual angle between the two beams,
+//!   which equals the lidar resolution except across the 360° seam.
+
+use super::circle_fit::fit_circle_known_radius;
+use crate::geom::{Point, Vec2};
+use crate::lidar::{LidarModel, Scan};
+use nalgebra::Matrix2;
+use std::f64::consts::TAU;
+use std::ops::Range;
+
+/// Parameters of reflector extraction; build them with [`ExtractParams::from_lidar`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExtractParams {
+    /// Median filter window in beams (odd; even values are rounded up; 0 or 1 = off).
+    pub median_window: usize,
+    /// Angular resolution Δφ, radians.
+    pub resolution_rad: f64,
+    /// Breakpoint constant λ, radians (paper: 10°).
+    pub lambda_rad: f64,
+    /// Breakpoint range error σ_ρ, metres (paper: 10 mm).
+    pub breakpoint_sigma_m: f64,
+    /// Range noise σ used for the fit weights and covariance, metres.
+    pub range_sigma_m: f64,
+    /// Intensity at or above which a beam hit reflector film.
+    pub intensity_threshold: f64,
+    /// Known reflector diameter, metres.
+    pub diameter_m: f64,
+    /// Fewest bright beams for a candidate (one beam cannot fix a centre).
+    pub min_points: usize,
+    /// A candidate's chord (first to last bright point) may exceed the
+    /// diameter by this much, metres.
+    pub size_margin_m: f64,
+    /// Largest RMS fit residual, metres.
+    pub max_rms_m: f64,
+    /// Lower cap of cos(incidence) in the fit weights (see `circle_fit`).
+    pub min_cos_incidence: f64,
+    /// Bright runs separated by at most this many no-returns are one candidate
+    /// (a dropout inside a reflector).
+    pub max_dropout_beams: usize,
+}
+
+impl ExtractParams {
+    /// Defaults from the lidar model and the site's reflector diameter:
+    /// window 3, λ = 10°, σ_ρ = 10 mm, chord margin 4σ + 5 mm, RMS ≤ 3σ.
+    pub fn from_lidar(lidar: &LidarModel, diameter_m: f64) -> Self {
+        let sigma = lidar.range_sigma_m.max(1e-3);
+        ExtractParams {
+            median_window: 3,
+            resolution_rad: lidar.resolution_rad(),
+            lambda_rad: 10f64.to_radians(),
+            breakpoint_sigma_m: 0.010,
+            range_sigma_m: lidar.range_sigma_m,
+            intensity_threshold: lidar.intensity_threshold,
+            diameter_m,
+            min_points: 2,
+            size_margin_m: 4.0 * sigma + 0.005,
+            max_rms_m: 3.0 * sigma,
+            min_cos_incidence: 0.3,
+            max_dropout_beams: 2,
+        }
+    }
+}
+
+/// A reflector found in a scan, in the robot frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// Fitted centre, robot frame, metres.
+    pub center: Point,
+    /// Distance from the sensor to the centre, metres.
+    pub range: f64,
+    /// Bearing of the centre, radians, robot frame.
+    pub bearing: f64,
+    /// Number of bright beams fitted.
+    pub points: usize,
+    /// RMS geometric fit residual, metres.
+    pub rms_residual: f64,
+    /// Covariance of the centre, m², robot frame.
+    pub covariance: Matrix2<f64>,
+    /// Beam indices; for a run across the 360° seam `end` exceeds the scan
+    /// length and indices are taken modulo it.
+    pub beams: Range<usize>,
+}
+
+/// A cluster of consecutive returned beams: `len` beams from `start`, indices
+/// modulo the scan length.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Cluster {
+    /// First beam.
+    pub start: usize,
+    /// Number of beams.
+    pub len: usize,
+}
+
+/// Breakpoint threshold of the adaptive clustering, eq. (3):
+/// t = ρ_{i−1}·sin Δφ / sin(λ − Δφ) + σ_ρ.
+pub fn breakpoint_threshold(rho_prev: f64, dphi: f64, lambda: f64, sigma: f64) -> f64 {
+    rho_prev * dphi.sin() / (lambda - dphi).sin() + sigma
+}
+
+/// True when the scan closes on itself: the step from the last beam back to the
+/// first is at most 2.5 resolutions (a 360° scanner).
+pub fn is_full_circle(angles: &[f64], resolution_rad: f64) -> bool {
+    angles.len() >= 3 && {
+        let gap = (angles[0] - angles[angles.len() - 1]).rem_euclid(TAU);
+        gap > 0.0 && gap <= 2.5 * resolution_rad
+    }
+}
+
+/// NaN-aware median filter. A no-return stays a no-return (never invented);
+/// a return is replaced by the median of the returns in its window. With an
+/// even count the middle value closer to the beam's own range is taken, so a
+/// depth edge is never averaged into a point in mid-air. `wrap` closes the window
+/// across the 360° seam.
+pub fn median_filter(ranges: &[f64], window: usize, wrap: bool) -> Vec<f64> {
+    let n = ranges.len();
+    let half = window / 2;
+    if half == 0 || n == 0 {
+        return ranges.to_vec();
+    }
+    let mut buf: Vec<f64> = Vec::with_capacity(2 * half + 1);
+    let mut out = Vec::with_capacity(n);
+    for (i, &own) in ranges.iter().enumerate() {
+        if !own.is_finite() {
+            out.push(f64::NAN);
+            continue;
+        }
+        buf.clear();
+        for k in 0..=2 * half {
+            let j = i as isize + k as isize - half as isize;
+            let j = if wrap {
+                j.rem_euclid(n as isize) as usize
+            } else if j < 0 || j >= n as isize {
+                continue;
+            } else {
+                j as usize
+            };
+            if ranges[j].is_finite() {
+                buf.push(ranges[j]);
+            }
+        }
+        buf.sort_unstable_by(f64::total_cmp);
+        let m = buf.len();
+        out.push(if m % 2 == 1 {
+            buf[m / 2]
+        } else {
+            let (a, b) = (buf[m / 2 - 1], buf[m / 2]);
+            if (a - own).abs() <= (b - own).abs() {
+                a
+            } else {
+                b
+            }
+        });
+    }
+    out
+}
+
+/// Adaptive breakpoint clustering of `ranges` (usually median-filtered) at
+/// `angles`. A no-return breaks a cluster and belongs to none. With `wrap` the
+/// last and first beam may join one cluster.
+pub fn cluster_beams(
+    angles: &[f64],
+    ranges: &[f64],
+    lambda_rad: f64,
+    sigma_m: f64,
+    wrap: bool,
+) -> Vec<Cluster> {
+    let n = ranges.len().min(angles.len());
+    let point = |i: usize| Vec2::new(ranges[i] * angles[i].cos(), ranges[i] * angles[i].sin());
+    // joined(i): beam i continues the cluster of beam i−1 (mod n).
+    let joined = |i: usize| -> bool {
+        let p = if i == 0 { n - 1 } else { i - 1 };
+        if (i == 0 && !wrap) || !ranges[p].is_finite() || !ranges[i].is_finite() {
+            return false;
+        }
+        let dphi = (angles[i] - angles[p]).rem_euclid(TAU);
+        let t = breakpoint_threshold(ranges[p], dphi, lambda_rad, sigma_m);
+        (point(i) - point(p)).norm() <= t
+    };
+    let mut clusters = Vec::new();
+    if n == 0 {
+        return clusters;
+    }
+    // Start scanning at a beam that begins a cluster, so a cluster spanning the
+    // seam is found whole; if none does, every beam returned and all join.
+    let Some(first) = (0..n).find(|&i| ranges[i].is_finite() && !joined(i)) else {
+        if ranges.iter().take(n).all(|r| r.is_finite()) {
+            clusters.push(Cluster { start: 0, len: n });
+        }
+        return clusters;
+    };
+    let mut current: Option<Cluster> = None;
+    for k in 0..n {
+        let i = (first + k) % n;
+        if !ranges[i].is_finite() {
+            clusters.extend(current.take());
+            continue;
+        }
+        match current.as_mut() {
+            Some(c) if joined(i) => c.len += 1,
+            _ => {
+                clusters.extend(current.take());
+                current = Some(Cluster { start: i, len: 1 });
+            }
+        }
+    }
+    clusters.extend(current);
+    clusters
+}
+
+/// Finds the reflectors in a scan (paper §3.1.1). Never panics: an empty,
+/// all-NaN or mismatched scan yields no detections.
+pub fn extract_reflectors(scan: &Scan, params: &ExtractParams) -> Vec<Detection> {
+    let n = scan
+        .ranges
+        .len()
+        .min(scan.angles.len())
+        .min(scan.intensities.len());
+    let (angles, raw) = (&scan.angles[..n], &scan.ranges[..n]);
+    let wrap = is_full_circle(angles, params.resolution_rad);
+    let filtered = median_filter(raw, params.median_window | 1, wrap);
+    let clusters = cluster_beams(
+        angles,
+        &filtered,
+        params.lambda_rad,
+        params.breakpoint_sigma_m,
+        wrap,
+    );
+    let bright = |i: usize| raw[i].is_finite() && scan.intensities[i] >= params.intensity_threshold;
+    // Bright runs inside clusters, in scan order from the first cluster.
+    let mut runs: Vec<Range<usize>> = Vec::new();
+    for c in &clusters {
+        let mut k = 0;
+        while k < c.len {
+            if !bright((c.start + k) % n) {
+                k += 1;
+                continue;
+            }
+            let s = k;
+            while k < c.len && bright((c.start + k) % n) {
+                k += 1;
+            }
+            runs.push(c.start + s..c.start + k);
+        }
+    }
+    let point = |i: usize| {
+        let i = i % n;
+        Point::new(raw[i] * angles[i].cos(), raw[i] * angles[i].sin())
+    };
+    merge_dropouts(&mut runs, n, wrap, params, |i| raw[i % n].is_nan(), point);
+    let mut out = Vec::with_capacity(runs.len());
+    let mut pts: Vec<Point> = Vec::new();
+    for beams in runs {
+        pts.clear();
+        pts.extend(beams.clone().filter(|&i| raw[i % n].is_finite()).map(point));
+        out.extend(fit_candidate(&pts, beams, params));
+    }
+    out
+}
+
+/// Joins bright runs separated only by up to `max_dropout_beams` no-returns
+/// when the joined chord still fits a reflector: a dropout inside a column
+/// breaks its cluster (faithful to the clustering) but must not split it into
+/// two half-reflectors.
+fn merge_dropouts(
+    runs: &mut Vec<Range<usize>>,
+    n: usize,
+    wrap: bool,
+    params: &ExtractParams,
+    no_return: impl Fn(usize) -> bool,
+    point: impl Fn(usize) -> Point,
+) {
+    let max_chord = params.diameter_m + params.size_margin_m;
+    let joinable = |a: &Range<usize>, b: &Range<usize>| {
+        b.start > a.end
+            && b.start - a.end <= params.max_dropout_beams
+            && (a.end..b.start).all(&no_return)
+            && (point(b.end - 1) - point(a.start)).norm() <= max_chord
+    };
+    let mut merged: Vec<Range<usize>> = Vec::with_capacity(runs.len());
+    for r in runs.drain(..) {
+        match merged.last_mut() {
+            Some(last) if joinable(last, &r) => last.end = r.end,
+            _ => merged.push(r),
+        }
+    }
+    // Across the seam: the last run may continue into the first.
+    if wrap && merged.len() >= 2 {
+        let first = merged[0].start + n..merged[0].end + n;
+        let last = merged.len() - 1;
+        if joinable(&merged[last], &first) {
+            merged[last].end = first.end + n;
+            merged.remove(0);
+        }
+    }
+    *runs = merged;
+}
+
+/// Fits one bright run and applies the size and residual checks.
+fn fit_candidate(pts: &[Point], beams: Range<usize>, params: &ExtractParams) -> Option<Detection> {
+    if pts.len() < params.min_points.max(2) {
+        return None;
+    }
+    let chord = (pts[pts.len() - 1] - pts[0]).norm();
+    if chord > params.diameter_m + params.size_margin_m {
+        return None;
+    }
+    let radius = params.diameter_m / 2.0;
+    let fit = fit_circle_known_radius(pts, radius, params.range_sigma_m, params.min_cos_incidence)?;
+    let range = fit.center.coords.norm();
+    if fit.rms_residual > params.max_rms_m || range <= radius {
+        return None;
+    }
+    Some(Detection {
+        center: fit.center,
+        range,
+        bearing: fit.center.y.atan2(fit.center.x),
+        points: pts.len(),
+        rms_residual: fit.rms_residual,
+        covariance: fit.covariance,
+        beams,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn threshold_matches_eq_3() {
+        // ρ = 2 m, Δφ = 0.25°, λ = 10°, σ = 10 mm.
+        let t = breakpoint_threshold(2.0, 0.25f64.to_radians(), 10f64.to_radians(), 0.01);
+        let expect = 2.0 * 0.25f64.to_radians().sin() / 9.75f64.to_radians().sin() + 0.01;
+        assert_relative_eq!(t, expect);
+        assert!(t > 0.0615 && t < 0.0616, "{t}");
+    }
+
+    #[test]
+    fn median_keeps_no_returns_and_removes_spikes() {
+        let nan = f64::NAN;
+        let f = median_filter(&[1.0, 1.0, 5.0, 1.0, nan, 2.0, 2.1], 3, false);
+        assert_eq!(f[2], 1.0);
+        assert!(f[4].is_nan());
+        // Beam 3 sees {1.0, 1.0} → 1.0 (never a mid-air mean of 1 and 2).
+        assert_eq!(f[3], 1.0);
+        // Beam 5: {2.0, 2.1} → the one closer to its own range.
+        assert_eq!(f[5], 2.0);
+        let w = median_filter(&[9.0, 1.0, 1.0, 1.0], 3, true);
+        assert_eq!(w[0], 1.0);
+        assert_eq!(median_filter(&[1.0, 9.0], 1, false), vec![1.0, 9.0]);
+    }
+
+    #[test]
+    fn full_circle_detection() {
+        let lidar = LidarModel {
+            angular_resolution_deg: 0.17,
+            ..Default::default()
+        };
+        assert!(is_full_circle(&lidar.beam_angles(), lidar.resolution_rad()));
+        let sick = LidarModel {
+            angular_resolution_deg: 0.5,
+            first_beam_deg: -135.0,
+            fov_deg: 270.0,
+            ..Default::default()
+        };
+        assert!(!is_full_circle(&sick.beam_angles(), sick.resolution_rad()));
+    }
+
+    #[test]
+    fn clusters_break_at_nan_and_jumps_and_join_the_seam() {
+        // 36 beams, 10° apart; λ = 60° → t = 0.227ρ + σ, so equal ranges
+        // (0.174ρ apart) join and a 1 m → 3 m jump breaks.
+        let angles: Vec<f64> = (0..36).map(|i| (i as f64 * 10.0).to_radians()).collect();
+        let mut r = vec![1.0; 36];
+        r[10] = f64::NAN;
+        r[20] = 3.0;
+        let lambda = 60f64.to_radians();
+        let c = cluster_beams(&angles, &r, lambda, 0.01, true);
+        assert_eq!(
+            c,
+            vec![
+                Cluster { start: 11, len: 9 },
+                Cluster { start: 20, len: 1 },
+                Cluster { start: 21, len: 25 },
+            ]
+        );
+        let open = cluster_beams(&angles, &r, lambda, 0.01, false);
+        assert_eq!(open.len(), 4);
+        assert_eq!(open[0], Cluster { start: 0, len: 10 });
+        assert_eq!(open[3], Cluster { start: 21, len: 15 });
+        assert!(cluster_beams(&angles, &[f64::NAN; 36], lambda, 0.01, true).is_empty());
+        let ring = cluster_beams(&angles, &[1.0; 36], lambda, 0.01, true);
+        assert_eq!(ring, vec![Cluster { start: 0, len: 36 }]);
+    }
+}

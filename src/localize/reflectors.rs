@@ -1,0 +1,357 @@
+//! The reflector fix: association (gated by the prior, else global), the
+//! Arti-Ref-M pose fit, and ghost rejection by a chi-square consistency check.
+//!
+//! # Units
+//! Metres and radians; poses are `world_from_robot` in the drawing frame.
+//!
+//! A ghost (a hi-vis vest, a shiny pipe) is a bright cluster that is not at a
+//! map reflector. If no reflector lies in its gate it never enters the fit; if
+//! one does, the fit makes its residual inconsistent (chi-square above the
+//! gate), it is removed and the fit redone — ghosts are dropped, not averaged.
+
+use super::trilaterate::{Observation, PoseFit, multilaterate, refine_pose};
+use crate::geom::{Pose, wrap_angle};
+use crate::landmarks::{
+    Detection, GlobalParams, Match, associate_gated, global_hypotheses, rigid_from_pairs,
+};
+use crate::plan::Reflector;
+use nalgebra::{Matrix2, Matrix3};
+
+/// Parameters of the reflector fix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LocalizeParams {
+    /// World-frame association gate around each map reflector, metres.
+    pub gate_m: f64,
+    /// Chi-square (2 dof) above which a detection is inconsistent; 13.8 is the
+    /// 99.9 % quantile.
+    pub chi2_gate: f64,
+    /// Uncertainty of the drawn reflector positions, added to each detection's
+    /// covariance, metres.
+    pub map_sigma_m: f64,
+    /// Gauss–Newton iteration cap.
+    pub max_iterations: usize,
+    /// Global association tuning.
+    pub global: GlobalParams,
+}
+
+impl Default for LocalizeParams {
+    fn default() -> Self {
+        LocalizeParams {
+            gate_m: 0.3,
+            chi2_gate: 13.8,
+            map_sigma_m: 0.001,
+            max_iterations: 20,
+            global: GlobalParams::default(),
+        }
+    }
+}
+
+/// Why a fix is usable but weak.
+#[derive(Clone, Debug, PartialEq)]
+pub enum WeakReason {
+    /// Only two reflectors: the pose is determined but barely checked.
+    TwoReflectors,
+    /// Global association found other poses that explain as many detections
+    /// (a symmetric reflector layout); the one nearest the prior was taken.
+    Ambiguous {
+        /// Number of equally good alternative poses.
+        alternatives: usize,
+    },
+}
+
+/// Outcome of a reflector fix.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FixStatus {
+    /// Three or more consistent reflectors, one pose.
+    Ok,
+    /// A pose, with a reason to distrust it.
+    Weak(WeakReason),
+    /// Fewer than two consistent reflectors: no pose.
+    NotEnough,
+}
+
+/// The residual of one used reflector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReflectorResidual {
+    /// Map reflector id.
+    pub id: String,
+    /// Index into the detections.
+    pub detection: usize,
+    /// Distance between the measured and predicted centre, metres.
+    pub residual_m: f64,
+    /// Mahalanobis residual (chi-square, 2 dof).
+    pub chi2: f64,
+}
+
+/// Why a detection was not used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RejectReason {
+    /// No free map reflector within the gate.
+    NoReflectorInGate,
+    /// Paired, but inconsistent with the others (a ghost or a moved reflector).
+    Inconsistent {
+        /// Its chi-square when it was removed.
+        chi2: f64,
+    },
+}
+
+/// A detection left out of the fix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RejectedDetection {
+    /// Index into the detections.
+    pub detection: usize,
+    /// The map reflector it was paired with (`Inconsistent`), else the nearest
+    /// one under the final pose.
+    pub nearest_id: Option<String>,
+    /// Why.
+    pub reason: RejectReason,
+}
+
+/// A pose from reflectors (Arti-Ref-M).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReflectorFix {
+    /// `world_from_robot`; `None` when [`FixStatus::NotEnough`].
+    pub pose: Option<Pose>,
+    /// Covariance of (x, y, θ), the inverse Gauss–Newton information.
+    pub covariance: Option<Matrix3<f64>>,
+    /// Ok, weak or not enough.
+    pub status: FixStatus,
+    /// Per used reflector.
+    pub residuals: Vec<ReflectorResidual>,
+    /// Ids of the used map reflectors.
+    pub used: Vec<String>,
+    /// Detections left out, with the reason.
+    pub rejected: Vec<RejectedDetection>,
+    /// True when the association came from the global search.
+    pub global: bool,
+}
+
+/// A fit with its inliers and the pairs removed as inconsistent.
+struct Solution {
+    fit: PoseFit,
+    inliers: Vec<Match>,
+    outliers: Vec<(Match, f64)>,
+}
+
+/// Localizes on the reflectors: gated association around `prior` first; the
+/// global search when there is no prior or the gated pairs explain fewer than
+/// three (or fewer than half) of ≥ 3 detections. Never panics.
+pub fn locate_with_reflectors(
+    detections: &[Detection],
+    map: &[Reflector],
+    prior: Option<&Pose>,
+    params: &LocalizeParams,
+) -> ReflectorFix {
+    let nd = detections.len();
+    let gated = prior.and_then(|p| {
+        solve(
+            detections,
+            map,
+            associate_gated(detections, map, p, params.gate_m),
+            params,
+        )
+    });
+    let gated_n = gated.as_ref().map_or(0, |s| s.inliers.len());
+    let need_global = nd >= 3 && (prior.is_none() || gated_n < 3 || 2 * gated_n < nd);
+    if !need_global {
+        return finish(detections, map, gated, None, false);
+    }
+    let mut cands = global_candidates(detections, map, params);
+    if let Some(g) = gated
+        && !cands.iter().any(|c| close(&c.fit.pose, &g.fit.pose))
+    {
+        cands.push(g);
+    }
+    // Most inliers, then least total chi-square.
+    let key = |s: &Solution| (s.inliers.len(), -s.fit.chi2.iter().sum::<f64>());
+    let Some(top) = cands.iter().map(|s| s.inliers.len()).max() else {
+        return finish(detections, map, None, None, true);
+    };
+    cands.retain(|s| s.inliers.len() == top);
+    let pick = match prior {
+        Some(p) => nearest_index(&cands, p),
+        None => (0..cands.len())
+            .max_by(|&a, &b| {
+                key(&cands[a])
+                    .partial_cmp(&key(&cands[b]))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(0),
+    };
+    let alternatives = cands.len() - 1;
+    let best = cands.swap_remove(pick);
+    let ambiguity = (alternatives > 0 && top >= 3).then_some(alternatives);
+    finish(detections, map, Some(best), ambiguity, true)
+}
+
+/// Candidate solutions from the global hypotheses: each hypothesis pose is
+/// used to gate all detections, then fitted; duplicates of one pose are merged.
+fn global_candidates(
+    detections: &[Detection],
+    map: &[Reflector],
+    params: &LocalizeParams,
+) -> Vec<Solution> {
+    let hyps = global_hypotheses(detections, map, &params.global);
+    // Rank hypotheses by how many detections their pose explains; fit only the
+    // best few (a fit is much dearer than a gate).
+    let mut scored: Vec<(usize, f64, Vec<Match>)> = hyps
+        .iter()
+        .map(|h| {
+            let m = associate_gated(detections, map, &h.world_from_robot, params.gate_m);
+            (m.len(), m.iter().map(|x| x.distance).sum::<f64>(), m)
+        })
+        .filter(|(n, _, _)| *n >= 3)
+        .collect();
+    scored.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)));
+    let mut out: Vec<Solution> = Vec::new();
+    for (_, _, m) in scored.into_iter().take(16) {
+        if let Some(s) = solve(detections, map, m, params)
+            && !out.iter().any(|o| close(&o.fit.pose, &s.fit.pose))
+        {
+            out.push(s);
+        }
+    }
+    out
+}
+
+/// Fits the pose to `pairs`, dropping the worst pair while it is inconsistent
+/// and at least three remain. `None` with fewer than two pairs, or two that
+/// disagree.
+fn solve(
+    detections: &[Detection],
+    map: &[Reflector],
+    mut pairs: Vec<Match>,
+    params: &LocalizeParams,
+) -> Option<Solution> {
+    let extra = Matrix2::identity() * params.map_sigma_m.powi(2);
+    let mut outliers = Vec::new();
+    let mut obs: Vec<Observation> = Vec::with_capacity(pairs.len());
+    loop {
+        if pairs.len() < 2 {
+            return None;
+        }
+        obs.clear();
+        obs.extend(pairs.iter().map(|m| Observation {
+            world: map[m.reflector].center,
+            robot: detections[m.detection].center,
+            covariance: detections[m.detection].covariance + extra,
+        }));
+        let init = multilaterate(&obs).or_else(|| {
+            let two: Vec<_> = obs.iter().map(|o| (o.robot, o.world)).collect();
+            rigid_from_pairs(&two)
+        })?;
+        let fit = refine_pose(&obs, &init, params.max_iterations)?;
+        let (worst, chi2) = fit
+            .chi2
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        if chi2 <= params.chi2_gate {
+            return Some(Solution {
+                fit,
+                inliers: pairs,
+                outliers,
+            });
+        }
+        if pairs.len() < 3 {
+            return None;
+        }
+        outliers.push((pairs.remove(worst), chi2));
+    }
+}
+
+/// Builds the public fix from the chosen solution.
+fn finish(
+    detections: &[Detection],
+    map: &[Reflector],
+    sol: Option<Solution>,
+    ambiguity: Option<usize>,
+    global: bool,
+) -> ReflectorFix {
+    let Some(sol) = sol else {
+        return ReflectorFix {
+            pose: None,
+            covariance: None,
+            status: FixStatus::NotEnough,
+            residuals: Vec::new(),
+            used: Vec::new(),
+            rejected: (0..detections.len())
+                .map(|d| RejectedDetection {
+                    detection: d,
+                    nearest_id: None,
+                    reason: RejectReason::NoReflectorInGate,
+                })
+                .collect(),
+            global,
+        };
+    };
+    let pose = sol.fit.pose;
+    let residuals: Vec<ReflectorResidual> = sol
+        .inliers
+        .iter()
+        .enumerate()
+        .map(|(k, m)| ReflectorResidual {
+            id: map[m.reflector].id.clone(),
+            detection: m.detection,
+            residual_m: sol.fit.residual_m[k],
+            chi2: sol.fit.chi2[k],
+        })
+        .collect();
+    let mut rejected: Vec<RejectedDetection> = sol
+        .outliers
+        .iter()
+        .map(|(m, chi2)| RejectedDetection {
+            detection: m.detection,
+            nearest_id: Some(map[m.reflector].id.clone()),
+            reason: RejectReason::Inconsistent { chi2: *chi2 },
+        })
+        .collect();
+    for d in 0..detections.len() {
+        let known = sol.inliers.iter().any(|m| m.detection == d)
+            || rejected.iter().any(|r| r.detection == d);
+        if !known {
+            let w = pose * detections[d].center;
+            let nearest = map
+                .iter()
+                .min_by(|a, b| (a.center - w).norm().total_cmp(&(b.center - w).norm()));
+            rejected.push(RejectedDetection {
+                detection: d,
+                nearest_id: nearest.map(|r| r.id.clone()),
+                reason: RejectReason::NoReflectorInGate,
+            });
+        }
+    }
+    rejected.sort_by_key(|r| r.detection);
+    let status = match (sol.inliers.len(), ambiguity) {
+        (n, _) if n < 3 => FixStatus::Weak(WeakReason::TwoReflectors),
+        (_, Some(alternatives)) => FixStatus::Weak(WeakReason::Ambiguous { alternatives }),
+        _ => FixStatus::Ok,
+    };
+    ReflectorFix {
+        pose: Some(pose),
+        covariance: Some(sol.fit.covariance),
+        status,
+        used: residuals.iter().map(|r| r.id.clone()).collect(),
+        residuals,
+        rejected,
+        global,
+    }
+}
+
+/// Index of the solution nearest the prior (metres + 1 m per radian).
+fn nearest_index(cands: &[Solution], prior: &Pose) -> usize {
+    let cost = |s: &Solution| {
+        (s.fit.pose.translation.vector - prior.translation.vector).norm()
+            + wrap_angle(s.fit.pose.rotation.angle() - prior.rotation.angle()).abs()
+    };
+    (0..cands.len())
+        .min_by(|&a, &b| cost(&cands[a]).total_cmp(&cost(&cands[b])))
+        .unwrap_or(0)
+}
+
+/// Two fitted poses are one hypothesis within 5 cm and 1°.
+fn close(a: &Pose, b: &Pose) -> bool {
+    (a.translation.vector - b.translation.vector).norm() < 0.05
+        && wrap_angle(a.rotation.angle() - b.rotation.angle()).abs() < 1f64.to_radians()
+}
