@@ -6,12 +6,11 @@
 //! point's beam direction is its own direction); radius and sigma in metres.
 //!
 //! Eq. (6) minimises Σ[(xᵢ−x_r)² + (yᵢ−y_r)² − D²/4]², an algebraic distance
-//! that over-weights far points. We minimise the geometric distance
-//! eᵢ = |pᵢ − c| − r instead, weighted by the beam incidence: the noise is along
-//! the beam, so a range error ε moves the point off the circle by ε·cos ψ
-//! (ψ = incidence angle) and the ML weight is 1/(σ² cos²ψ). The weight is capped
-//! at `min_cos` because grazing beams are strongly non-linear (a 1σ range error
-//! at 85° incidence lands several σ off the circle).
+//! that over-weights far points and saturates for noisy points near the centre.
+//! The lidar's noise is along the beam, so we minimise the RANGE residual of
+//! each beam against the circle (the ML estimator, see `residual`); grazing
+//! beams (cos ψ < `min_cos`) fall back to the geometric distance / `min_cos`,
+//! because the range of a near-tangent beam is singular in the centre.
 
 use crate::geom::{Point, Vec2};
 use nalgebra::Matrix2;
@@ -48,11 +47,17 @@ pub fn fit_circle_known_radius(
     sigma: f64,
     min_cos: f64,
 ) -> Option<CircleFit> {
-    if points.len() < 2 || !(radius > 0.0) {
+    if points.len() < 2 || radius.is_nan() || radius <= 0.0 {
         return None;
     }
     let sigma2 = sigma.max(SIGMA_FLOOR_M).powi(2);
     let min_cos = min_cos.clamp(1e-3, 1.0);
+    if points
+        .iter()
+        .any(|p| p.coords.norm().is_nan() || p.coords.norm() == 0.0)
+    {
+        return None;
+    }
     let mean = points.iter().fold(Vec2::zeros(), |a, p| a + p.coords) / points.len() as f64;
     let dist = mean.norm();
     if dist <= 0.0 {
@@ -62,33 +67,62 @@ pub fn fit_circle_known_radius(
     let mut info = Matrix2::zeros();
     let mut iterations = 0;
     let mut last_step = f64::INFINITY;
+    // Weights follow the centre for the first iterations, then freeze so the
+    // last ones are plain Gauss–Newton (re-weighting every step converges only
+    // linearly).
+    let cost = |c: &Vec2| -> f64 {
+        points
+            .iter()
+            .map(|p| residual(p, c, radius, min_cos).0.powi(2))
+            .sum()
+    };
     for it in 1..=MAX_ITERATIONS {
         iterations = it;
         info = Matrix2::zeros();
+        let mut curvature = Matrix2::zeros();
         let mut grad = Vec2::zeros();
         for p in points {
-            let d = p.coords - c;
-            let n = d.norm();
-            if n <= 0.0 {
-                continue;
-            }
-            let g = -d / n; // ∂eᵢ/∂c
-            let w = 1.0 / (sigma2 * incidence_cos(&p.coords, &c, radius).max(min_cos).powi(2));
-            info += g * g.transpose() * w;
-            grad += g * (w * (n - radius));
+            let (e, g, h) = residual(p, &c, radius, min_cos);
+            info += g * g.transpose();
+            curvature += h * e;
+            grad += g * e;
         }
-        let step = -info.try_inverse()? * grad;
+        // Newton with the residual curvature: the range residual bends
+        // sharply sideways, and plain Gauss–Newton then zig-zags laterally,
+        // converging only linearly. Gauss–Newton when Newton is not convex.
+        let newton = info + curvature;
+        let hess = if newton.determinant() > 0.0 && newton.trace() > 0.0 {
+            newton
+        } else {
+            info
+        };
+        let mut step = -hess.try_inverse()? * grad;
+        // Step halving guards the first iterations, when the start is off by
+        // a good part of the radius.
+        let before = cost(&c);
+        let mut halvings = 0;
+        while cost(&(c + step)) > before && halvings < 30 {
+            step *= 0.5;
+            halvings += 1;
+        }
         c += step;
         if !c.iter().all(|v| v.is_finite()) {
             return None;
         }
         last_step = step.norm();
-        if last_step < 1e-13 * (1.0 + c.norm()) {
+        // Done when the step vanishes, or when the cost no longer falls: an
+        // edge beam switching between the range and the geometric residual
+        // can leave a micrometre limit cycle.
+        let after = cost(&c);
+        if last_step < 1e-13 * (1.0 + c.norm()) || halvings == 30 || before - after <= 1e-9 * before
+        {
+            last_step = 0.0;
             break;
         }
     }
-    // GN converges quadratically from this start; a step still moving after
-    // the last iteration means the points do not describe one circle.
+    info /= sigma2;
+    // A step still moving after the last iteration means the points do not
+    // describe one circle.
     if last_step > 1e-7 {
         return None;
     }
@@ -104,21 +138,38 @@ pub fn fit_circle_known_radius(
     })
 }
 
-/// cos of the incidence angle of the beam through `p` (from the origin) on the
-/// circle (centre `c`, radius `r`), from the beam's lateral offset to the
-/// centre; 0 when the beam misses the circle.
-pub(crate) fn incidence_cos(p: &Vec2, c: &Vec2, r: f64) -> f64 {
-    let n = p.norm();
-    if n <= 0.0 {
-        return 0.0;
-    }
-    let v = p / n;
+/// Residual of one point (seen from the origin) against the circle (centre
+/// `c`, radius `r`) in units of range, and its gradient with respect to `c`.
+///
+/// Where the beam meets the circle at cos ψ ≥ `min_cos` it is the range
+/// residual rᵢ − ρᵢ(c), ρᵢ = v·c − √(r² − (v×c)²): the noise is along the beam,
+/// so this is the ML residual and stays linear for points beyond the surface
+/// (a geometric distance saturates for a point near the centre). For grazing
+/// or missing beams ρᵢ is singular, so the geometric distance (|pᵢ − c| − r)
+/// divided by `min_cos` stands in (equal to first order at the switch).
+fn residual(p: &Point, c: &Vec2, r: f64, min_cos: f64) -> (f64, Vec2, Matrix2<f64>) {
+    let range = p.coords.norm();
+    let v = p.coords / range;
     let lateral = v.x * c.y - v.y * c.x;
-    let s = lateral / r;
-    if s.abs() >= 1.0 {
-        0.0
+    let q = lateral / r;
+    let cos = if q.abs() < 1.0 {
+        (1.0 - q * q).sqrt()
     } else {
-        (1.0 - s * s).sqrt()
+        0.0
+    };
+    if cos >= min_cos {
+        let s = r * cos;
+        let e = range - (v.dot(c) - s);
+        let perp = Vec2::new(-v.y, v.x);
+        // ∇²e = ∇²s = −(r²/s³)·v⊥v⊥ᵀ.
+        let h = perp * perp.transpose() * (-(r * r) / (s * s * s));
+        (e, -(v + perp * (lateral / s)), h)
+    } else {
+        let d = p.coords - c;
+        let n = d.norm().max(1e-12);
+        let u = d / n;
+        let h = (Matrix2::identity() - u * u.transpose()) / (n * min_cos);
+        ((n - r) / min_cos, -u / min_cos, h)
     }
 }
 
@@ -164,9 +215,27 @@ mod tests {
     }
 
     #[test]
-    fn incidence_is_one_head_on_and_zero_when_missing() {
-        let c = Vec2::new(2.0, 0.0);
-        assert_relative_eq!(incidence_cos(&Vec2::new(1.97, 0.0), &c, 0.03), 1.0);
-        assert_eq!(incidence_cos(&Vec2::new(1.0, 0.5), &c, 0.03), 0.0);
+    fn residual_gradient_matches_finite_differences() {
+        let c = Vec2::new(1.5, 0.2);
+        for p in [
+            Point::new(1.47, 0.2),
+            Point::new(1.49, 0.225),
+            Point::new(1.5, 0.2295),
+        ] {
+            let (e, g, hess) = residual(&p, &c, 0.03, 0.3);
+            let h = 1e-8;
+            let gx = (residual(&p, &(c + Vec2::new(h, 0.0)), 0.03, 0.3).0 - e) / h;
+            let gy = (residual(&p, &(c + Vec2::new(0.0, h)), 0.03, 0.3).0 - e) / h;
+            assert_relative_eq!(g, Vec2::new(gx, gy), epsilon = 1e-5);
+            let gh = residual(&p, &(c + Vec2::new(h, 0.0)), 0.03, 0.3).1;
+            assert_relative_eq!(
+                (gh - g) / h,
+                hess.column(0).into_owned(),
+                epsilon = 1e-3 * hess.norm()
+            );
+        }
+        // Head-on, a point 1 cm beyond the surface is 1 cm of range residual.
+        let (e, _, _) = residual(&Point::new(1.48, 0.0), &Vec2::new(1.5, 0.0), 0.03, 0.3);
+        assert_relative_eq!(e, 0.01, epsilon = 1e-12);
     }
 }

@@ -48,8 +48,8 @@ pub struct ExtractParams {
     pub max_rms_m: f64,
     /// Lower cap of cos(incidence) in the fit weights (see `circle_fit`).
     pub min_cos_incidence: f64,
-    /// Bright runs separated by at most this many no-returns are one candidate
-    /// (a dropout inside a reflector).
+    /// Adjacent bright runs, or runs separated by at most this many
+    /// no-returns, are one candidate when their joined chord fits.
     pub max_dropout_beams: usize,
 }
 
@@ -271,10 +271,11 @@ pub fn extract_reflectors(scan: &Scan, params: &ExtractParams) -> Vec<Detection>
     out
 }
 
-/// Joins bright runs separated only by up to `max_dropout_beams` no-returns
-/// when the joined chord still fits a reflector: a dropout inside a column
-/// breaks its cluster (faithful to the clustering) but must not split it into
-/// two half-reflectors.
+/// Joins consecutive bright runs separated by nothing or only by up to
+/// `max_dropout_beams` no-returns when the joined chord still fits a
+/// reflector. The clustering stays faithful to the paper, but a dropout inside
+/// a column, or a noisy grazing edge beam that exceeds the breakpoint
+/// threshold, must not split one reflector into two partial ones.
 fn merge_dropouts(
     runs: &mut Vec<Range<usize>>,
     n: usize,
@@ -285,7 +286,7 @@ fn merge_dropouts(
 ) {
     let max_chord = params.diameter_m + params.size_margin_m;
     let joinable = |a: &Range<usize>, b: &Range<usize>| {
-        b.start > a.end
+        b.start >= a.end
             && b.start - a.end <= params.max_dropout_beams
             && (a.end..b.start).all(&no_return)
             && (point(b.end - 1) - point(a.start)).norm() <= max_chord
@@ -302,7 +303,7 @@ fn merge_dropouts(
         let first = merged[0].start + n..merged[0].end + n;
         let last = merged.len() - 1;
         if joinable(&merged[last], &first) {
-            merged[last].end = first.end + n;
+            merged[last].end = first.end;
             merged.remove(0);
         }
     }

@@ -56,7 +56,7 @@ pub fn reflector_pose_crlb(
     world_from_robot: &Pose,
     lidar: &LidarModel,
 ) -> Option<Matrix3<f64>> {
-    if !(lidar.range_sigma_m > 0.0) {
+    if lidar.range_sigma_m.is_nan() || lidar.range_sigma_m <= 0.0 {
         return None;
     }
     let rt = world_from_robot.rotation.inverse().to_rotation_matrix();

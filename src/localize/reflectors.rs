@@ -307,11 +307,11 @@ fn finish(
             reason: RejectReason::Inconsistent { chi2: *chi2 },
         })
         .collect();
-    for d in 0..detections.len() {
+    for (d, det) in detections.iter().enumerate() {
         let known = sol.inliers.iter().any(|m| m.detection == d)
             || rejected.iter().any(|r| r.detection == d);
         if !known {
-            let w = pose * detections[d].center;
+            let w = pose * det.center;
             let nearest = map
                 .iter()
                 .min_by(|a, b| (a.center - w).norm().total_cmp(&(b.center - w).norm()));

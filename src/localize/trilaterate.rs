@@ -72,7 +72,7 @@ pub fn multilaterate(obs: &[Observation]) -> Option<Pose> {
     }
     // Collinear reflectors leave the position mirror-ambiguous.
     let scale = ata.trace();
-    if !(scale > 0.0) || ata.determinant() < 1e-9 * scale * scale {
+    if scale.is_nan() || scale <= 0.0 || ata.determinant() < 1e-9 * scale * scale {
         return None;
     }
     let p = ata.try_inverse()? * atb;
