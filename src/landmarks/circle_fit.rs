@@ -76,6 +76,7 @@ pub fn fit_circle_known_radius(
             .map(|p| residual(p, c, radius, min_cos).0.powi(2))
             .sum()
     };
+    let mut current = cost(&c);
     for it in 1..=MAX_ITERATIONS {
         iterations = it;
         info = Matrix2::zeros();
@@ -99,12 +100,15 @@ pub fn fit_circle_known_radius(
         let mut step = -hess.try_inverse()? * grad;
         // Step halving guards the first iterations, when the start is off by
         // a good part of the radius.
-        let before = cost(&c);
+        let before = current;
         let mut halvings = 0;
-        while cost(&(c + step)) > before && halvings < 30 {
+        let mut after = cost(&(c + step));
+        while after > before && halvings < 30 {
             step *= 0.5;
             halvings += 1;
+            after = cost(&(c + step));
         }
+        current = after;
         c += step;
         if !c.iter().all(|v| v.is_finite()) {
             return None;
@@ -113,7 +117,6 @@ pub fn fit_circle_known_radius(
         // Done when the step vanishes, or when the cost no longer falls: an
         // edge beam switching between the range and the geometric residual
         // can leave a micrometre limit cycle.
-        let after = cost(&c);
         if last_step < 1e-13 * (1.0 + c.norm()) || halvings == 30 || before - after <= 1e-9 * before
         {
             last_step = 0.0;

@@ -16,7 +16,7 @@
 //!   which equals the lidar resolution except across the 360° seam.
 
 use super::circle_fit::fit_circle_known_radius;
-use crate::geom::{Point, Vec2};
+use crate::geom::Point;
 use crate::lidar::{LidarModel, Scan};
 use nalgebra::Matrix2;
 use std::f64::consts::TAU;
@@ -131,6 +131,15 @@ pub fn median_filter(ranges: &[f64], window: usize, wrap: bool) -> Vec<f64> {
     if half == 0 || n == 0 {
         return ranges.to_vec();
     }
+    if half == 1 {
+        return median3(ranges, wrap);
+    }
+    median_sorted(ranges, half, wrap)
+}
+
+/// Any window, by sorting each window's returns.
+fn median_sorted(ranges: &[f64], half: usize, wrap: bool) -> Vec<f64> {
+    let n = ranges.len();
     let mut buf: Vec<f64> = Vec::with_capacity(2 * half + 1);
     let mut out = Vec::with_capacity(n);
     for (i, &own) in ranges.iter().enumerate() {
@@ -168,6 +177,39 @@ pub fn median_filter(ranges: &[f64], window: usize, wrap: bool) -> Vec<f64> {
     out
 }
 
+/// The window-3 case of [`median_filter`] without sorting (the default, on
+/// every beam of every scan).
+fn median3(r: &[f64], wrap: bool) -> Vec<f64> {
+    let n = r.len();
+    (0..n)
+        .map(|i| {
+            let own = r[i];
+            if !own.is_finite() {
+                return f64::NAN;
+            }
+            let prev = if i > 0 {
+                r[i - 1]
+            } else if wrap {
+                r[n - 1]
+            } else {
+                f64::NAN
+            };
+            let next = if i + 1 < n {
+                r[i + 1]
+            } else if wrap {
+                r[0]
+            } else {
+                f64::NAN
+            };
+            match (prev.is_finite(), next.is_finite()) {
+                (true, true) => prev.max(next).min(own.max(prev.min(next))),
+                // Two values: the middle ones are both, take the beam's own.
+                _ => own,
+            }
+        })
+        .collect()
+}
+
 /// Adaptive breakpoint clustering of `ranges` (usually median-filtered) at
 /// `angles`. A no-return breaks a cluster and belongs to none. With `wrap` the
 /// last and first beam may join one cluster.
@@ -179,17 +221,32 @@ pub fn cluster_beams(
     wrap: bool,
 ) -> Vec<Cluster> {
     let n = ranges.len().min(angles.len());
-    let point = |i: usize| Vec2::new(ranges[i] * angles[i].cos(), ranges[i] * angles[i].sin());
-    // joined(i): beam i continues the cluster of beam i−1 (mod n).
-    let joined = |i: usize| -> bool {
-        let p = if i == 0 { n - 1 } else { i - 1 };
-        if (i == 0 && !wrap) || !ranges[p].is_finite() || !ranges[i].is_finite() {
-            return false;
-        }
-        let dphi = (angles[i] - angles[p]).rem_euclid(TAU);
-        let t = breakpoint_threshold(ranges[p], dphi, lambda_rad, sigma_m);
-        (point(i) - point(p)).norm() <= t
-    };
+    // joined[i]: beam i continues the cluster of beam i−1 (mod n). The
+    // distance of eq. (2) is taken in polar form, d² = ρ₁² + ρ₂² − 2ρ₁ρ₂cos Δφ,
+    // so a uniform layout needs its trigonometry once, not per beam.
+    let (mut cached_dphi, mut cos_dphi, mut factor) = (f64::NAN, 0.0, 0.0);
+    let joined: Vec<bool> = (0..n)
+        .map(|i| {
+            let p = if i == 0 { n - 1 } else { i - 1 };
+            let (rp, ri) = (ranges[p], ranges[i]);
+            if (i == 0 && !wrap) || !rp.is_finite() || !ri.is_finite() {
+                return false;
+            }
+            let mut dphi = angles[i] - angles[p];
+            if dphi < 0.0 {
+                dphi = dphi.rem_euclid(TAU);
+            }
+            if cached_dphi.is_nan() || (dphi - cached_dphi).abs() > 1e-12 {
+                cached_dphi = dphi;
+                cos_dphi = dphi.cos();
+                factor = breakpoint_threshold(1.0, dphi, lambda_rad, 0.0);
+            }
+            let t = rp * factor + sigma_m;
+            let d2 = rp * rp + ri * ri - 2.0 * rp * ri * cos_dphi;
+            d2 <= t * t
+        })
+        .collect();
+    let joined = |i: usize| joined[i];
     let mut clusters = Vec::new();
     if n == 0 {
         return clusters;
@@ -363,6 +420,23 @@ mod tests {
         let w = median_filter(&[9.0, 1.0, 1.0, 1.0], 3, true);
         assert_eq!(w[0], 1.0);
         assert_eq!(median_filter(&[1.0, 9.0], 1, false), vec![1.0, 9.0]);
+    }
+
+    #[test]
+    fn median3_fast_path_equals_the_sorting_one() {
+        let r: Vec<f64> = (0..200)
+            .map(|i| match (i * 7919) % 13 {
+                0 => f64::NAN,
+                k => 1.0 + (k as f64 * 0.37).sin(),
+            })
+            .collect();
+        for wrap in [false, true] {
+            let a = median3(&r, wrap);
+            let b = median_sorted(&r, 1, wrap);
+            for (x, y) in a.iter().zip(&b) {
+                assert!(x == y || (x.is_nan() && y.is_nan()), "{x} {y}");
+            }
+        }
     }
 
     #[test]
