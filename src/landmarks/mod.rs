@@ -10,16 +10,15 @@
 
 mod associate;
 mod circle_fit;
+mod cluster;
 mod extract;
 
 pub use associate::{
     GlobalParams, Hypothesis, Match, associate_gated, global_hypotheses, rigid_from_pairs,
 };
 pub use circle_fit::{CircleFit, fit_circle_known_radius};
-pub use extract::{
-    Cluster, Detection, ExtractParams, breakpoint_threshold, cluster_beams, extract_reflectors,
-    is_full_circle, median_filter,
-};
+pub use cluster::{Cluster, breakpoint_threshold, cluster_beams, is_full_circle, median_filter};
+pub use extract::{Detection, ExtractParams, extract_reflectors};
 
 use crate::plan::Reflector;
 
