@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod geom;
+pub mod landmarks;
 pub mod lidar;
 pub mod localize;
 pub mod plan;
