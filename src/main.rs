@@ -2,6 +2,10 @@
 //! Exit codes: 0 success, 1 a check failed (verification, unlocalizable
 //! station), 2 an error (bad input, I/O).
 
+// Binary-only glue lives in src/cli/ (the library never sees it).
+#[path = "cli/run.rs"]
+mod run;
+
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use plansight::plan::{self, ImportOptions, Units};
@@ -53,6 +57,58 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Step through the build sequence: localize at every station, verify the
+    /// placement against the drawing, check the walls as built, and write
+    /// report.json, report.html and one SVG per station. Without a task file it
+    /// runs the shipped seed-site example.
+    Run {
+        /// The task file (TOML); default: the built-in seed-site example.
+        tasks: Option<PathBuf>,
+        /// Read scans from DIR/<task-id>.csv instead of simulating them.
+        #[arg(long, value_name = "DIR")]
+        scans: Option<PathBuf>,
+        /// Output directory (default out/<task-file-stem>/).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Seed of the simulator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Continue after the last complete station of an interrupted run.
+        #[arg(long)]
+        resume: bool,
+        /// Simulated true poses lie up to this far off the plan, mm (default: half the tolerance).
+        #[arg(long, value_name = "MM")]
+        offset_mm: Option<f64>,
+        /// ... and up to this heading error, degrees (default: half the tolerance).
+        #[arg(long, value_name = "DEG")]
+        heading_deg: Option<f64>,
+        /// Also run the paper's all-points scan-to-scan ICP (all-icp is slow).
+        #[arg(long)]
+        all_methods: bool,
+        /// Print report.json to stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
+    Simulate {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// Output directory for <task-id>.csv and truth.json.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Seed of the simulator (the same seed as `run` gives the same scans).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// True poses lie up to this far off the plan, mm (default: half the tolerance).
+        #[arg(long, value_name = "MM")]
+        offset_mm: Option<f64>,
+        /// ... and up to this heading error, degrees (default: half the tolerance).
+        #[arg(long, value_name = "DEG")]
+        heading_deg: Option<f64>,
     },
 }
 
@@ -117,6 +173,46 @@ fn run(opts: Opts) -> Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Predict { tasks, task, json } => predict(&tasks, task.as_deref(), json),
+        Command::Run {
+            tasks,
+            scans,
+            out,
+            seed,
+            resume,
+            offset_mm,
+            heading_deg,
+            all_methods,
+            json,
+            quiet,
+        } => {
+            let offsets = (offset_mm, heading_deg);
+            let args = run::RunArgs {
+                tasks,
+                scans,
+                out,
+                seed,
+                resume,
+                offsets,
+                all_methods,
+                json,
+                quiet,
+            };
+            Ok(if run::run(args)? {
+                Outcome::Ok
+            } else {
+                Outcome::CheckFailed
+            })
+        }
+        Command::Simulate {
+            tasks,
+            out,
+            seed,
+            offset_mm,
+            heading_deg,
+        } => {
+            run::simulate(&tasks, &out, seed, (offset_mm, heading_deg))?;
+            Ok(Outcome::Ok)
+        }
     }
 }
 

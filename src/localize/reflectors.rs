@@ -328,9 +328,19 @@ fn finish(
         (_, Some(alternatives)) => FixStatus::Weak(WeakReason::Ambiguous { alternatives }),
         _ => FixStatus::Ok,
     };
+    // Scale by the reduced chi-square when the residuals exceed their model
+    // (a poor centre fit from few beams): the covariance must not claim more
+    // than the reflectors agree on.
+    let dof = 2 * sol.inliers.len() as i64 - 3;
+    let scale = if dof > 0 {
+        (sol.fit.chi2.iter().sum::<f64>() / dof as f64).max(1.0)
+    } else {
+        1.0
+    };
     ReflectorFix {
         pose: Some(pose),
-        covariance: Some(sol.fit.covariance),
+        covariance: Some(sol.fit.covariance * scale),
+
         status,
         used: residuals.iter().map(|r| r.id.clone()).collect(),
         residuals,

@@ -3,10 +3,10 @@
 use super::Tolerance;
 use crate::geom::{Pose, wrap_angle};
 use crate::localize::fusion::PoseEstimate;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The verdict at one station.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "UPPERCASE")]
 pub enum Verdict {
     /// Within tolerance, and the estimate is certain enough to say so.
@@ -34,7 +34,7 @@ impl Verdict {
 
 /// The move that brings the robot from where it is onto its planned pose,
 /// in the robot's own frame (x forward, y left), so a drive controller can apply it.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Correction {
     /// Forward, metres.
     pub dx: f64,

@@ -82,6 +82,7 @@ impl WallModel {
                 add(ModelOwner::Fixed(i, f.id.clone()), &f.geometry);
             }
         }
+        drop_shared_faces(&mut segs);
         WallModel {
             grid: SegmentGrid::from_segments(segs, gate_m, 0.05),
             owners,
@@ -136,4 +137,35 @@ pub fn locate_on_walls(
 ) -> Result<Registration, IcpError> {
     let pts = building_points(scan, intensity_threshold);
     register_points_to_lines(&pts, model.grid(), prior, params)
+}
+
+/// Removes the faces where two outlines touch (walls drawn as abutting
+/// rectangles): such a face is inside the masonry and can never be scanned, but
+/// would attract points near the joint and invent a constraint along the wall.
+fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
+    const TOUCH_M: f64 = 0.002;
+    let n = segs.len();
+    let mut hidden = vec![false; n];
+    for i in 0..n {
+        let (a, oa) = (&segs[i], segs[i].outward);
+        let Some(oa) = oa else { continue };
+        for (j, b) in segs.iter().enumerate() {
+            let Some(ob) = b.outward else { continue };
+
+            if i == j || a.owner == b.owner || oa.dot(&ob) > -0.999 {
+                continue;
+            }
+            // Collinear within TOUCH_M, and `a` lies within `b`'s extent.
+            let on_b = |p: &Point| b.segment.distance(p) <= TOUCH_M;
+            if on_b(&a.segment.a) && on_b(&a.segment.b) {
+                hidden[i] = true;
+                break;
+            }
+        }
+    }
+    let mut k = 0;
+    segs.retain(|_| {
+        k += 1;
+        !hidden[k - 1]
+    });
 }

@@ -150,7 +150,8 @@ pub fn register_points_to_lines(
     if !(x.is_finite() && y.is_finite() && th.is_finite()) {
         return Err(IcpError::BadPrior);
     }
-    let tangents = scan_tangents(points, (5.0 * params.sigma_m).max(0.02), 0.1);
+    // ±8σ: a straight run then has a scatter ratio of ~3σ²/(8σ)² ≈ 0.05, well under the 0.25 cut.
+    let tangents = scan_tangents(points, (8.0 * params.sigma_m).max(0.03), 0.1);
     let mean_range =
         (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
@@ -273,7 +274,7 @@ fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<V
             let tr = sxx + syy;
             let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
             let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
-            if l1.is_nan() || l1 <= 0.0 || l2 > 0.1 * l1 {
+            if l1.is_nan() || l1 <= 0.0 || l2 > 0.25 * l1 {
                 return None;
             }
             let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);

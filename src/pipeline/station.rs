@@ -1,0 +1,654 @@
+//! Localizing at one station: every method on the same scan, then the fused
+//! estimate with its integrity check.
+//!
+//! `fused` (the default): reflector fix (Arti-Ref-M) → prior for `gb-model`
+//! (point-to-line against the drawing's standing walls) → information fusion
+//! gated by chi-square. When the sources disagree, the culprit is looked for:
+//! each reflector left out in turn, then the worst wall; if one exclusion makes
+//! them agree it is excluded and the result is DEGRADED; otherwise LOST.
+
+use super::record::{Excluded, MethodResult, rows};
+use crate::geom::{Point, Pose, PoseXYT, wrap_angle};
+use crate::landmarks::{Detection, ExtractParams, extract_reflectors, nominal_diameter};
+use crate::lidar::{LidarModel, Scan};
+use crate::localize::fusion::{Fusion, Malobal, PoseEstimate, fuse_information, pose_difference};
+use crate::localize::icp::{
+    ModelOwner, NeighbourSearch, PointToLineParams, PointToPointParams, Registration, WallModel,
+    register_points_to_lines, register_points_to_points,
+};
+use crate::localize::{
+    FixStatus, LocalizeParams, ReflectorFix, WeakReason, locate_with_reflectors,
+};
+use crate::sequence::Scene;
+use crate::visibility::{SceneCaster, Target};
+use std::time::Instant;
+
+/// The reflector–wall consistency gate: chi-square, 3 dof, 99.99 %. Reflector
+/// fixes from few beams have heavier tails than Gaussian (1–2 % of fault-free
+/// simulated fixes exceed the 99.9 % quantile on the demo floor), so the
+/// stricter quantile keeps false exclusions rare; real faults (a reflector
+/// moved by centimetres) give d² in the hundreds.
+const INTEGRITY_GATE: f64 = 21.108;
+
+/// Which of the paper's scan-to-scan methods to run besides the defaults
+/// (`arti-ref-m`, `gb-kdt-icp`, `malobal`, `gb-model`, `fused` always run).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ExtraMethods {
+    /// `all-icp` (brute-force neighbours: slow) and `all-kdt-icp`.
+    pub all_points: bool,
+}
+
+/// Settings of the station localization.
+#[derive(Clone, Debug)]
+pub struct StationParams {
+    /// Extra methods.
+    pub extra: ExtraMethods,
+    /// Match fixed structures too in `gb-model` (they are in the drawing).
+    pub use_fixed: bool,
+    /// A wall whose matched points sit further than this off the drawing, on
+    /// average, is treated as built off-plan and left out, metres.
+    pub wall_outlier_m: f64,
+    /// Largest |offset| of a wall still taken as built to plan, metres.
+    pub as_built_tolerance_m: f64,
+}
+
+impl StationParams {
+    /// Defaults tied to the lidar noise and the placement tolerance.
+    pub fn new(lidar: &LidarModel, tolerance: &crate::verify::Tolerance) -> Self {
+        let tol = tolerance.position_mm / 1000.0;
+        StationParams {
+            extra: ExtraMethods::default(),
+            use_fixed: true,
+            wall_outlier_m: (0.5 * tol).max(3.0 * lidar.range_sigma_m / 3.0).max(0.003),
+            as_built_tolerance_m: tol,
+        }
+    }
+}
+
+/// The previous station, for the paper's scan-to-scan methods.
+#[derive(Clone, Debug)]
+pub struct PreviousStation {
+    /// Its final estimate.
+    pub pose: Pose,
+    /// All its returned points, robot frame.
+    pub all_points: Vec<Point>,
+    /// Its building points (labelled as built walls by the prediction), robot frame.
+    pub building_points: Vec<Point>,
+}
+
+/// The fused outcome at a station.
+#[derive(Clone, Debug)]
+pub struct StationFix {
+    /// Every method's result, fused last.
+    pub methods: Vec<MethodResult>,
+    /// The fused estimate, if trustworthy.
+    pub estimate: Option<PoseEstimate>,
+    /// Why the estimate is weaker than it should be (turns a verdict DEGRADED).
+    pub concerns: Vec<String>,
+    /// Reflectors used by the estimate.
+    pub reflectors_used: Vec<String>,
+    /// Reflectors left out.
+    pub reflectors_excluded: Vec<Excluded>,
+    /// Walls used by the estimate.
+    pub walls_used: Vec<String>,
+    /// Walls left out at this station.
+    pub walls_excluded: Vec<Excluded>,
+    /// This station's points, for the next station's scan-to-scan methods.
+    pub previous: PreviousStation,
+}
+
+/// Labels each beam: does the prediction at `prior` expect a built wall there?
+/// A beam counts when the cast hits a wall within 0.15 m of the measured range.
+fn building_mask(scan: &Scan, caster: &SceneCaster, prior: &Pose, lidar: &LidarModel) -> Vec<bool> {
+    let heading = prior.rotation.angle();
+    let origin = Point::from(prior.translation.vector);
+    (0..scan.len())
+        .map(|i| {
+            let r = scan.ranges[i];
+            if !r.is_finite() {
+                return false;
+            }
+            let a = heading + scan.angles[i];
+            match caster.cast_ray(
+                &origin,
+                &crate::geom::Vec2::new(a.cos(), a.sin()),
+                lidar.max_range_m,
+            ) {
+                Some(h) => matches!(h.target, Target::Wall(_)) && (h.range - r).abs() < 0.15,
+                None => false,
+            }
+        })
+        .collect()
+}
+
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = Instant::now();
+    let v = f();
+    (v, t.elapsed().as_secs_f64() * 1000.0)
+}
+
+fn method(name: &str, status: impl Into<String>, time_ms: f64) -> MethodResult {
+    MethodResult {
+        method: name.into(),
+        status: status.into(),
+        pose: None,
+        covariance: None,
+        iterations: None,
+        residual_m: None,
+        used: None,
+        time_ms,
+        error_to_truth: None,
+    }
+}
+
+fn reflector_estimate(fix: &ReflectorFix) -> Option<PoseEstimate> {
+    Some(PoseEstimate {
+        pose: fix.pose?,
+        covariance: fix.covariance?,
+    })
+}
+
+/// Registers to the walls, leaving out walls whose points sit consistently off
+/// the drawing (built off-plan), up to three of them.
+fn gb_model_robust(
+    scene: &Scene,
+    points: &[Point],
+    prior: &Pose,
+    lidar: &LidarModel,
+    params: &StationParams,
+) -> (Result<(Registration, WallModel), String>, Vec<Excluded>) {
+    let p2l = PointToLineParams {
+        sigma_m: lidar.range_sigma_m.max(1e-4),
+        ..Default::default()
+    };
+    let mut excluded: Vec<Excluded> = Vec::new();
+    loop {
+        let ids: Vec<String> = excluded.iter().map(|e| e.id.clone()).collect();
+        let model = WallModel::new(scene, params.use_fixed, &ids, p2l.initial_gate_m);
+        if model.is_empty() {
+            return (
+                Err("no standing wall or fixed structure to match".into()),
+                excluded,
+            );
+        }
+        let reg = match register_points_to_lines(points, model.grid(), prior, &p2l) {
+            Ok(r) => r,
+            Err(e) => return (Err(e.to_string()), excluded),
+        };
+        // The worst-fitting wall, if it stands out from the rest.
+        let worst = reg
+            .per_owner
+            .iter()
+            .filter(|o| o.points >= 10 && matches!(model.owner(o.owner), ModelOwner::Wall(..)))
+            .max_by(|a, b| a.mean.abs().total_cmp(&b.mean.abs()));
+        match worst {
+            Some(o)
+                if o.mean.abs() > params.wall_outlier_m
+                    && excluded.len() < 3
+                    && reg.per_owner.len() > 1 =>
+            {
+                excluded.push(Excluded {
+                    id: model.owner(o.owner).id().to_string(),
+                    reason: format!(
+                        "its {} scan points sit {:.1} mm off the drawing on average: built off-plan?",
+                        o.points,
+                        o.mean * 1000.0
+                    ),
+                });
+            }
+            _ => return (Ok((reg, model)), excluded),
+        }
+    }
+}
+
+/// Localizes at one station with every method. `scene` is the localization
+/// scene (drawing walls standing at this task, minus those flagged off-plan).
+#[allow(clippy::too_many_arguments)]
+pub fn localize_station(
+    scene: &Scene,
+    caster: &SceneCaster,
+    planned: &Pose,
+    lidar: &LidarModel,
+    scan: &Scan,
+    previous: Option<&PreviousStation>,
+    malobal: &mut Malobal,
+    params: &StationParams,
+) -> StationFix {
+    let mut methods = Vec::new();
+    let mut concerns = Vec::new();
+    let all_points: Vec<Point> = scan.points().into_iter().map(|(_, p)| p).collect();
+    let mask = building_mask(scan, caster, planned, lidar);
+    let building: Vec<Point> = (0..scan.len())
+        .filter(|&i| mask[i])
+        .filter_map(|i| scan.point(i))
+        .collect();
+
+    // Arti-Ref-M: reflector extraction, association, trilateration.
+    let diameter = nominal_diameter(&scene.reflectors).unwrap_or(0.06);
+    let ((detections, fix), t_ref) = timed(|| {
+        let d: Vec<Detection> =
+            extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
+        let f = locate_with_reflectors(
+            &d,
+            &scene.reflectors,
+            Some(planned),
+            &LocalizeParams::default(),
+        );
+        (d, f)
+    });
+    let mut m = method("arti-ref-m", "ok", t_ref);
+    match &fix.status {
+        FixStatus::Ok => {}
+        FixStatus::Weak(WeakReason::TwoReflectors) => m.status = "weak: only two reflectors".into(),
+        FixStatus::Weak(WeakReason::Ambiguous { alternatives }) => {
+            m.status =
+                format!("weak: {alternatives} other reflector poses fit as well (symmetric layout)")
+        }
+        FixStatus::NotEnough => {
+            m.status = format!("failed: {} reflector(s) detected, need 2", detections.len())
+        }
+    }
+    m.pose = fix.pose.as_ref().map(PoseXYT::from);
+    m.covariance = fix.covariance.as_ref().map(rows);
+    m.used = Some(fix.used.len());
+    m.residual_m = (!fix.residuals.is_empty()).then(|| {
+        (fix.residuals
+            .iter()
+            .map(|r| r.residual_m.powi(2))
+            .sum::<f64>()
+            / fix.residuals.len() as f64)
+            .sqrt()
+    });
+    methods.push(m);
+    // Detections the fix left out are named in the report; they do not degrade
+    // a fix that the remaining reflectors make consistent.
+    let mut reflectors_excluded: Vec<Excluded> = fix
+        .rejected
+        .iter()
+        .map(|r| match (&r.reason, fix.pose) {
+            (crate::localize::RejectReason::Inconsistent { chi2 }, _) => Excluded {
+                id: r.nearest_id.clone().unwrap_or_else(|| "?".into()),
+                reason: format!("its detection is inconsistent with the other reflectors (χ² = {chi2:.1}): moved or surveyed wrong?"),
+            },
+            (crate::localize::RejectReason::NoReflectorInGate, Some(p)) => {
+                let w = p * detections[r.detection].center;
+                Excluded {
+                    id: format!("bright object at ({:.3}, {:.3})", w.x, w.y),
+                    reason: "matches no reflector of the drawing: a ghost (shiny surface, hi-vis vest?), ignored".into(),
+                }
+            }
+            (crate::localize::RejectReason::NoReflectorInGate, None) => Excluded {
+                id: format!("bright object at bearing {:.1}°", detections[r.detection].bearing.to_degrees()),
+                reason: "not used: too few reflectors for a fix".into(),
+            },
+        })
+        .collect();
+    let refl_est = if matches!(fix.status, FixStatus::Weak(WeakReason::Ambiguous { .. })) {
+        None // a pose chosen only by its nearness to the plan cannot verify the plan
+    } else {
+        reflector_estimate(&fix)
+    };
+
+    // The paper's scan-to-scan family, from the previous station.
+    let prior = refl_est.as_ref().map_or(*planned, |e| e.pose);
+    let p2p = |search: NeighbourSearch, src: &[Point], tgt_robot: &[Point], prev_pose: &Pose| {
+        let tgt: Vec<Point> = tgt_robot.iter().map(|p| prev_pose * p).collect();
+        register_points_to_points(
+            src,
+            &tgt,
+            &prior,
+            &PointToPointParams {
+                search,
+                ..Default::default()
+            },
+        )
+    };
+    let mut gb_kdt: Option<(Pose, f64)> = None;
+    let mut runs: Vec<(&str, NeighbourSearch, bool)> =
+        vec![("gb-kdt-icp", NeighbourSearch::KdTree, true)];
+    if params.extra.all_points {
+        runs.insert(0, ("all-kdt-icp", NeighbourSearch::KdTree, false));
+        runs.insert(0, ("all-icp", NeighbourSearch::BruteForce, false));
+    }
+    for (name, search, gb) in runs {
+        let Some(prev) = previous else {
+            methods.push(method(name, "failed: no previous station to match", 0.0));
+            continue;
+        };
+        let (src, tgt) = if gb {
+            (&building, &prev.building_points)
+        } else {
+            (&all_points, &prev.all_points)
+        };
+        let (r, t) = timed(|| p2p(search, src, tgt, &prev.pose));
+        let mut m = method(name, "ok", t);
+        match r {
+            Ok(r) => {
+                m.pose = Some(PoseXYT::from(&r.pose));
+                m.covariance = Some(rows(&r.covariance));
+                m.iterations = Some(r.iterations);
+                m.residual_m = Some(r.mean_pair_distance);
+                m.used = Some(r.pairs);
+                if !r.converged {
+                    m.status = "weak: did not converge".into();
+                }
+                if gb {
+                    gb_kdt = Some((r.pose, r.mean_pair_distance));
+                }
+            }
+            Err(e) => m.status = format!("failed: {e}"),
+        }
+        methods.push(m);
+    }
+
+    // MALOBAL: Arti-Ref-M and Gb-Kdt-ICP with the paper's adaptive weights.
+    let clusters: Vec<Vec<Point>> = detections
+        .iter()
+        .map(|d| {
+            d.beams
+                .clone()
+                .filter_map(|i| scan.point(i % scan.len().max(1)))
+                .collect()
+        })
+        .collect();
+    let v_sl = Malobal::reflector_spread(&clusters);
+    let (mal, t_mal) = timed(|| {
+        malobal.fuse(
+            fix.pose.as_ref().zip(v_sl),
+            gb_kdt.as_ref().map(|(p, v)| (p, *v)),
+        )
+    });
+    let mut m = method("malobal", "ok", t_mal);
+    match mal {
+        Some((p, w)) => {
+            m.pose = Some(PoseXYT::from(&p));
+            m.residual_m = Some(w.w_reflectors); // documented: the reflector weight W_fl
+            m.status = format!(
+                "ok: W_fl = {:.3}, W_fm = {:.3}",
+                w.w_reflectors, w.w_buildings
+            );
+        }
+        None => m.status = "failed: neither reflectors nor a building match".into(),
+    }
+    methods.push(m);
+
+    // gb-model: point-to-line against the drawing, from the reflector fix or the plan.
+    let wall_points = crate::localize::icp::building_points(scan, lidar.intensity_threshold);
+    let ((gb, walls_excluded), t_gb) =
+        timed(|| gb_model_robust(scene, &wall_points, &prior, lidar, params));
+    let mut m = method("gb-model", "ok", t_gb);
+    let mut walls_used = Vec::new();
+    let wall_est = match &gb {
+        Ok((reg, model)) => {
+            m.pose = Some(PoseXYT::from(&reg.pose));
+            m.covariance = Some(rows(&reg.covariance));
+            m.iterations = Some(reg.iterations);
+            m.residual_m = Some(reg.rms_residual);
+            m.used = Some(reg.inliers);
+            walls_used = reg
+                .per_owner
+                .iter()
+                .filter(|o| matches!(model.owner(o.owner), ModelOwner::Wall(..)))
+                .map(|o| model.owner(o.owner).id().to_string())
+                .collect();
+            let good =
+                reg.converged && reg.rms_residual < 4.0 * lidar.range_sigma_m.max(1e-3) + 0.005;
+            if !reg.degenerate.is_empty() {
+                m.status = format!(
+                    "weak: {} direction(s) not constrained by the walls",
+                    reg.degenerate.len()
+                );
+            }
+            if !good {
+                m.status = format!(
+                    "failed: {} (RMS residual {:.1} mm)",
+                    if reg.converged {
+                        "residuals too large"
+                    } else {
+                        "did not converge"
+                    },
+                    reg.rms_residual * 1000.0
+                );
+                None
+            } else {
+                Some((
+                    PoseEstimate {
+                        pose: reg.pose,
+                        covariance: reg.covariance,
+                    },
+                    reg.degenerate.len(),
+                ))
+            }
+        }
+        Err(e) => {
+            m.status = format!("failed: {e}");
+            None
+        }
+    };
+    methods.push(m);
+    for w in &walls_excluded {
+        concerns.push(format!("wall {} left out: {}", w.id, w.reason));
+    }
+
+    // fused: information fusion with the integrity check.
+    let (fused, t_fused) = timed(|| {
+        fuse_with_integrity(
+            refl_est.as_ref(),
+            wall_est.as_ref(),
+            &fix,
+            &detections,
+            scene,
+            &wall_points,
+            lidar,
+            params,
+        )
+    });
+    let mut reflectors_used = if fused.use_reflectors {
+        fix.used.clone()
+    } else {
+        Vec::new()
+    };
+    reflectors_used.retain(|id| !fused.reflectors_excluded.iter().any(|e| &e.id == id));
+    reflectors_excluded.extend(fused.reflectors_excluded.iter().cloned());
+    let mut all_walls_excluded = walls_excluded;
+    all_walls_excluded.extend(fused.walls_excluded.iter().cloned());
+    if !fused.use_walls {
+        walls_used.clear();
+    }
+    concerns.extend(fused.concerns.iter().cloned());
+    let mut m = method("fused", "ok", t_fused);
+    if let Some(e) = &fused.estimate {
+        m.pose = Some(PoseXYT::from(&e.pose));
+        m.covariance = Some(rows(&e.covariance));
+        if !concerns.is_empty() {
+            m.status = format!("degraded: {}", concerns.join("; "));
+        }
+    } else {
+        m.status = format!("failed: {}", concerns.join("; "));
+    }
+    methods.push(m);
+
+    let estimate = fused.estimate;
+    let prev_pose = estimate.as_ref().map_or(prior, |e| e.pose);
+    StationFix {
+        methods,
+        estimate,
+        concerns,
+        reflectors_used,
+        reflectors_excluded,
+        walls_used,
+        walls_excluded: all_walls_excluded,
+        previous: PreviousStation {
+            pose: prev_pose,
+            all_points,
+            building_points: building,
+        },
+    }
+}
+
+struct Fused {
+    estimate: Option<PoseEstimate>,
+    concerns: Vec<String>,
+    use_reflectors: bool,
+    use_walls: bool,
+    reflectors_excluded: Vec<Excluded>,
+    walls_excluded: Vec<Excluded>,
+}
+
+/// The information-weighted fusion with fault search.
+#[allow(clippy::too_many_arguments)]
+fn fuse_with_integrity(
+    refl: Option<&PoseEstimate>,
+    walls: Option<&(PoseEstimate, usize)>,
+    fix: &ReflectorFix,
+    detections: &[Detection],
+    scene: &Scene,
+    wall_points: &[Point],
+    lidar: &LidarModel,
+    params: &StationParams,
+) -> Fused {
+    let mut out = Fused {
+        estimate: None,
+        concerns: Vec::new(),
+        use_reflectors: false,
+        use_walls: false,
+        reflectors_excluded: Vec::new(),
+        walls_excluded: Vec::new(),
+    };
+    match (refl, walls) {
+        (None, None) => {
+            out.concerns
+                .push("neither the reflectors nor the walls gave a usable pose".into());
+        }
+        (Some(r), None) => {
+            out.use_reflectors = true;
+            if matches!(fix.status, FixStatus::Weak(WeakReason::TwoReflectors)) {
+                out.concerns.push(
+                    "only two reflectors and no wall match: the fix cannot be cross-checked".into(),
+                );
+            }
+            out.estimate = Some(r.clone());
+        }
+        (None, Some((w, weak))) => {
+            out.use_walls = true;
+            if *weak > 0 {
+                out.concerns.push(
+                    "the walls in view leave a direction unconstrained and no reflector fixes it"
+                        .into(),
+                );
+            }
+            out.estimate = Some(w.clone());
+        }
+        (Some(r), Some((w, _))) => match fuse_information(r, w, INTEGRITY_GATE) {
+            Fusion::Consistent { estimate, .. } => {
+                out.use_reflectors = true;
+                out.use_walls = true;
+                out.estimate = Some(estimate);
+            }
+            Fusion::Inconsistent { d2 } => resolve_conflict(
+                &mut out,
+                d2,
+                w,
+                fix,
+                detections,
+                scene,
+                wall_points,
+                lidar,
+                params,
+            ),
+        },
+    }
+    out
+}
+
+/// The sources disagree: find the one reflector or wall whose removal makes
+/// them agree; otherwise give no pose.
+#[allow(clippy::too_many_arguments)]
+fn resolve_conflict(
+    out: &mut Fused,
+    d2: f64,
+    walls: &PoseEstimate,
+    fix: &ReflectorFix,
+    detections: &[Detection],
+    scene: &Scene,
+    wall_points: &[Point],
+    lidar: &LidarModel,
+    params: &StationParams,
+) {
+    // 1. Leave each used reflector out in turn.
+    let map_without = |id: &str| -> Vec<crate::plan::Reflector> {
+        scene
+            .reflectors
+            .iter()
+            .filter(|r| r.id != id)
+            .cloned()
+            .collect()
+    };
+    for id in &fix.used {
+        let f = locate_with_reflectors(
+            detections,
+            &map_without(id),
+            Some(&walls.pose),
+            &LocalizeParams::default(),
+        );
+        if let Some(r) = reflector_estimate(&f)
+            && f.used.len() >= 2
+            && let Fusion::Consistent { estimate, .. } = fuse_information(&r, walls, INTEGRITY_GATE)
+        {
+            out.use_reflectors = true;
+            out.use_walls = true;
+            out.reflectors_excluded.push(Excluded {
+                id: id.clone(),
+                reason:
+                    "inconsistent with the walls and the other reflectors: moved or surveyed wrong?"
+                        .into(),
+            });
+            out.concerns.push(format!(
+                "reflector {id} excluded: inconsistent with the walls"
+            ));
+            out.estimate = Some(estimate);
+            return;
+        }
+    }
+    // 2. The reflector fix as a prior for the walls: does a wall pull the match?
+    if let Some(rp) = fix.pose {
+        let (res, excluded) = gb_model_robust(scene, wall_points, &rp, lidar, params);
+        if let Ok((reg, _)) = res
+            && !excluded.is_empty()
+        {
+            let w2 = PoseEstimate {
+                pose: reg.pose,
+                covariance: reg.covariance,
+            };
+            if let Some(r) = reflector_estimate(fix)
+                && let Fusion::Consistent { estimate, .. } =
+                    fuse_information(&r, &w2, INTEGRITY_GATE)
+            {
+                out.use_reflectors = true;
+                out.use_walls = true;
+                for e in &excluded {
+                    out.concerns
+                        .push(format!("wall {} excluded: {}", e.id, e.reason));
+                }
+                out.walls_excluded = excluded;
+                out.estimate = Some(estimate);
+                return;
+            }
+        }
+    }
+    let diff = fix.pose.map(|p| pose_difference(&p, &walls.pose));
+    out.concerns.push(match diff {
+        Some(d) => format!(
+            "reflectors and walls disagree by {:.1} mm and {:.2}° (d² = {d2:.0}) and no single reflector or wall explains it",
+            d.x.hypot(d.y) * 1000.0,
+            wrap_angle(d.z).to_degrees()
+        ),
+        None => format!("reflectors and walls disagree (d² = {d2:.0})"),
+    });
+}
+
+/// Position and heading error of a pose against the truth.
+pub fn error_to(truth: &Pose, p: &PoseXYT) -> [f64; 2] {
+    let e = pose_difference(&Pose::from(*p), truth);
+    [e.x.hypot(e.y), e.z.abs()]
+}

@@ -1,0 +1,178 @@
+//! `report.html`: one page with the verdict table and every station's picture.
+
+use super::{RunReport, station_svg};
+use crate::lidar::Scan;
+use crate::sequence::Project;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Writes `report.html` and one `stationNN-<id>.svg` per station into `dir`;
+/// returns the paths written. `scans[k]` is station k's scan, when known.
+pub fn write_html(
+    dir: &Path,
+    project: &Project,
+    report: &RunReport,
+    scans: &[Option<Scan>],
+) -> std::io::Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>plansight — {}</title>\n<style>\
+         body{{font-family:sans-serif;margin:2em;color:#222}} table{{border-collapse:collapse}} \
+         td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} td.l,th.l{{text-align:left}} \
+         .PASS{{color:#2ca02c}} .FAIL,.LOST{{color:#d62728;font-weight:bold}} .DEGRADED{{color:#ff7f0e;font-weight:bold}} \
+         section.panel{{margin:2em 0;border-top:2px solid #eee}}</style></head><body>\n",
+        esc(&report.task_file)
+    );
+    let s = &report.summary;
+    let _ = write!(
+        h,
+        "<h1>plansight placement report</h1>\n<p>Task file <code>{}</code>, drawing <code>{}</code>, scans: {}, seed {}. \
+         Tolerance {} mm, {}°.</p>\n<p><b>{} stations: {} PASS, {} FAIL, {} DEGRADED, {} LOST.</b></p>\n",
+        esc(&report.task_file),
+        esc(&report.plan),
+        esc(&report.source),
+        report.seed,
+        report.tolerance[0],
+        report.tolerance[1],
+        s.stations,
+        s.pass,
+        s.fail,
+        s.degraded,
+        s.lost
+    );
+    h.push_str(
+        "<table id=\"verdicts\"><tr><th class=\"l\">task</th><th class=\"l\">station</th><th>condition</th>\
+         <th class=\"l\">verdict</th><th>error [mm]</th><th>error [°]</th><th>correction fwd, left [mm], turn [°]</th>\
+         <th class=\"l\">reflectors used</th><th class=\"l\">walls used</th><th class=\"l\">reasons</th></tr>\n",
+    );
+    for r in &report.stations {
+        let (e, ed) = r
+            .error_to_plan
+            .map(|e| {
+                (
+                    format!("{:.1}", e[0].hypot(e[1]) * 1000.0),
+                    format!("{:.3}", e[2].to_degrees()),
+                )
+            })
+            .unwrap_or(("-".into(), "-".into()));
+        let c = r
+            .correction
+            .map(|c| {
+                format!(
+                    "{:.1}, {:.1}, {:.3}",
+                    c.dx * 1000.0,
+                    c.dy * 1000.0,
+                    c.dtheta.to_degrees()
+                )
+            })
+            .unwrap_or("-".into());
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\"><a href=\"#task-{}\">{}</a></td><td class=\"l\">{}</td><td>{}</td><td class=\"l {}\">{}</td>\
+             <td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+            esc(&r.task),
+            esc(&r.task),
+            esc(r.station.as_deref().unwrap_or("-")),
+            r.condition,
+            r.verdict.name(),
+            r.verdict.name(),
+            e,
+            ed,
+            c,
+            esc(&r.reflectors_used.join(", ")),
+            esc(&r.walls_used.len().to_string()),
+            esc(&r.reasons.join("; "))
+        );
+    }
+    h.push_str("</table>\n");
+    for r in &report.stations {
+        let svg = station_svg(project, r, scans.get(r.index).and_then(|s| s.as_ref()));
+        let name = format!("station{:02}-{}.svg", r.index + 1, sanitize(&r.task));
+        let path = dir.join(&name);
+        std::fs::write(&path, &svg)?;
+        written.push(path);
+        let _ = write!(
+            h,
+            "<section class=\"panel\" id=\"task-{}\"><h2>Task {} — <span class=\"{}\">{}</span></h2>\n{}\n",
+            esc(&r.task),
+            esc(&r.task),
+            r.verdict.name(),
+            r.verdict.name(),
+            svg
+        );
+        h.push_str("<table><tr><th class=\"l\">method</th><th class=\"l\">status</th><th>x [m]</th><th>y [m]</th><th>θ [°]</th><th>time [ms]</th><th>error to truth [mm]</th></tr>\n");
+        for m in &r.methods {
+            let (x, y, t) = m
+                .pose
+                .map(|p| {
+                    (
+                        format!("{:.4}", p.x),
+                        format!("{:.4}", p.y),
+                        format!("{:.3}", p.theta.to_degrees()),
+                    )
+                })
+                .unwrap_or(("-".into(), "-".into(), "-".into()));
+            let et = m
+                .error_to_truth
+                .map(|e| format!("{:.2}", e[0] * 1000.0))
+                .unwrap_or("-".into());
+            let _ = writeln!(
+                h,
+                "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{x}</td><td>{y}</td><td>{t}</td><td>{:.2}</td><td>{et}</td></tr>",
+                esc(&m.method),
+                esc(&m.status),
+                m.time_ms
+            );
+        }
+        h.push_str("</table>\n");
+        if !r.as_built.is_empty() {
+            h.push_str("<p>As-built: ");
+            let parts: Vec<String> = r
+                .as_built
+                .iter()
+                .map(|d| {
+                    format!(
+                        "wall {} {:+.1} mm, {:+.3}°{}",
+                        esc(&d.wall),
+                        d.offset_m * 1000.0,
+                        d.angle_rad.to_degrees(),
+                        if d.flagged {
+                            " <b>OUT OF TOLERANCE</b>"
+                        } else {
+                            ""
+                        }
+                    )
+                })
+                .collect();
+            h.push_str(&parts.join("; "));
+            h.push_str("</p>\n");
+        }
+        h.push_str("</section>\n");
+    }
+    h.push_str("</body></html>\n");
+    let path = dir.join("report.html");
+    std::fs::write(&path, h)?;
+    written.push(path);
+    Ok(written)
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
