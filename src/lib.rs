@@ -12,6 +12,7 @@
 //! Units inside are metres and radians (f64); DXF units are converted on import.
 #![warn(missing_docs)]
 
+pub mod check;
 pub mod geom;
 pub mod landmarks;
 pub mod lidar;

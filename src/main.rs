@@ -54,6 +54,38 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Before work starts: predict the localization accuracy at every station
+    /// (σx, σy, σθ, weakest direction, reflector DOP) against the tolerance, and
+    /// the task at which each reflector is lost (exit 1 when a station is
+    /// UNLOCALIZABLE).
+    Check {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Advise where to add reflectors so that every station becomes OK.
+    Advise {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// Reflectors to add, at most.
+        #[arg(long, default_value_t = 1)]
+        add: usize,
+        /// Candidate positions: `grid` over the drawing, `fixed` along fixed
+        /// structures, or `all`.
+        #[arg(long, default_value = "grid")]
+        candidates: plansight::check::CandidateSource,
+        /// Grid spacing, metres (default: adapted to the site size).
+        #[arg(long)]
+        spacing: Option<f64>,
+        /// Write the advised reflectors into a copy of the drawing.
+        #[arg(long)]
+        write: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// What a command wants the process to exit with.
@@ -117,6 +149,46 @@ fn run(opts: Opts) -> Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Predict { tasks, task, json } => predict(&tasks, task.as_deref(), json),
+        Command::Check { tasks, json } => {
+            let project = Project::load(&tasks)?;
+            let report = plansight::check::check_project(&project);
+            if json {
+                print_json(&report)?;
+            } else {
+                print_text(&report.render_table())?;
+            }
+            Ok(if report.any_unlocalizable() {
+                Outcome::CheckFailed
+            } else {
+                Outcome::Ok
+            })
+        }
+        Command::Advise {
+            tasks,
+            add,
+            candidates,
+            spacing,
+            write,
+            json,
+        } => {
+            let project = Project::load(&tasks)?;
+            let params = plansight::check::AdviseParams {
+                add,
+                candidates,
+                spacing_m: spacing,
+                ..Default::default()
+            };
+            let advice = plansight::check::advise(&project, &params)?;
+            if let Some(out) = &write {
+                plansight::check::write_advice_dxf(&project, &advice, out)?;
+            }
+            if json {
+                print_json(&advice)?;
+            } else {
+                print_text(&advice.render_text())?;
+            }
+            Ok(Outcome::Ok)
+        }
     }
 }
 

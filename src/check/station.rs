@@ -1,0 +1,75 @@
+//! One station of the sequence, predicted once: the scene at its task, the
+//! caster, the noise-free scan from the planned pose, and the information of
+//! its reflector and wall hits. Both `check` and `advise` start from these.
+
+use super::accuracy::{Accuracy, reflector_information};
+use crate::geom::Pose;
+use crate::landmarks::{ExtractParams, nominal_diameter};
+use crate::localize::icp::wall_fisher_information;
+use crate::sequence::{Project, Scene};
+use crate::visibility::{self, Prediction, SceneCaster};
+use nalgebra::Matrix3;
+
+/// A station with everything predicted at its planned pose.
+pub struct StationModel {
+    /// Task index.
+    pub task: usize,
+    /// The scene standing while the robot localizes there.
+    pub scene: Scene,
+    /// Its ray caster.
+    pub caster: SceneCaster,
+    /// The planned pose.
+    pub planned: Pose,
+    /// The visibility prediction at the planned pose.
+    pub prediction: Prediction,
+    /// Information of the visible reflectors' hits.
+    pub reflector_info: Matrix3<f64>,
+    /// Information of the wall and fixed-structure hits (gb-model uses both).
+    pub wall_info: Matrix3<f64>,
+}
+
+impl StationModel {
+    /// Predicts task `k` of `project`.
+    pub fn new(project: &Project, k: usize) -> StationModel {
+        let scene = project.scene_at(k);
+        let caster = SceneCaster::new(&scene);
+        let planned = project.tasks[k].planned;
+        let lidar = &project.lidar;
+        let prediction = visibility::predict(&scene, &caster, &planned, lidar);
+        let hits = caster.cast_scan(&planned, lidar);
+        let min_cos = grazing_cap(project);
+        let reflector_info =
+            reflector_information(&scene.reflectors, &hits, &planned, lidar, min_cos);
+        let wall_info = wall_fisher_information(&scene, &caster, &planned, lidar, true);
+        StationModel {
+            task: k,
+            scene,
+            caster,
+            planned,
+            prediction,
+            reflector_info,
+            wall_info,
+        }
+    }
+
+    /// Predicted accuracy of the reflector fix alone.
+    pub fn reflectors(&self) -> Accuracy {
+        Accuracy::from_information(&self.reflector_info)
+    }
+
+    /// Predicted accuracy of the wall registration alone.
+    pub fn walls(&self) -> Accuracy {
+        Accuracy::from_information(&self.wall_info)
+    }
+
+    /// Predicted accuracy of the fusion: the information sum.
+    pub fn fused(&self) -> Accuracy {
+        Accuracy::from_information(&(self.reflector_info + self.wall_info))
+    }
+}
+
+/// The reflector extractor's grazing-beam cap for this project's sensor.
+pub(crate) fn grazing_cap(project: &Project) -> f64 {
+    let d = nominal_diameter(&project.plan.reflectors).unwrap_or(0.1);
+    ExtractParams::from_lidar(&project.lidar, d).min_cos_incidence
+}
