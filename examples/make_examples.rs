@@ -1,5 +1,6 @@
 //! Regenerates the shipped example sites: `plans/seed-site.dxf`,
-//! `plans/demo-floor.dxf`, `tasks/seed-site.toml`, `tasks/demo-floor.toml`.
+//! `plans/demo-floor.dxf`, `plans/hidden-corner.dxf` and their
+//! `tasks/*.toml` (the hidden corner is built to fail `plansight check`).
 //!
 //! ```text
 //! cargo run --example make_examples

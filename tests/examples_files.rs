@@ -27,7 +27,7 @@ fn generated() -> (tempfile::TempDir, Vec<PathBuf>) {
 fn generation_is_deterministic() {
     let (a, files_a) = generated();
     let (b, files_b) = generated();
-    assert_eq!(files_a.len(), 4);
+    assert_eq!(files_a.len(), 6);
     for (fa, fb) in files_a.iter().zip(&files_b) {
         assert_eq!(fa.strip_prefix(a.path()), fb.strip_prefix(b.path()));
         assert!(
@@ -339,4 +339,29 @@ fn demo_floor_stations_lose_reflectors_as_walls_go_up() {
         vis[9].len() <= 1 && vis[10].len() <= 1,
         "room stations S10, S11: {vis:?}"
     );
+}
+
+#[test]
+fn hidden_corner_hides_every_reflector_at_the_corridor_station() {
+    let vis = visibility("hidden-corner");
+    // T1 open site; T2 south of the corridor; T3 inside it: nothing; T4 north-west.
+    assert_eq!(vis[0], ["R1", "R2", "R3", "R4"]);
+    assert_eq!(vis[1], ["R1", "R2"]);
+    assert!(vis[2].is_empty(), "T3 sees {:?}", vis[2]);
+    assert_eq!(vis[3], ["R3", "R4"]);
+    // The walls standing at T3 are the two corridor walls, both along x.
+    let (_, plan) = load("hidden-corner");
+    let tasks = tasks("hidden-corner", &plan);
+    let standing: Vec<usize> = tasks[..2].iter().flat_map(|t| t.1.clone()).collect();
+    assert_eq!(standing.len(), 2);
+    for i in standing {
+        let pts = &plan.outlines[i].2;
+        let (w, h) = (
+            pts.iter().map(|p| p[0]).fold(f64::MIN, f64::max)
+                - pts.iter().map(|p| p[0]).fold(f64::MAX, f64::min),
+            pts.iter().map(|p| p[1]).fold(f64::MIN, f64::max)
+                - pts.iter().map(|p| p[1]).fold(f64::MAX, f64::min),
+        );
+        assert!(w > 20.0 * h, "wall {} is not along x", plan.outlines[i].1);
+    }
 }

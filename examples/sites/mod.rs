@@ -8,6 +8,7 @@
 //! [`plansight::plan::PlanWriter`], which writes millimetres again.
 
 mod demo;
+mod hidden;
 mod seed;
 mod write_dxf;
 mod write_toml;
@@ -148,9 +149,9 @@ impl Site {
     }
 }
 
-/// Both example sites.
+/// Every example site: the seed site, the demo floor and the hidden corner.
 pub fn all() -> Vec<Site> {
-    vec![seed::site(), demo::site()]
+    vec![seed::site(), demo::site(), hidden::site()]
 }
 
 /// Writes `plans/<name>.dxf` and `tasks/<name>.toml` for every site under

@@ -6,12 +6,8 @@
 //! Information in 1/m² (x, y) and 1/rad² (θ); reported σ in millimetres and
 //! degrees; directions in degrees counter-clockwise from the drawing's +x.
 
-use crate::geom::{Point, Pose};
-use crate::lidar::LidarModel;
-use crate::plan::Reflector;
 use crate::verify::Tolerance;
-use crate::visibility::{Hit, Target};
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 /// Lever arm (metres) that puts heading information on the scale of position
@@ -179,132 +175,11 @@ fn direction_deg(x: f64, y: f64) -> f64 {
     if d >= 180.0 - 1e-9 { 0.0 } else { d }
 }
 
-/// The reflector-beam accumulator of one reflector: centre information in the
-/// robot frame as the known-radius fit weights it, and the "sandwich" term that
-/// makes capped (grazing) beams count for what they really carry.
-#[derive(Clone, Copy, Debug, Default)]
-struct CentreFit {
-    a: Matrix2<f64>,
-    b: Matrix2<f64>,
-    hits: usize,
-}
-
-impl CentreFit {
-    /// Adds the beam that returns from the circle (centre `m`, radius `rho`,
-    /// robot frame) at robot-frame point `p`. The extractor's fit uses the range
-    /// residual (weight 1/(σ² cos²ψ)) unless cos ψ < `min_cos`, where it uses
-    /// the geometric distance / `min_cos` (landmarks::circle_fit).
-    fn add(&mut self, p: &Point, m: &Point, rho: f64, sigma2: f64, min_cos: f64) {
-        let r = p.coords.norm();
-        if r <= 0.0 || rho <= 0.0 {
-            return;
-        }
-        let n = (p - m) / rho;
-        let v = p.coords / r;
-        let cos = (-n.dot(&v)).abs().max(1e-9);
-        let nn = n * n.transpose();
-        if cos >= min_cos {
-            let w = nn / (sigma2 * cos * cos);
-            self.a += w;
-            self.b += w;
-        } else {
-            // Residual e = geo / min_cos, var(e) = σ² cos² / min_cos².
-            let mc2 = min_cos * min_cos;
-            self.a += nn / (sigma2 * mc2);
-            self.b += nn * (cos * cos) / (sigma2 * mc2 * mc2);
-        }
-        self.hits += 1;
-    }
-
-    /// Centre information: (A⁻¹ B A⁻¹)⁻¹ = A B⁻¹ A, or A when B is singular.
-    fn information(&self) -> Matrix2<f64> {
-        match self.b.try_inverse() {
-            Some(bi) if self.hits >= 2 => self.a * bi * self.a,
-            _ => self.a,
-        }
-    }
-}
-
-/// The pose information of a reflector centre `center_robot` (robot frame) with
-/// centre information `ic` (robot frame): Jᵀ I_c J, J = [−Rᵀ | −S m] (notes §3b).
-pub fn centre_to_pose_information(
-    ic: &Matrix2<f64>,
-    center_robot: &Point,
-    world_from_robot: &Pose,
-) -> Matrix3<f64> {
-    let rt = world_from_robot.rotation.inverse().to_rotation_matrix();
-    let rt = rt.matrix();
-    let m = center_robot;
-    let j = Matrix2x3::new(
-        -rt[(0, 0)],
-        -rt[(0, 1)],
-        m.y,
-        -rt[(1, 0)],
-        -rt[(1, 1)],
-        -m.x,
-    );
-    j.transpose() * ic * j
-}
-
-/// Pose information of the reflectors the scan `hits` (cast from
-/// `world_from_robot`) returns from, counting only reflectors with at least
-/// `lidar.min_reflector_hits` returns (the prediction's "visible"). Each beam's
-/// own hit is used, so a partly hidden reflector counts its unhidden beams only.
-/// `min_cos` is the extractor's grazing cap (`ExtractParams::min_cos_incidence`).
-pub fn reflector_information(
-    reflectors: &[Reflector],
-    hits: &[Option<Hit>],
-    world_from_robot: &Pose,
-    lidar: &LidarModel,
-    min_cos: f64,
-) -> Matrix3<f64> {
-    let sigma2 = lidar.range_sigma_m.powi(2).max(f64::MIN_POSITIVE);
-    let mut fits = vec![CentreFit::default(); reflectors.len()];
-    for h in hits.iter().flatten() {
-        if let Target::Reflector(i) = h.target
-            && h.range >= lidar.min_range_m
-            && let (Some(fit), Some(r)) = (fits.get_mut(i), reflectors.get(i))
-        {
-            let p = world_from_robot.inverse_transform_point(&h.point);
-            let m = world_from_robot.inverse_transform_point(&r.center);
-            fit.add(&p, &m, r.diameter / 2.0, sigma2, min_cos);
-        }
-    }
-    let mut fim = Matrix3::zeros();
-    for (fit, r) in fits.iter().zip(reflectors) {
-        if fit.hits >= lidar.min_reflector_hits {
-            let m = world_from_robot.inverse_transform_point(&r.center);
-            fim += centre_to_pose_information(&fit.information(), &m, world_from_robot);
-        }
-    }
-    fim
-}
-
-/// Pose information of one reflector seen by the given beams only: `beams` are
-/// (robot-frame hit point) of every beam that returns from it.
-pub(crate) fn one_reflector_information(
-    points: &[Point],
-    center_world: &Point,
-    radius: f64,
-    world_from_robot: &Pose,
-    lidar: &LidarModel,
-    min_cos: f64,
-) -> Matrix3<f64> {
-    let sigma2 = lidar.range_sigma_m.powi(2).max(f64::MIN_POSITIVE);
-    let m = world_from_robot.inverse_transform_point(center_world);
-    let mut fit = CentreFit::default();
-    for p in points {
-        fit.add(p, &m, radius, sigma2, min_cos);
-    }
-    centre_to_pose_information(&fit.information(), &m, world_from_robot)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::pose;
-    use crate::localize::reflector_centre_information;
     use approx::assert_relative_eq;
+    use nalgebra::Matrix2;
 
     fn tol() -> Tolerance {
         Tolerance {
@@ -370,36 +245,5 @@ mod tests {
         let acc = Accuracy::from_information(&i);
         assert_relative_eq!(acc.weakest.direction_deg.unwrap(), 30.0, epsilon = 1e-6);
         assert_relative_eq!(acc.weakest.sigma_mm.unwrap(), 10.0, epsilon = 1e-6);
-    }
-
-    #[test]
-    fn head_on_beams_match_the_crate_centre_information() {
-        // Without grazing beams (cap 0) the fit's information is the crate's
-        // known-radius centre information.
-        let lidar = LidarModel::default();
-        let world_from_robot = pose(0.3, -0.2, 0.4);
-        let c = Point::new(2.5, 1.0);
-        let m = world_from_robot.inverse_transform_point(&c);
-        let (ic, hits) = reflector_centre_information(&m, 0.05, &lidar);
-        // The same beams, cast analytically.
-        let mut pts = Vec::new();
-        for i in 0..lidar.beam_count() {
-            let a = lidar.beam_angle(i);
-            let v = crate::geom::Vec2::new(a.cos(), a.sin());
-            let along = v.dot(&m.coords);
-            let lat = v.x * m.y - v.y * m.x;
-            if lat.abs() < 0.05 && along > 0.0 {
-                pts.push(Point::from(
-                    v * (along - (0.05f64.powi(2) - lat * lat).sqrt()),
-                ));
-            }
-        }
-        assert_eq!(pts.len(), hits);
-        let got = one_reflector_information(&pts, &c, 0.05, &world_from_robot, &lidar, 0.0);
-        let want = centre_to_pose_information(&ic, &m, &world_from_robot);
-        assert_relative_eq!(got, want, max_relative = 1e-9);
-        // The grazing cap only ever removes information.
-        let capped = one_reflector_information(&pts, &c, 0.05, &world_from_robot, &lidar, 0.3);
-        assert!((want - capped).symmetric_eigen().eigenvalues.min() > -1e-6 * want.norm());
     }
 }

@@ -7,8 +7,13 @@
 //! Metres, drawing frame.
 
 use super::advise::{AdviseError, AdviseParams};
-use crate::geom::{Point, Segment, Vec2};
+use super::reflector_info::one_reflector_information;
+use super::station::StationModel;
+use crate::geom::{Point, Segment, Vec2, wrap_angle};
+use crate::lidar::LidarModel;
 use crate::plan::{Geometry, SitePlan};
+use nalgebra::Matrix3;
+use std::f64::consts::TAU;
 use std::str::FromStr;
 
 /// More candidates than this is a spacing mistake (and minutes of work).
@@ -121,7 +126,7 @@ fn along(g: &Geometry, offset: f64, spacing: f64, out: &mut Vec<Point>) {
         Geometry::Polyline { .. } => {
             for s in g.segments() {
                 let len = s.length();
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     continue;
                 }
                 let d = (s.b - s.a) / len;
@@ -190,6 +195,71 @@ fn contains(poly: &[Point], p: &Point) -> bool {
         }
     }
     inside
+}
+
+/// The pose information a reflector of `radius` at `c` adds at station `s`,
+/// or `None` when fewer than `min_reflector_hits` beams reach it. Only the
+/// beams toward it are cast, each up to the candidate's surface.
+pub(crate) fn candidate_information(
+    s: &StationModel,
+    c: &Point,
+    radius: f64,
+    lidar: &LidarModel,
+    min_cos: f64,
+) -> Option<Matrix3<f64>> {
+    let m = s.planned.inverse_transform_point(c);
+    let d = m.coords.norm();
+    if d <= radius || d - radius > lidar.max_range_m || d - radius < lidar.min_range_m {
+        return None;
+    }
+    let bearing = m.y.atan2(m.x);
+    let half = (radius / d).asin();
+    let origin = Point::from(s.planned.translation.vector);
+    let heading = s.planned.rotation.angle();
+    let mut points = Vec::new();
+    for i in beams_toward(lidar, bearing, half) {
+        let a = lidar.beam_angle(i);
+        let v = Vec2::new(a.cos(), a.sin());
+        let along = v.dot(&m.coords);
+        let lat = v.x * m.y - v.y * m.x;
+        if lat.abs() >= radius || along <= 0.0 {
+            continue;
+        }
+        let r = along - (radius * radius - lat * lat).sqrt();
+        if r < lidar.min_range_m || r > lidar.max_range_m {
+            continue;
+        }
+        let w = Vec2::new((heading + a).cos(), (heading + a).sin());
+        if s.caster.cast_ray(&origin, &w, r).is_some() {
+            continue; // something stands in front of it
+        }
+        points.push(Point::from(v * r));
+    }
+    (points.len() >= lidar.min_reflector_hits)
+        .then(|| one_reflector_information(&points, c, radius, &s.planned, lidar, min_cos))
+}
+
+/// Indices of the beams within `half` of `bearing` (robot frame).
+fn beams_toward(lidar: &LidarModel, bearing: f64, half: f64) -> Vec<usize> {
+    let n = lidar.beam_count();
+    let res = lidar.resolution_rad();
+    if n == 0 || res.is_nan() || res <= 0.0 {
+        return Vec::new();
+    }
+    let full = (lidar.fov_deg - 360.0).abs() < 1e-9;
+    let rel = (bearing - lidar.first_beam_deg.to_radians()).rem_euclid(TAU);
+    let centre = (rel / res).round() as i64;
+    let k = (half / res).ceil() as i64 + 1;
+    (centre - k..=centre + k)
+        .filter_map(|j| {
+            if full {
+                Some(j.rem_euclid(n as i64) as usize)
+            } else {
+                (0..n as i64).contains(&j).then_some(j as usize)
+            }
+        })
+        .filter(|&i| wrap_angle(lidar.beam_angle(i) - bearing).abs() <= half)
+        .collect()
 }
 
 #[cfg(test)]

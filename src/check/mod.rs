@@ -10,9 +10,11 @@
 //! # Model (notes "accuracy-and-speed-limits" §3)
 //! - **Reflectors**: for every beam of the noise-free scan from the planned pose
 //!   that returns from a visible reflector, the known-radius centre information
-//!   nnᵀ/(σ² cos²ψ), weighted as the extractor's fit weights it (grazing beams,
-//!   cos ψ below its cap, through the sandwich A B⁻¹ A). Each centre enters the
-//!   pose information as Jᵀ I_c J with J = [−Rᵀ | −S m].
+//!   nnᵀ/(σ² cos²ψ); beams more grazing than the extractor's cap (cos ψ < 0.3)
+//!   add none (their linearised information is not realised by the fit when σ
+//!   is comparable to the radius; validated against the Monte Carlo of the
+//!   real extractor, conservative in heading at short range). Each centre enters the pose information as
+//!   Jᵀ I_c J with J = [−Rᵀ | −S m].
 //! - **Walls**: [`wall_fisher_information`](crate::localize::icp::wall_fisher_information)
 //!   of the standing walls and the fixed structures (gb-model uses both).
 //! - **Fused**: the sum of the two informations. Its inverse is the predicted
@@ -32,15 +34,18 @@
 //! the drawing frame.
 
 mod accuracy;
+mod advice;
 mod advise;
 mod candidates;
+mod reflector_info;
 mod report;
 mod station;
 mod write;
 
-pub use accuracy::{Accuracy, Verdict, Weakest, centre_to_pose_information, reflector_information};
+pub use accuracy::{Accuracy, Verdict, Weakest};
 pub use advise::{Advice, AdviseError, AdviseParams, AdvisedPosition, TaskVerdict, advise};
 pub use candidates::{CandidateSource, default_spacing};
+pub use reflector_info::{centre_to_pose_information, reflector_information};
 pub use report::{CheckReport, ReflectorLoss, StationCheck, check_project};
 pub use station::StationModel;
 pub use write::write_advice_dxf;

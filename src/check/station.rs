@@ -2,7 +2,8 @@
 //! caster, the noise-free scan from the planned pose, and the information of
 //! its reflector and wall hits. Both `check` and `advise` start from these.
 
-use super::accuracy::{Accuracy, reflector_information};
+use super::accuracy::Accuracy;
+use super::reflector_info::reflector_information;
 use crate::geom::Pose;
 use crate::landmarks::{ExtractParams, nominal_diameter};
 use crate::localize::icp::wall_fisher_information;
