@@ -19,11 +19,11 @@ fn shipped(name: &str) -> Project {
     Project::load(format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
 }
 
-/// Stations where the estimator, not the prediction, falls short: gb-model
-/// reaches 4.3× the wall bound in x at seed-site `k` (also printed by
-/// tests/gb_model.rs), where the only x-facing plate is 0.42 m away. Listed
-/// so the test says when the estimator catches up.
-const ESTIMATOR_SHORTFALL: &[(&str, &str)] = &[("seed-site", "k")];
+/// Stations where the estimator, not the prediction, falls short, listed so
+/// the test says when the estimator catches up. Empty since gb-model stopped
+/// matching the hidden faces where two plates abut (seed-site `k` was 4.3× the
+/// wall bound in x before).
+const ESTIMATOR_SHORTFALL: &[(&str, &str)] = &[];
 
 /// Validates every station of `p` whose source can be checked: reflectors at
 /// condition 1, walls at condition 3, at condition 2 the fusion when both

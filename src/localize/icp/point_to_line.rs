@@ -150,8 +150,9 @@ pub fn register_points_to_lines(
     if !(x.is_finite() && y.is_finite() && th.is_finite()) {
         return Err(IcpError::BadPrior);
     }
-    // ±8σ: a straight run then has a scatter ratio of ~3σ²/(8σ)² ≈ 0.05, well under the 0.25 cut.
-    let tangents = scan_tangents(points, (8.0 * params.sigma_m).max(0.03), 0.1);
+    // ±5σ: a straight run then has a scatter ratio of ~3σ²/(5σ)² ≈ 0.12, under the 0.25 cut;
+    // wider windows straddle more corners (worse on the seed site's ring of plates).
+    let tangents = scan_tangents(points, (5.0 * params.sigma_m).max(0.03), 0.1);
     let mean_range =
         (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
