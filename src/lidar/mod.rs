@@ -1,17 +1,23 @@
-//! `lidar`: the sensor model (`[lidar]` in the task file); scans, the simulator and
-//! scan readers follow in later issues.
+//! `lidar`: the sensor model (`[lidar]` in the task file), scans, the simulator,
+//! CSV scans, and real scans in: ROS 2 bags and CARMEN logs ([`bag`]), matched
+//! to tasks by [`stations`].
 //!
 //! # Units
 //! Beam angles in radians in the robot frame (0 = forward, counter-clockwise
 //! positive); ranges in metres.
 
+pub mod bag;
+mod carmen;
 mod csv;
 mod scan;
 mod simulate;
+pub mod stations;
 
+pub use bag::{BagError, BagScans, read_bag, read_timed_scans};
 pub use csv::{ScanFileError, parse_scan_csv, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
 pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
+pub use stations::{StationTiming, StopParams, scans_for_tasks};
 
 use serde::{Deserialize, Serialize};
 
