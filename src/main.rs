@@ -54,6 +54,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// List what a ROS 2 bag (MCAP) or CARMEN log holds: topics, message counts,
+    /// rate, beam layout, range limits, intensity range.
+    Scans {
+        /// The rosbag2 directory, its `.mcap` file, or a CARMEN log (plain or .gz).
+        path: PathBuf,
+        /// Only decode this LaserScan topic.
+        #[arg(long)]
+        topic: Option<String>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// What a command wants the process to exit with.
@@ -117,6 +129,15 @@ fn run(opts: Opts) -> Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Predict { tasks, task, json } => predict(&tasks, task.as_deref(), json),
+        Command::Scans { path, topic, json } => {
+            let report = plansight::lidar::bag::describe_scans(&path, topic.as_deref())?;
+            if json {
+                print_json(&report)?;
+            } else {
+                print_text(&report.render_text())?;
+            }
+            Ok(Outcome::Ok)
+        }
     }
 }
 
