@@ -68,6 +68,16 @@ enum Command {
         /// Read scans from DIR/<task-id>.csv instead of simulating them.
         #[arg(long, value_name = "DIR")]
         scans: Option<PathBuf>,
+        /// Take the scans from a ROS 2 bag (directory or .mcap) or a CARMEN log.
+        #[arg(long, value_name = "PATH", conflicts_with = "scans")]
+        bag: Option<PathBuf>,
+        /// With --bag: a `task_id,time` CSV naming when the robot stood at each
+        /// station (default: detect the robot's stops and take them in order).
+        #[arg(long, value_name = "CSV", requires = "bag")]
+        stations: Option<PathBuf>,
+        /// With --bag: the LaserScan topic (default: the only one).
+        #[arg(long, requires = "bag")]
+        topic: Option<String>,
         /// Output directory (default out/<task-file-stem>/).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -182,9 +192,15 @@ fn main() -> ExitCode {
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
-    e.chain()
-        .filter_map(|c| c.downcast_ref::<std::io::Error>())
-        .any(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .map(|io| io.kind())
+            .or_else(|| {
+                c.downcast_ref::<serde_json::Error>()
+                    .and_then(|j| j.io_error_kind())
+            })
+            == Some(std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 fn run(opts: Opts) -> Result<Outcome> {
@@ -220,6 +236,9 @@ fn run(opts: Opts) -> Result<Outcome> {
         Command::Run {
             tasks,
             scans,
+            bag,
+            stations,
+            topic,
             out,
             seed,
             resume,
@@ -233,6 +252,7 @@ fn run(opts: Opts) -> Result<Outcome> {
             let args = run::RunArgs {
                 tasks,
                 scans,
+                bag: bag.map(|b| (b, stations, topic)),
                 out,
                 seed,
                 resume,

@@ -3,7 +3,9 @@
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use plansight::lidar::{Scan, write_scan_csv};
+use plansight::lidar::{
+    Scan, StationTiming, StopParams, read_timed_scans, scans_for_tasks, write_scan_csv,
+};
 use plansight::pipeline::{RunHeader, RunLog, Runner, ScanSource, StationRecord, read_log};
 use plansight::report::{RunReport, Summary, summary_table, write_html};
 use plansight::sequence::Project;
@@ -20,6 +22,8 @@ const SEED_PLAN: &[u8] = include_bytes!("../../plans/seed-site.dxf");
 pub struct RunArgs {
     pub tasks: Option<PathBuf>,
     pub scans: Option<PathBuf>,
+    /// A bag or log, with the optional stations CSV and topic.
+    pub bag: Option<(PathBuf, Option<PathBuf>, Option<String>)>,
     pub out: Option<PathBuf>,
     pub seed: u64,
     pub resume: bool,
@@ -70,14 +74,23 @@ pub fn run(a: RunArgs) -> Result<bool> {
         None => materialize_example(&out)?,
     };
     let project = Project::load(&tasks)?;
-    let source = match &a.scans {
-        Some(dir) => {
+    let source = match (&a.scans, &a.bag) {
+        (Some(dir), _) => {
             if !dir.is_dir() {
                 bail!("--scans {}: not a directory", dir.display());
             }
             ScanSource::CsvDir(dir.clone())
         }
-        None => simulator(&project, a.offsets)?,
+        (None, Some((bag, stations, topic))) => {
+            let timed = read_timed_scans(bag, topic.as_deref())?;
+            let ids: Vec<String> = project.tasks.iter().map(|t| t.id.clone()).collect();
+            let by = match stations {
+                Some(csv) => StationTiming::Csv(csv.clone()),
+                None => StationTiming::Stops(StopParams::default()),
+            };
+            ScanSource::Given(scans_for_tasks(&timed, &ids, &by)?)
+        }
+        (None, None) => simulator(&project, a.offsets)?,
     };
     let header = RunHeader {
         plansight_run: 1,
