@@ -1,0 +1,299 @@
+//! Localization speed on simulated scans of the shipped sites (issue 5, "Speed
+//! to reach"), single thread:
+//! - `gb_model/*`: model-aided Gb-ICP (`locate_on_walls`) with a prebuilt
+//!   `WallModel`: seed-site stations g, i, k (0.17°: 2,117 beams) and demo-floor
+//!   stations (0.1°: 3,600 beams);
+//! - `reflectors/seed_b`: reflector extraction + trilateration;
+//! - `full/seed_*`: extraction + trilateration + gb-model + information fusion;
+//! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
+//!   seed stations (`all-icp`, `all-kdt-icp`, `gb-kdt-icp`);
+//! - `wall_model_build/*`: the lookup grid, once per scene state.
+//!
+//! Run with `taskset -c 0 cargo bench --bench localize`. Times are on-CPU time
+//! of the bench thread (`CLOCK_THREAD_CPUTIME_ID`, see `support/cpu_time.rs`).
+
+#[path = "support/cpu_time.rs"]
+mod cpu_time;
+
+use cpu_time::CpuTime;
+use criterion::{Criterion, SamplingMode, criterion_group, criterion_main};
+use plansight::geom::{Point, Pose, wrap_angle};
+use plansight::landmarks::{ExtractParams, extract_reflectors, nominal_diameter};
+use plansight::lidar::{Scan, SimParams, draw_true_pose, simulate_scan};
+use plansight::localize::fusion::{CHI2_3DOF_999, Fusion, PoseEstimate, fuse_information};
+use plansight::localize::icp::{
+    NeighbourSearch, PointToLineParams, PointToPointParams, WallModel, locate_on_walls,
+    register_points_to_points,
+};
+use plansight::localize::{LocalizeParams, locate_with_reflectors};
+use plansight::sequence::{Project, Scene};
+use plansight::visibility::{SceneCaster, Target};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn project(name: &str) -> Project {
+    Project::load(format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR")))
+        .expect("shipped task file loads")
+}
+
+/// One station: its scene, model, a simulated scan from a true pose near the plan,
+/// and which beams the prediction at the planned pose labels as built walls.
+struct Station {
+    scene: Scene,
+    model: WallModel,
+    planned: Pose,
+    truth: Pose,
+    scan: Scan,
+    wall_beams: Vec<bool>,
+}
+
+fn station(p: &Project, id: &str, seed: u64) -> Station {
+    let k = p.task_index(id).expect("station exists");
+    let scene = p.scene_at(k);
+    let caster = SceneCaster::new(&scene);
+    let planned = p.tasks[k].planned;
+    let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), seed);
+    let scan = simulate_scan(&caster, &truth, &p.lidar, &SimParams::default(), seed).scan;
+    let wall_beams = caster
+        .cast_scan(&planned, &p.lidar)
+        .iter()
+        .map(|h| h.is_some_and(|h| matches!(h.target, Target::Wall(_))))
+        .collect();
+    Station {
+        model: WallModel::new(&scene, true, &[], 0.3),
+        scene,
+        planned,
+        truth,
+        scan,
+        wall_beams,
+    }
+}
+
+fn wall_params(p: &Project) -> PointToLineParams {
+    PointToLineParams {
+        sigma_m: p.lidar.range_sigma_m,
+        ..Default::default()
+    }
+}
+
+fn error_mm_mdeg(got: &Pose, truth: &Pose) -> (f64, f64) {
+    (
+        (got.translation.vector - truth.translation.vector).norm() * 1e3,
+        wrap_angle(got.rotation.angle() - truth.rotation.angle()).to_degrees() * 1e3,
+    )
+}
+
+/// Reflector fix + gb-model + fusion: the per-station work of `fused`.
+fn locate_fused(p: &Project, s: &Station, extract: &ExtractParams) -> Result<Pose, String> {
+    let dets = extract_reflectors(&s.scan, extract);
+    let fix = locate_with_reflectors(
+        &dets,
+        &s.scene.reflectors,
+        Some(&s.planned),
+        &LocalizeParams::default(),
+    );
+    let walls = locate_on_walls(
+        &s.model,
+        &s.scan,
+        &s.planned,
+        p.lidar.intensity_threshold,
+        &wall_params(p),
+    )
+    .map_err(|e| e.to_string())?;
+    let w = PoseEstimate {
+        pose: walls.pose,
+        covariance: walls.covariance,
+    };
+    let (Some(pose), Some(covariance)) = (fix.pose, fix.covariance) else {
+        return Ok(w.pose);
+    };
+    let r = PoseEstimate { pose, covariance };
+    match fuse_information(&r, &w, CHI2_3DOF_999) {
+        Fusion::Consistent { estimate, .. } => Ok(estimate.pose),
+        Fusion::Inconsistent { d2 } => Err(format!(
+            "inconsistent, d² = {d2:.1}: reflectors {:?} walls {:?}",
+            r.pose, w.pose
+        )),
+    }
+}
+
+fn extract_params(p: &Project, scene: &Scene) -> ExtractParams {
+    ExtractParams::from_lidar(
+        &p.lidar,
+        nominal_diameter(&scene.reflectors).unwrap_or(0.06),
+    )
+}
+
+fn bench_gb_model(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
+    let mut g = c.benchmark_group("gb_model");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    let cases = [("g", seed), ("i", seed), ("k", seed)]
+        .into_iter()
+        .map(|(id, p)| (format!("seed_{id}"), p, station(p, id, 7)))
+        .chain(
+            ["S4", "S8", "final"]
+                .into_iter()
+                .map(|id| (format!("demo_{id}"), demo, station(demo, id, 7))),
+        );
+    for (name, p, s) in cases {
+        let params = wall_params(p);
+        let r = locate_on_walls(
+            &s.model,
+            &s.scan,
+            &s.planned,
+            p.lidar.intensity_threshold,
+            &params,
+        )
+        .expect("walls in view");
+        let (e, h) = error_mm_mdeg(&r.pose, &s.truth);
+        eprintln!(
+            "gb_model/{name}: {} beams, {} inliers, {} iterations, error {e:.2} mm {h:.1} mdeg",
+            s.scan.len(),
+            r.inliers,
+            r.iterations
+        );
+        g.bench_function(&name, |b| {
+            b.iter(|| {
+                locate_on_walls(
+                    &s.model,
+                    black_box(&s.scan),
+                    &s.planned,
+                    p.lidar.intensity_threshold,
+                    &params,
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+fn bench_reflectors_and_fusion(c: &mut Criterion<CpuTime>, seed: &Project) {
+    let mut g = c.benchmark_group("reflectors");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    let s = station(seed, "b", 7);
+    let extract = extract_params(seed, &s.scene);
+    let fix = locate_with_reflectors(
+        &extract_reflectors(&s.scan, &extract),
+        &s.scene.reflectors,
+        Some(&s.planned),
+        &LocalizeParams::default(),
+    );
+    eprintln!(
+        "reflectors/seed_b: {} used, status {:?}, error {:?}",
+        fix.used.len(),
+        fix.status,
+        fix.pose.map(|p| error_mm_mdeg(&p, &s.truth))
+    );
+    g.bench_function("seed_b", |b| {
+        b.iter(|| {
+            let dets = extract_reflectors(black_box(&s.scan), &extract);
+            locate_with_reflectors(
+                &dets,
+                &s.scene.reflectors,
+                Some(&s.planned),
+                &LocalizeParams::default(),
+            )
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("full");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    for id in ["e", "g"] {
+        let s = station(seed, id, 7);
+        let extract = extract_params(seed, &s.scene);
+        // Timed either way: an inconsistent pair costs the same work.
+        match locate_fused(seed, &s, &extract) {
+            Ok(fused) => eprintln!(
+                "full/seed_{id}: error {:?}",
+                error_mm_mdeg(&fused, &s.truth)
+            ),
+            Err(e) => eprintln!("full/seed_{id}: {e}"),
+        }
+        g.bench_function(format!("seed_{id}"), |b| {
+            b.iter(|| locate_fused(seed, black_box(&s), &extract))
+        });
+    }
+    g.finish();
+}
+
+/// Robot-frame points of the scan; only the predicted wall beams when `walls_only`.
+fn points(s: &Station, walls_only: bool) -> Vec<Point> {
+    (0..s.scan.len())
+        .filter(|&i| !walls_only || s.wall_beams[i])
+        .filter_map(|i| s.scan.point(i))
+        .collect()
+}
+
+fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project) {
+    let mut g = c.benchmark_group("scan_to_scan");
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    // Station g's scan (placed in the world at its true pose) is the target of i's.
+    let (prev, cur) = (station(seed, "g", 7), station(seed, "i", 8));
+    for (name, search, walls_only) in [
+        ("all_icp", NeighbourSearch::BruteForce, false),
+        ("all_kdt_icp", NeighbourSearch::KdTree, false),
+        ("gb_kdt_icp", NeighbourSearch::KdTree, true),
+    ] {
+        let target: Vec<Point> = points(&prev, walls_only)
+            .iter()
+            .map(|q| prev.truth * q)
+            .collect();
+        let source = points(&cur, walls_only);
+        let params = PointToPointParams {
+            search,
+            ..Default::default()
+        };
+        let r = register_points_to_points(&source, &target, &cur.planned, &params)
+            .expect("adjacent scans overlap");
+        let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
+        eprintln!(
+            "scan_to_scan/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
+            source.len(),
+            target.len(),
+            r.iterations
+        );
+        g.bench_function(name, |b| {
+            b.iter(|| register_points_to_points(black_box(&source), &target, &cur.planned, &params))
+        });
+    }
+    g.finish();
+}
+
+fn bench_model_build(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
+    let mut g = c.benchmark_group("wall_model_build");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    for (name, p) in [("seed_final", seed), ("demo_final", demo)] {
+        let scene = p.scene_at(p.tasks.len() - 1);
+        g.bench_function(name, |b| {
+            b.iter(|| WallModel::new(black_box(&scene), true, &[], 0.3))
+        });
+    }
+    g.finish();
+}
+
+fn bench(c: &mut Criterion<CpuTime>) {
+    let (seed, demo) = (project("seed-site"), project("demo-floor"));
+    bench_gb_model(c, &seed, &demo);
+    bench_reflectors_and_fusion(c, &seed);
+    bench_scan_to_scan(c, &seed);
+    bench_model_build(c, &seed, &demo);
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().with_measurement(CpuTime);
+    targets = bench
+}
+criterion_main!(benches);
