@@ -2,7 +2,7 @@
 //! cells list every segment that can be the nearest within the gate distance.
 //! Built once per scene state; queried for every scan point at every iteration.
 
-use crate::geom::{Aabb, Point, Segment};
+use crate::geom::{Aabb, Point, Segment, Vec2};
 
 /// A model segment with its unit normal, ready for point-to-line residuals.
 #[derive(Clone, Copy, Debug)]
@@ -51,6 +51,9 @@ pub struct SegmentGrid {
     starts: Vec<u32>,
     items: Vec<u32>,
     gate: f64,
+    /// Per segment, b − a and |b − a|² exactly as `Segment::closest` computes them,
+    /// so the per-query distances need no recomputation of either.
+    dirs: Vec<(Vec2, f64)>,
 }
 
 impl SegmentGrid {
@@ -134,7 +137,15 @@ impl SegmentGrid {
             items.extend_from_slice(list);
         }
         starts.push(items.len() as u32);
+        let dirs = segments
+            .iter()
+            .map(|s| {
+                let d = s.segment.b - s.segment.a;
+                (d, d.norm_squared())
+            })
+            .collect();
         SegmentGrid {
+            dirs,
             segments,
             origin,
             cell,
@@ -165,23 +176,7 @@ impl SegmentGrid {
     /// The nearest segment to `p` within the gate: its index and distance.
     /// `None` outside the grid or when nothing is within the gate.
     pub fn nearest(&self, p: &Point) -> Option<(usize, f64)> {
-        if !(p.x.is_finite() && p.y.is_finite()) {
-            return None;
-        }
-        let fx = (p.x - self.origin.x) / self.cell;
-        let fy = (p.y - self.origin.y) / self.cell;
-        if fx < 0.0 || fy < 0.0 || fx >= self.nx as f64 || fy >= self.ny as f64 {
-            return None;
-        }
-        let c = fy as usize * self.nx + fx as usize;
-        let mut best: Option<(usize, f64)> = None;
-        for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
-            let d = self.segments[i as usize].segment.distance(p);
-            if d <= self.gate && best.is_none_or(|(_, bd)| d < bd) {
-                best = Some((i as usize, d));
-            }
-        }
-        best
+        self.nearest_accepted(p, |_, _| true)
     }
 
     /// Like [`nearest`](Self::nearest), but only among segments `accept` allows
@@ -191,24 +186,84 @@ impl SegmentGrid {
         p: &Point,
         accept: impl Fn(&ModelSegment) -> bool,
     ) -> Option<(usize, f64)> {
+        self.nearest_accepted(p, |_, s| accept(s))
+    }
+
+    /// The search behind [`nearest_where`](Self::nearest_where); `accept` also gets
+    /// the segment's index. Candidates are compared on squared distances, with the
+    /// square root taken only to break near-ties exactly as comparing distances
+    /// would (the first of equal distances wins), and once for the answer.
+    pub(crate) fn nearest_accepted(
+        &self,
+        p: &Point,
+        accept: impl Fn(usize, &ModelSegment) -> bool,
+    ) -> Option<(usize, f64)> {
         let fx = (p.x - self.origin.x) / self.cell;
         let fy = (p.y - self.origin.y) / self.cell;
+        // Also rejects NaN coordinates.
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
             return None;
         }
         let c = fy as usize * self.nx + fx as usize;
-        let mut best: Option<(usize, f64)> = None;
+        let gate2 = self.gate * self.gate;
+        let mut best: Option<(usize, f64)> = None; // (index, squared distance)
         for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
-            let s = &self.segments[i as usize];
-            if !accept(s) {
+            let i = i as usize;
+            if !accept(i, &self.segments[i]) {
                 continue;
             }
-            let d = s.segment.distance(p);
-            if d <= self.gate && best.is_none_or(|(_, bd)| d < bd) {
-                best = Some((i as usize, d));
+            let s2 = self.distance2(i, p);
+            if within_squared(s2, self.gate, gate2) && best.is_none_or(|(_, b2)| closer(s2, b2)) {
+                best = Some((i, s2));
             }
         }
-        best
+        best.map(|(i, s2)| (i, s2.sqrt()))
+    }
+
+    /// Squared distance from `p` to segment `i`, the same arithmetic as
+    /// `Segment::distance` before its square root.
+    #[inline]
+    fn distance2(&self, i: usize, p: &Point) -> f64 {
+        let a = self.segments[i].segment.a;
+        let (d, l2) = self.dirs[i];
+        let t = if l2 > 0.0 {
+            ((p - a).dot(&d) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        ((a + d * t) - p).norm_squared()
+    }
+}
+
+/// `√s ≤ r` for a squared norm `s` and `r2 = r²`, decided without the square root
+/// unless `s` is within rounding of `r2`, where the exact test decides: the same
+/// answer as comparing `√s`, bit for bit.
+#[inline]
+pub(crate) fn within_squared(s: f64, r: f64, r2: f64) -> bool {
+    if s < r2 * (1.0 - 1e-9) {
+        true
+    } else if s > r2 * (1.0 + 1e-9) {
+        false
+    } else {
+        s.sqrt() <= r
+    }
+}
+
+/// `d.norm() <= r` via [`within_squared`].
+#[inline]
+pub(crate) fn within(d: &Vec2, r: f64, r2: f64) -> bool {
+    within_squared(d.norm_squared(), r, r2)
+}
+
+/// `√s < √b` for squared distances, exact as [`within_squared`].
+#[inline]
+fn closer(s: f64, b: f64) -> bool {
+    if s < b * (1.0 - 1e-9) {
+        true
+    } else if s > b * (1.0 + 1e-9) {
+        false
+    } else {
+        s.sqrt() < b.sqrt()
     }
 }
 

@@ -7,7 +7,7 @@
 //! of iterations because the residual is linear in t and nearly so in θ
 //! (Censi, ICRA 2008; the notes' §3a).
 
-use super::grid::SegmentGrid;
+use super::grid::{SegmentGrid, within};
 use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
 use nalgebra::{Matrix3, Vector3};
 
@@ -155,6 +155,8 @@ pub fn register_points_to_lines(
         (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
     let mut matches: Vec<Match> = Vec::with_capacity(points.len());
+    let mut facing: Vec<bool> = Vec::with_capacity(grid.segments().len());
+    let mut abs: Vec<f64> = Vec::with_capacity(points.len());
     let mut iterations = 0;
     let mut converged = false;
     let h = loop {
@@ -165,6 +167,7 @@ pub fn register_points_to_lines(
             (x, y, th),
             gate,
             params,
+            &mut facing,
             &mut matches,
         );
         if matches.len() < MIN_MATCHES {
@@ -190,7 +193,8 @@ pub fn register_points_to_lines(
         y += step.y;
         th = wrap_angle(th + step.z);
         // Adaptive gate: a robust scale of the residuals, never below min_gate.
-        let mut abs: Vec<f64> = matches.iter().map(|m| m.residual.abs()).collect();
+        abs.clear();
+        abs.extend(matches.iter().map(|m| m.residual.abs()));
         let mid = abs.len() / 2;
         let median = *abs.select_nth_unstable_by(mid, f64::total_cmp).1;
         gate = (6.0 * 1.4826 * median).clamp(params.min_gate_m, params.initial_gate_m);
@@ -239,49 +243,58 @@ fn normal_equations(matches: &[Match]) -> (Matrix3<f64>, Vector3<f64>) {
 /// clutter, a break in the scan): the normal check is then skipped.
 fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<Vec2>> {
     let n = points.len();
+    // Whether the scan line is unbroken between points j and j + 1: once per pair,
+    // not once per window that crosses it.
+    let unbroken: Vec<bool> = points
+        .windows(2)
+        .map(|w| (w[0] - w[1]).norm() < max_gap)
+        .collect();
+    let span2 = half_span * half_span;
     (0..n)
         .map(|i| {
             let c = points[i];
+            let near = |q: &Point| within(&(q - c), half_span, span2);
             let mut lo = i;
-            while lo > 0
-                && (points[lo - 1] - points[lo]).norm() < max_gap
-                && (points[lo - 1] - c).norm() <= half_span
-            {
+            while lo > 0 && unbroken[lo - 1] && near(&points[lo - 1]) {
                 lo -= 1;
             }
             let mut hi = i;
-            while hi + 1 < n
-                && (points[hi + 1] - points[hi]).norm() < max_gap
-                && (points[hi + 1] - c).norm() <= half_span
-            {
+            while hi + 1 < n && unbroken[hi] && near(&points[hi + 1]) {
                 hi += 1;
             }
-            let w = &points[lo..=hi];
-            if w.len() < 5 {
-                return None;
-            }
-            let k = w.len() as f64;
-            let m = w.iter().fold(Vec2::zeros(), |a, p| a + p.coords) / k;
-            let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-            for p in w {
-                let d = p.coords - m;
-                sxx += d.x * d.x;
-                sxy += d.x * d.y;
-                syy += d.y * d.y;
-            }
-            // Eigen-decomposition of the 2×2 scatter matrix.
-            let tr = sxx + syy;
-            let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
-            let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
-            if l1.is_nan() || l1 <= 0.0 || l2 > 0.1 * l1 {
-                return None;
-            }
-            let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-            Some(Vec2::new(angle.cos(), angle.sin()))
+            principal_axis(&points[lo..=hi])
         })
         .collect()
 }
 
+/// The unit principal axis of a window of at least 5 points that is a line.
+fn principal_axis(w: &[Point]) -> Option<Vec2> {
+    if w.len() < 5 {
+        return None;
+    }
+    let k = w.len() as f64;
+    let m = w.iter().fold(Vec2::zeros(), |a, p| a + p.coords) / k;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in w {
+        let d = p.coords - m;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    // Eigen-decomposition of the 2×2 scatter matrix.
+    let tr = sxx + syy;
+    let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
+    let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
+    if l1.is_nan() || l1 <= 0.0 || l2 > 0.1 * l1 {
+        return None;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some(Vec2::new(angle.cos(), angle.sin()))
+}
+
+/// Matches every point to its nearest acceptable face and appends the residual,
+/// Jacobian and weight to `out`. `facing` is scratch space (one flag per segment).
+#[allow(clippy::too_many_arguments)]
 fn collect_matches(
     points: &[Point],
     tangents: &[Option<Vec2>],
@@ -289,6 +302,7 @@ fn collect_matches(
     (x, y, th): (f64, f64, f64),
     gate: f64,
     params: &PointToLineParams,
+    facing: &mut Vec<bool>,
     out: &mut Vec<Match>,
 ) {
     out.clear();
@@ -296,26 +310,30 @@ fn collect_matches(
     let sensor = Point::new(x, y);
     let sigma2 = params.sigma_m * params.sigma_m;
     let cos_max_normal = params.max_normal_angle_rad.cos();
+    let sin_max_normal = (1.0 - cos_max_normal * cos_max_normal).sqrt();
+    // Which faces are seen from the sensor side depends on the pose only: once per
+    // iteration, not once per point and candidate.
+    facing.clear();
+    facing.extend(grid.segments().iter().map(|seg| {
+        let side = sensor - seg.segment.a;
+        match seg.outward {
+            Some(o) => o.dot(&side) > 1e-9,
+            None => seg.normal.dot(&side).abs() > 1e-9,
+        }
+    }));
     for (i, p) in points.iter().enumerate() {
         let rp = Vec2::new(c * p.x - s * p.y, s * p.x + c * p.y);
         let w = Point::new(x + rp.x, y + rp.y);
         let beam = rp / rp.norm().max(1e-12);
         let tangent = tangents[i].map(|t| Vec2::new(c * t.x - s * t.y, s * t.x + c * t.y));
-        let accept = |seg: &super::grid::ModelSegment| {
+        let accept = |k: usize, seg: &super::grid::ModelSegment| {
             // The face must be seen from the sensor side, not grazing, and run
             // along the local scan line.
-            let cos_inc = seg.normal.dot(&beam).abs();
-            let side = sensor - seg.segment.a;
-            let facing = match seg.outward {
-                Some(o) => o.dot(&side) > 1e-9,
-                None => seg.normal.dot(&side).abs() > 1e-9,
-            };
-            let along = tangent.is_none_or(|t| {
-                seg.normal.dot(&t).abs() <= (1.0 - cos_max_normal * cos_max_normal).sqrt()
-            });
-            cos_inc >= params.min_cos_incidence && facing && along
+            facing[k]
+                && seg.normal.dot(&beam).abs() >= params.min_cos_incidence
+                && tangent.is_none_or(|t| seg.normal.dot(&t).abs() <= sin_max_normal)
         };
-        let Some((k, _)) = grid.nearest_where(&w, accept) else {
+        let Some((k, _)) = grid.nearest_accepted(&w, accept) else {
             continue;
         };
         let seg = &grid.segments()[k];
