@@ -54,6 +54,36 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Register two point clouds (`x,y` CSV), or a scan against model segments
+    /// (`x0,y0,x1,y1` CSV), and time it: the pose maps SOURCE into TARGET's frame.
+    Icp {
+        /// The source cloud (e.g. the scan, sensor frame).
+        source: PathBuf,
+        /// The target cloud (the point-to-point methods).
+        target: Option<PathBuf>,
+        /// Initial guess X,Y,THETA (metres, radians).
+        #[arg(long, allow_hyphen_values = true)]
+        init: plansight::localize::icp::InitPose,
+        /// Model segments for gb-model / point-to-line (two-sided faces).
+        #[arg(long)]
+        segments: Option<PathBuf>,
+        /// gb-model (= point-to-line), all-icp or all-kdt-icp [default: gb-model
+        /// with --segments, else all-kdt-icp].
+        #[arg(long)]
+        method: Option<plansight::localize::icp::CloudMethod>,
+        /// Timed repeats; the median is reported.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Largest correspondence distance, metres [default: the method's].
+        #[arg(long)]
+        max_corr: Option<f64>,
+        /// Iteration limit [default: the method's].
+        #[arg(long)]
+        max_iter: Option<usize>,
+        /// Print one JSON object (x, y, theta, iterations, median_ms, ...).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// What a command wants the process to exit with.
@@ -117,6 +147,36 @@ fn run(opts: Opts) -> Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Predict { tasks, task, json } => predict(&tasks, task.as_deref(), json),
+        Command::Icp {
+            source,
+            target,
+            init,
+            segments,
+            method,
+            repeat,
+            max_corr,
+            max_iter,
+            json,
+        } => {
+            let report = plansight::localize::icp::register_cloud_files(
+                &plansight::localize::icp::CloudRegistration {
+                    source,
+                    target,
+                    segments,
+                    init: init.0,
+                    method,
+                    repeat,
+                    max_correspondence_m: max_corr,
+                    max_iterations: max_iter,
+                },
+            )?;
+            if json {
+                print_json(&report)?;
+            } else {
+                print_text(&report.render_text())?;
+            }
+            Ok(Outcome::Ok)
+        }
     }
 }
 
