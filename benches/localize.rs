@@ -231,40 +231,53 @@ fn points(s: &Station, walls_only: bool) -> Vec<Point> {
         .collect()
 }
 
-fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project) {
+fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
     let mut g = c.benchmark_group("scan_to_scan");
     g.sample_size(10)
         .sampling_mode(SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(2));
-    // Station g's scan (placed in the world at its true pose) is the target of i's.
-    let (prev, cur) = (station(seed, "g", 7), station(seed, "i", 8));
-    for (name, search, walls_only) in [
-        ("all_icp", NeighbourSearch::BruteForce, false),
-        ("all_kdt_icp", NeighbourSearch::KdTree, false),
-        ("gb_kdt_icp", NeighbourSearch::KdTree, true),
-    ] {
-        let target: Vec<Point> = points(&prev, walls_only)
-            .iter()
-            .map(|q| prev.truth * q)
-            .collect();
-        let source = points(&cur, walls_only);
-        let params = PointToPointParams {
-            search,
-            ..Default::default()
-        };
-        let r = register_points_to_points(&source, &target, &cur.planned, &params)
-            .expect("adjacent scans overlap");
-        let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
-        eprintln!(
-            "scan_to_scan/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
-            source.len(),
-            target.len(),
-            r.iterations
-        );
-        g.bench_function(name, |b| {
-            b.iter(|| register_points_to_points(black_box(&source), &target, &cur.planned, &params))
-        });
+    // The previous station's scan (placed in the world at its true pose) is the
+    // target of the next one's. At the seed site only the plates and reflectors are
+    // in view; on the demo floor, also the fixed structures.
+    let pairs = [
+        ("seed_g_i", station(seed, "g", 7), station(seed, "i", 8)),
+        ("demo_S7_S8", station(demo, "S7", 7), station(demo, "S8", 8)),
+    ];
+    for (pair, prev, cur) in &pairs {
+        for (method, search, walls_only) in [
+            ("all_icp", NeighbourSearch::BruteForce, false),
+            ("all_kdt_icp", NeighbourSearch::KdTree, false),
+            ("gb_kdt_icp", NeighbourSearch::KdTree, true),
+        ] {
+            let target: Vec<Point> = points(prev, walls_only)
+                .iter()
+                .map(|q| prev.truth * q)
+                .collect();
+            let source = points(cur, walls_only);
+            let params = PointToPointParams {
+                search,
+                ..Default::default()
+            };
+            let name = format!("{pair}/{method}");
+            match register_points_to_points(&source, &target, &cur.planned, &params) {
+                Ok(r) => {
+                    let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
+                    eprintln!(
+                        "scan_to_scan/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
+                        source.len(),
+                        target.len(),
+                        r.iterations
+                    );
+                }
+                Err(e) => eprintln!("scan_to_scan/{name}: {e}"),
+            }
+            g.bench_function(&name, |b| {
+                b.iter(|| {
+                    register_points_to_points(black_box(&source), &target, &cur.planned, &params)
+                })
+            });
+        }
     }
     g.finish();
 }
@@ -287,7 +300,7 @@ fn bench(c: &mut Criterion<CpuTime>) {
     let (seed, demo) = (project("seed-site"), project("demo-floor"));
     bench_gb_model(c, &seed, &demo);
     bench_reflectors_and_fusion(c, &seed);
-    bench_scan_to_scan(c, &seed);
+    bench_scan_to_scan(c, &seed, &demo);
     bench_model_build(c, &seed, &demo);
 }
 
