@@ -372,4 +372,9 @@ fn report_html_renders_every_station_panel_in_headless_chromium() {
     );
     assert_eq!(dom.matches("<svg").count(), 6);
     assert!(dom.contains("class=\"scan\""), "the scan is drawn");
+    assert_eq!(
+        dom.matches("class=\"check\"").count(),
+        6,
+        "the check strip has one cell per station"
+    );
 }

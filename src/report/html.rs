@@ -49,6 +49,29 @@ pub fn write_html(
         s.degraded,
         s.lost
     );
+    // The pre-construction check (predicted accuracy) as a strip along the sequence.
+    let check = crate::check::check_project(project);
+    h.push_str("<h2>Predicted accuracy along the sequence</h2>\n<div id=\"check-strip\" style=\"display:flex;gap:2px\">");
+    for t in &check.tasks {
+        let colour = match t.verdict {
+            crate::check::Verdict::Ok => "#2ca02c",
+            crate::check::Verdict::Marginal => "#ff7f0e",
+            crate::check::Verdict::Unlocalizable => "#d62728",
+        };
+        let sig = |v: Option<f64>| v.map_or("free".to_string(), |v| format!("{v:.2}"));
+        let _ = write!(
+            h,
+            "<div class=\"check\" title=\"{}: {} — σx {} mm, σy {} mm, σθ {}°\" style=\"flex:1;background:{colour};color:white;padding:4px;text-align:center;font-size:12px\">{}<br>{}</div>",
+            esc(&t.task),
+            t.verdict.name(),
+            sig(t.sigma_x_mm),
+            sig(t.sigma_y_mm),
+            sig(t.sigma_theta_deg),
+            esc(&t.task),
+            t.verdict.name()
+        );
+    }
+    h.push_str("</div>\n");
     h.push_str(
         "<table id=\"verdicts\"><tr><th class=\"l\">task</th><th class=\"l\">station</th><th>condition</th>\
          <th class=\"l\">verdict</th><th>error [mm]</th><th>error [°]</th><th>correction fwd, left [mm], turn [°]</th>\
