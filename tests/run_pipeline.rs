@@ -378,3 +378,56 @@ fn report_html_renders_every_station_panel_in_headless_chromium() {
         "the check strip has one cell per station"
     );
 }
+
+#[test]
+fn run_takes_scans_from_a_ros2_bag_with_a_stations_csv() {
+    let bag = root().join("../shared/realdata/lidar/ros2/tim781s_scan_mcap");
+    if !bag.is_dir() {
+        eprintln!("skipped: {} is absent", bag.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // Six stations one second apart on the bag's clock (it starts at 37595.43 s).
+    let rows: String = "bcegik"
+        .chars()
+        .enumerate()
+        .map(|(i, t)| format!("{t},{}\n", 37596.0 + i as f64))
+        .collect();
+    std::fs::write(
+        dir.path().join("stations.csv"),
+        format!("task_id,time\n{rows}"),
+    )
+    .unwrap();
+    let tasks = root().join("tasks/seed-site.toml");
+    let out = plansight(
+        &[
+            "run",
+            tasks.to_str().unwrap(),
+            "--bag",
+            bag.to_str().unwrap(),
+            "--stations",
+            "stations.csv",
+            "--out",
+            "o",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    // The bag is a scanner in an office, not the seed site: every station is LOST, never a PASS.
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = report(&dir.path().join("o"));
+    assert_eq!(r["stations"].as_array().unwrap().len(), 6);
+    assert!(
+        r["stations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["verdict"] != "PASS")
+    );
+    assert!(r["source"].as_str().unwrap().starts_with("given"));
+}
