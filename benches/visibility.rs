@@ -3,8 +3,8 @@
 //! Also walls ×4 (same site, each wall cut in four: only the BVH grows) and
 //! stations ×4. Run with `taskset -c 0 cargo bench --bench visibility`.
 //!
-//! Times are the bench thread's on-CPU time (`/proc/thread-self/schedstat`), so
-//! that other jobs sharing the core do not inflate them; without that file,
+//! Times are the bench thread's on-CPU time (`CLOCK_THREAD_CPUTIME_ID`), so
+//! that other jobs sharing the core do not inflate them; where that clock fails,
 //! wall time.
 
 use criterion::{Criterion, criterion_group, criterion_main};
