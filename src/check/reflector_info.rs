@@ -9,7 +9,7 @@ use crate::geom::{Point, Pose, Vec2};
 use crate::lidar::LidarModel;
 use crate::plan::Reflector;
 use crate::visibility::{Hit, Target};
-use nalgebra::{Matrix2, Matrix2x3, Matrix3};
+use nalgebra::{Matrix2, Matrix3};
 
 /// The beams that return from one reflector, robot frame: outward normal at
 /// the hit and cos ψ (ψ between the reversed beam and the normal).
@@ -52,26 +52,7 @@ impl CentreFit {
     }
 }
 
-/// The pose information of a reflector centre `center_robot` (robot frame) with
-/// centre information `ic` (robot frame): Jᵀ I_c J, J = [−Rᵀ | −S m] (notes §3b).
-pub fn centre_to_pose_information(
-    ic: &Matrix2<f64>,
-    center_robot: &Point,
-    world_from_robot: &Pose,
-) -> Matrix3<f64> {
-    let rt = world_from_robot.rotation.inverse().to_rotation_matrix();
-    let rt = rt.matrix();
-    let m = center_robot;
-    let j = Matrix2x3::new(
-        -rt[(0, 0)],
-        -rt[(0, 1)],
-        m.y,
-        -rt[(1, 0)],
-        -rt[(1, 1)],
-        -m.x,
-    );
-    j.transpose() * ic * j
-}
+pub use crate::localize::centre_to_pose_information;
 
 /// Pose information of the reflectors the scan `hits` (cast from
 /// `world_from_robot`) returns from, counting only reflectors with at least

@@ -59,8 +59,6 @@ pub fn reflector_pose_crlb(
     if lidar.range_sigma_m.is_nan() || lidar.range_sigma_m <= 0.0 {
         return None;
     }
-    let rt = world_from_robot.rotation.inverse().to_rotation_matrix();
-    let rt = rt.matrix();
     let mut fim = Matrix3::zeros();
     for r in reflectors {
         let m = world_from_robot.inverse_transform_point(&r.center);
@@ -68,18 +66,31 @@ pub fn reflector_pose_crlb(
         if hits == 0 {
             continue;
         }
-        let j = Matrix2x3::new(
-            -rt[(0, 0)],
-            -rt[(0, 1)],
-            m.y,
-            -rt[(1, 0)],
-            -rt[(1, 1)],
-            -m.x,
-        );
-        fim += j.transpose() * ic * j;
+        fim += centre_to_pose_information(&ic, &m, world_from_robot);
     }
     let bound = fim.try_inverse()?;
     (bound.diagonal().iter().all(|v| v.is_finite() && *v > 0.0)).then_some(bound)
+}
+
+/// The pose information of a reflector centre `center_robot` (robot frame) with
+/// centre information `ic` (robot frame): Jᵀ I_c J, J = [−Rᵀ | −S m] (notes §3b).
+pub fn centre_to_pose_information(
+    ic: &Matrix2<f64>,
+    center_robot: &Point,
+    world_from_robot: &Pose,
+) -> Matrix3<f64> {
+    let rt = world_from_robot.rotation.inverse().to_rotation_matrix();
+    let rt = rt.matrix();
+    let m = center_robot;
+    let j = Matrix2x3::new(
+        -rt[(0, 0)],
+        -rt[(0, 1)],
+        m.y,
+        -rt[(1, 0)],
+        -rt[(1, 1)],
+        -m.x,
+    );
+    j.transpose() * ic * j
 }
 
 #[cfg(test)]

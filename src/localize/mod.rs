@@ -16,7 +16,7 @@ pub mod icp;
 mod reflectors;
 mod trilaterate;
 
-pub use crlb::{reflector_centre_information, reflector_pose_crlb};
+pub use crlb::{centre_to_pose_information, reflector_centre_information, reflector_pose_crlb};
 pub use reflectors::{
     FixStatus, LocalizeParams, ReflectorFix, ReflectorResidual, RejectReason, RejectedDetection,
     WeakReason, locate_with_reflectors,
