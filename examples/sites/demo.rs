@@ -17,7 +17,7 @@
 //! reflectors are gone; once the corridor walls stand, the room stations see at
 //! most the odd corridor reflector through a door and rely on the walls.
 
-use super::{At, Build, Marker, Note, Outline, Site, Task, rect};
+use super::{At, Build, Note, Outline, Site, Task, marker, rect};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 const OUTER: f64 = 240.0;
@@ -31,14 +31,6 @@ const CN: (f64, f64) = (8200.0, 8200.0 + CORRIDOR);
 
 fn wall(layer: &'static str, tag: &'static str, points: Vec<[f64; 2]>) -> Outline {
     Outline { layer, tag, points }
-}
-
-fn marker(id: &'static str, x: f64, y: f64, heading: f64) -> Marker {
-    Marker {
-        id,
-        at: [x, y],
-        heading,
-    }
 }
 
 /// A wall along x at `y0..y1` from `x0` to `x1`, split at the door gaps `doors`.

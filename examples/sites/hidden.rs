@@ -9,16 +9,8 @@
 //! corridor. `plansight check` reports that station UNLOCALIZABLE on day one;
 //! `plansight advise --add 1` finds the reflector that fixes it.
 
-use super::{At, Build, Marker, Outline, Site, Task, rect};
+use super::{At, Build, Outline, Site, Task, marker, rect};
 use std::f64::consts::FRAC_PI_2;
-
-fn marker(id: &'static str, x: f64, y: f64, heading: f64) -> Marker {
-    Marker {
-        id,
-        at: [x, y],
-        heading,
-    }
-}
 
 fn outline(layer: &'static str, tag: &'static str, points: Vec<[f64; 2]>) -> Outline {
     Outline { layer, tag, points }

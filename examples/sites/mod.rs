@@ -40,6 +40,15 @@ pub struct Marker {
     pub heading: f64,
 }
 
+/// A marker (reflector or station) at (x, y) mm with a heading in radians.
+pub fn marker(id: &'static str, x: f64, y: f64, heading: f64) -> Marker {
+    Marker {
+        id,
+        at: [x, y],
+        heading,
+    }
+}
+
 /// An annotation item (no role): a line or a closed outline, in mm.
 pub enum Note {
     /// A LINE.

@@ -10,7 +10,7 @@
 //! 1), c, e, g and i lose some behind the plates (condition 2), and at k the
 //! plates hide them all (condition 3).
 
-use super::{At, Build, Marker, Note, Outline, Site, Task, rect};
+use super::{At, Build, Note, Outline, Site, Task, marker, rect};
 
 /// Plate thickness, mm.
 const T: f64 = 30.0;
@@ -25,14 +25,6 @@ const X_BOTTOM_SPLIT: f64 = 1150.0;
 
 fn plate(layer: &'static str, tag: &'static str, points: Vec<[f64; 2]>) -> Outline {
     Outline { layer, tag, points }
-}
-
-fn marker(id: &'static str, x: f64, y: f64, heading: f64) -> Marker {
-    Marker {
-        id,
-        at: [x, y],
-        heading,
-    }
 }
 
 /// The site definition.
