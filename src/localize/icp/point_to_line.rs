@@ -384,7 +384,7 @@ fn solve_truncated(h: &Matrix3<f64>, g: &Vector3<f64>, length: f64) -> Vector3<f
 
 /// Covariance (pseudo-inverse in the constrained subspace, a large variance
 /// along unconstrained directions) and the list of weak directions.
-fn covariance_and_degeneracy(
+pub(super) fn covariance_and_degeneracy(
     h: &Matrix3<f64>,
     length: f64,
     scale: f64,

@@ -20,8 +20,10 @@ pub enum NeighbourSearch {
 /// Knobs of the point-to-point ICP.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PointToPointParams {
-    /// Pairs farther apart than this are not used, metres.
+    /// Pairs farther apart than this are not used, metres (the first gate).
     pub max_pair_distance_m: f64,
+    /// The gate shrinks to three median pair distances, but not below this, metres.
+    pub min_pair_distance_m: f64,
     /// Iteration limit (point-to-point converges linearly: ~30 iterations).
     pub max_iterations: usize,
     /// Stop when the translation step is below this, metres ...
@@ -36,6 +38,7 @@ impl Default for PointToPointParams {
     fn default() -> Self {
         PointToPointParams {
             max_pair_distance_m: 0.3,
+            min_pair_distance_m: 0.05,
             max_iterations: 50,
             tol_translation_m: 1e-6,
             tol_rotation_rad: 1e-7,
@@ -59,9 +62,15 @@ pub struct PointRegistration {
     pub rms_pair_distance: f64,
     /// Pairs used in the last iteration.
     pub pairs: usize,
-    /// Covariance of (x, y, θ) from the point-to-point Hessian and the residuals
-    /// (optimistic: neighbouring scan points are not independent samples).
+    /// Covariance of (x, y, θ) from the final pairs, each constraining the pose
+    /// only across the target's local surface (its normal from neighbouring
+    /// target points): a point-to-point Hessian would claim a straight wall
+    /// fixes the slide along it. Optimistic still: neighbouring scan points are
+    /// not independent samples.
     pub covariance: Matrix3<f64>,
+    /// Pose directions the matched structure does not constrain (e.g. one
+    /// straight wall in both scans): the pose along them is a guess.
+    pub degenerate: usize,
 }
 
 /// Why a point-to-point registration produced nothing.
@@ -136,19 +145,37 @@ pub fn register_points_to_points(
             Search::Tree(tree, target)
         }
     };
-    let max_d2 = params.max_pair_distance_m.powi(2);
+    let mut max_d2 = params.max_pair_distance_m.powi(2);
     let mut pairs: Vec<(Point, Point)> = Vec::with_capacity(source.len());
+    let mut paired: Vec<usize> = Vec::with_capacity(source.len());
+    let mut d2s: Vec<f64> = Vec::with_capacity(source.len());
     let mut iterations = 0;
     let mut converged = false;
     loop {
         let cur = pose(x, y, th);
         pairs.clear();
+        paired.clear();
+        d2s.clear();
         for s in source {
             let w = cur * s;
             let (i, d2) = search.nearest(&w);
             if d2 <= max_d2 {
                 pairs.push((*s, search.point(i)));
+                paired.push(i);
+                d2s.push(d2);
             }
+        }
+        // The gate follows the pairs (Zhang's adaptive threshold): points of
+        // structure the other scan never saw — a wall built since — stop
+        // pulling once the matched pairs have come close.
+        if pairs.len() >= 3 {
+            let mid = d2s.len() / 2;
+            let med = *d2s.select_nth_unstable_by(mid, f64::total_cmp).1;
+            let gate =
+                (3.0 * med.sqrt()).clamp(params.min_pair_distance_m, params.max_pair_distance_m);
+            max_d2 = max_d2
+                .min(gate * gate)
+                .max(params.min_pair_distance_m.powi(2));
         }
         if pairs.len() < 3 {
             return Err(PointIcpError::TooFewPairs(pairs.len()));
@@ -171,6 +198,7 @@ pub fn register_points_to_points(
     let n = dists.len() as f64;
     let mean = dists.iter().sum::<f64>() / n;
     let rms = (dists.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
+    let (covariance, degenerate) = surface_covariance(&pairs, &paired, target, &cur);
     Ok(PointRegistration {
         pose: cur,
         iterations,
@@ -178,7 +206,8 @@ pub fn register_points_to_points(
         mean_pair_distance: mean,
         rms_pair_distance: rms,
         pairs: pairs.len(),
-        covariance: point_covariance(&pairs, &cur, rms),
+        covariance,
+        degenerate,
     })
 }
 
@@ -213,19 +242,68 @@ fn closed_form_step(pairs: &[(Point, Point)]) -> (Rotation2<f64>, Vec2) {
     (rot, t)
 }
 
-fn point_covariance(pairs: &[(Point, Point)], cur: &Pose, rms: f64) -> Matrix3<f64> {
-    let mut h = Matrix3::zeros();
-    for (s, _) in pairs {
-        let rs = cur.rotation * s.coords;
-        // ∂(R s + t)/∂(x, y, θ): the identity on x, y and R′s on θ.
-        let jx = nalgebra::Vector3::new(1.0, 0.0, -rs.y);
-        let jy = nalgebra::Vector3::new(0.0, 1.0, rs.x);
-        h += jx * jx.transpose() + jy * jy.transpose();
+/// Unit normal of the target's surface at point `i`, from its neighbours in
+/// scan order (targets are scans: consecutive points are neighbours on a
+/// surface unless a range jump separates them). `None` on isolated points.
+fn target_normal(target: &[Point], i: usize) -> Option<Vec2> {
+    const HALF_WINDOW: usize = 4;
+    const RADIUS_M: f64 = 0.1;
+    let c = target[i];
+    let lo = i.saturating_sub(HALF_WINDOW);
+    let hi = (i + HALF_WINDOW + 1).min(target.len());
+    let near: Vec<Vec2> = target[lo..hi]
+        .iter()
+        .filter(|q| (*q - c).norm() < RADIUS_M)
+        .map(|q| q.coords)
+        .collect();
+    if near.len() < 3 {
+        return None;
     }
-    let var = (rms * rms / 2.0).max(1e-12);
-    h.try_inverse()
-        .map(|i| i * var)
-        .unwrap_or_else(|| Matrix3::from_diagonal_element(1e6))
+    let mean = near.iter().sum::<Vec2>() / near.len() as f64;
+    let cov = near.iter().fold(Matrix2::zeros(), |a, q| {
+        a + (q - mean) * (q - mean).transpose()
+    });
+    let e = cov.symmetric_eigen();
+    let k = if e.eigenvalues[0] <= e.eigenvalues[1] {
+        0
+    } else {
+        1
+    };
+    let n: Vec2 = e.eigenvectors.column(k).into();
+    (n.norm() > 0.5).then_some(n)
+}
+
+/// Covariance and weak directions of the final pose: every pair constrains
+/// it along the target's normal there (the point-to-plane information), with
+/// the variance of the normal residuals.
+fn surface_covariance(
+    pairs: &[(Point, Point)],
+    paired: &[usize],
+    target: &[Point],
+    cur: &Pose,
+) -> (Matrix3<f64>, usize) {
+    let mut h = Matrix3::zeros();
+    let (mut r2, mut n) = (0.0, 0usize);
+    let mut range = 0.0;
+    for ((s, q), &i) in pairs.iter().zip(paired) {
+        let Some(nrm) = target_normal(target, i) else {
+            continue;
+        };
+        let rs = cur.rotation * s.coords;
+        // ∂(n·(R s + t − q))/∂(x, y, θ).
+        let j = nalgebra::Vector3::new(nrm.x, nrm.y, nrm.x * -rs.y + nrm.y * rs.x);
+        h += j * j.transpose();
+        r2 += nrm.dot(&(cur * s - q)).powi(2);
+        range += rs.norm();
+        n += 1;
+    }
+    if n < 3 {
+        return (Matrix3::from_diagonal_element(1e6), 3);
+    }
+    let var = (r2 / n as f64).max(1e-12);
+    let (cov, weak) =
+        super::point_to_line::covariance_and_degeneracy(&h, (range / n as f64).max(0.1), var);
+    (cov, weak.len())
 }
 
 #[cfg(test)]
@@ -318,5 +396,71 @@ mod tests {
             register_points_to_points(&l_shape(), &far, &Pose::identity(), &p),
             Err(PointIcpError::TooFewPairs(_))
         ));
+    }
+
+    /// Scan-ordered samples of a polyline, `step` apart.
+    fn walk(corners: &[Point], step: f64) -> Vec<Point> {
+        let mut v = Vec::new();
+        for w in corners.windows(2) {
+            let d = w[1] - w[0];
+            let n = (d.norm() / step) as usize;
+            v.extend((0..n).map(|i| w[0] + d * (i as f64 / n as f64)));
+        }
+        v
+    }
+
+    #[test]
+    fn one_straight_wall_is_flagged_degenerate_and_a_corner_is_not() {
+        let wall = walk(&[Point::new(0.0, 1.0), Point::new(3.0, 1.0)], 0.01);
+        let truth = pose(0.003, -0.002, 0.001);
+        let tgt: Vec<Point> = wall.iter().map(|s| truth * s).collect();
+        let p = PointToPointParams::default();
+        let r = register_points_to_points(&wall, &tgt, &Pose::identity(), &p).unwrap();
+        assert!(r.degenerate >= 1, "{r:?}");
+        let corner = walk(
+            &[
+                Point::new(0.0, 1.0),
+                Point::new(3.0, 1.0),
+                Point::new(3.0, -1.0),
+            ],
+            0.01,
+        );
+        let tgt: Vec<Point> = corner.iter().map(|s| truth * s).collect();
+        let r = register_points_to_points(&corner, &tgt, &Pose::identity(), &p).unwrap();
+        assert_eq!(r.degenerate, 0, "{r:?}");
+        // The surface covariance is small across the walls.
+        assert!(r.covariance[(0, 0)].sqrt() < 0.01 && r.covariance[(1, 1)].sqrt() < 0.01);
+    }
+
+    #[test]
+    fn a_wall_the_target_never_saw_does_not_pull_once_the_gate_has_shrunk() {
+        // The previous scan saw a corner; since then a wall went up 0.12 m
+        // inside it. Its points have no partner, and a fixed 0.3 m gate pairs
+        // them with the old wall anyway.
+        let old = walk(
+            &[
+                Point::new(-2.0, 2.0),
+                Point::new(2.0, 2.0),
+                Point::new(2.0, -2.0),
+            ],
+            0.005,
+        );
+        let new_wall = walk(&[Point::new(-1.5, 1.88), Point::new(0.5, 1.88)], 0.005);
+        let truth = pose(0.004, 0.003, 0.1f64.to_radians());
+        let tgt: Vec<Point> = old.iter().map(|s| truth * s).collect();
+        let mut src = old.clone();
+        src.extend(new_wall);
+        let err = |min_gate: f64| {
+            let p = PointToPointParams {
+                min_pair_distance_m: min_gate,
+                max_iterations: 100,
+                ..Default::default()
+            };
+            let r = register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap();
+            (r.pose.translation.vector - truth.translation.vector).norm()
+        };
+        let (adaptive, fixed) = (err(0.05), err(0.3));
+        assert!(adaptive < 0.002, "adaptive gate: {adaptive} m");
+        assert!(fixed > 3.0 * adaptive.max(0.002), "fixed gate: {fixed} m");
     }
 }
