@@ -103,6 +103,34 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Localize one scan at one task: the pose, its covariance, the reflectors
+    /// used and their residuals, and the placement verdict against the plan
+    /// (exit 1 when LOST).
+    Locate {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// The task the scan was taken at (its scene state and planned pose).
+        #[arg(long)]
+        task: String,
+        /// The scan (CSV `angle,range,intensity`).
+        #[arg(long)]
+        scan: PathBuf,
+        /// reflectors (= arti-ref-m), all-icp, all-kdt-icp, gb-kdt-icp,
+        /// malobal, gb-model or fused.
+        #[arg(long, default_value = "fused")]
+        method: plansight::pipeline::Method,
+        /// The previous task's scan, for the scan-to-scan methods (all-icp,
+        /// all-kdt-icp, gb-kdt-icp, malobal).
+        #[arg(long, value_name = "CSV")]
+        previous: Option<PathBuf>,
+        /// Prior pose X,Y,THETA (metres, radians, drawing frame) instead of the
+        /// planned pose: e.g. where the robot believes it is.
+        #[arg(long, allow_hyphen_values = true)]
+        prior: Option<plansight::localize::icp::InitPose>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
     Simulate {
         /// The task file (TOML).
@@ -297,6 +325,23 @@ fn run(opts: Opts) -> Result<Outcome> {
                 Outcome::CheckFailed
             })
         }
+        Command::Locate {
+            tasks,
+            task,
+            scan,
+            method,
+            previous,
+            prior,
+            json,
+        } => locate(
+            &tasks,
+            &task,
+            &scan,
+            method,
+            previous.as_deref(),
+            prior,
+            json,
+        ),
         Command::Simulate {
             tasks,
             out,
@@ -432,6 +477,50 @@ fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Ou
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Ok)
+}
+
+fn locate(
+    tasks: &std::path::Path,
+    task: &str,
+    scan: &std::path::Path,
+    method: plansight::pipeline::Method,
+    previous: Option<&std::path::Path>,
+    prior: Option<plansight::localize::icp::InitPose>,
+    json: bool,
+) -> Result<Outcome> {
+    let project = Project::load(tasks)?;
+    let k = project.task_index(task).with_context(|| {
+        let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
+        format!(
+            "no task `{task}` in {} (tasks: {})",
+            tasks.display(),
+            ids.join(", ")
+        )
+    })?;
+    let scan = plansight::lidar::read_scan_csv(scan)?;
+    let previous = previous.map(plansight::lidar::read_scan_csv).transpose()?;
+    let located = plansight::pipeline::locate(
+        &project,
+        &plansight::pipeline::LocateRequest {
+            task: k,
+            scan: &scan,
+            previous_scan: previous.as_ref(),
+            prior: prior.map(|p| p.0),
+            method,
+        },
+    )?;
+    if json {
+        print_json(&located)?;
+    } else {
+        print_text(&located.render_text())?;
+    }
+    Ok(
+        if located.status == plansight::pipeline::LocateStatus::Lost {
+            Outcome::CheckFailed
+        } else {
+            Outcome::Ok
+        },
+    )
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {

@@ -6,11 +6,16 @@
 //! → one [`StationRecord`], appended to the run log at once.
 
 mod as_built;
+mod locate;
 mod log;
 mod record;
 mod station;
 
 pub use as_built::wall_deviations;
+pub use locate::{
+    LocateError, LocateRequest, LocateStatus, Located, LocatedPlacement, Method,
+    ReflectorResidualOut, locate,
+};
 pub use log::{RunHeader, RunLog, read_log};
 pub use record::{Excluded, MethodResult, StationRecord, Truth, WallDeviation, rows};
 pub use station::{ExtraMethods, PreviousStation, StationFix, StationParams, localize_station};

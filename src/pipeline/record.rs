@@ -23,7 +23,8 @@ pub struct MethodResult {
     pub residual_m: Option<f64>,
     /// Points or reflectors used.
     pub used: Option<usize>,
-    /// Wall-clock time, milliseconds.
+    /// Wall-clock time, milliseconds; for `malobal` and `fused` the whole
+    /// chain (their sources' extraction and matching plus the fusion).
     pub time_ms: f64,
     /// Position and heading error against the simulator's truth (metres, radians).
     pub error_to_truth: Option<[f64; 2]>,

@@ -93,6 +93,9 @@ pub struct StationFix {
     pub walls_used: Vec<String>,
     /// Walls left out at this station.
     pub walls_excluded: Vec<Excluded>,
+    /// The reflector fix's associations: map reflector id and the detected
+    /// centre (robot frame), so any method's pose can be checked against them.
+    pub reflector_matches: Vec<(String, Point)>,
     /// This station's points, for the next station's scan-to-scan methods.
     pub previous: PreviousStation,
 }
@@ -304,6 +307,7 @@ pub fn localize_station(
         )
     };
     let mut gb_kdt: Option<(Pose, f64)> = None;
+    let mut t_gb_kdt = 0.0;
     let mut runs: Vec<(&str, NeighbourSearch, bool)> =
         vec![("gb-kdt-icp", NeighbourSearch::KdTree, true)];
     if params.extra.all_points {
@@ -321,6 +325,9 @@ pub fn localize_station(
             (&all_points, &prev.all_points)
         };
         let (r, t) = timed(|| p2p(search, src, tgt, &prev.pose));
+        if gb {
+            t_gb_kdt = t;
+        }
         let mut m = method(name, "ok", t);
         match r {
             Ok(r) => {
@@ -329,6 +336,12 @@ pub fn localize_station(
                 m.iterations = Some(r.iterations);
                 m.residual_m = Some(r.mean_pair_distance);
                 m.used = Some(r.pairs);
+                if r.degenerate > 0 {
+                    m.status = format!(
+                        "weak: {} direction(s) not constrained by the matched points",
+                        r.degenerate
+                    );
+                }
                 if !r.converged {
                     m.status = "weak: did not converge".into();
                 }
@@ -358,7 +371,8 @@ pub fn localize_station(
             gb_kdt.as_ref().map(|(p, v)| (p, *v)),
         )
     });
-    let mut m = method("malobal", "ok", t_mal);
+    // Its time is the whole chain: extraction + trilateration, Gb-Kdt-ICP, weights.
+    let mut m = method("malobal", "ok", t_ref + t_gb_kdt + t_mal);
     match mal {
         Some((p, w)) => {
             m.pose = Some(PoseXYT::from(&p));
@@ -456,7 +470,8 @@ pub fn localize_station(
         walls_used.clear();
     }
     concerns.extend(fused.concerns.iter().cloned());
-    let mut m = method("fused", "ok", t_fused);
+    // Its time is the whole chain: extraction + trilateration, gb-model, fusion.
+    let mut m = method("fused", "ok", t_ref + t_gb + t_fused);
     if let Some(e) = &fused.estimate {
         m.pose = Some(PoseXYT::from(&e.pose));
         m.covariance = Some(rows(&e.covariance));
@@ -470,7 +485,13 @@ pub fn localize_station(
 
     let estimate = fused.estimate;
     let prev_pose = estimate.as_ref().map_or(prior, |e| e.pose);
+    let reflector_matches = fix
+        .residuals
+        .iter()
+        .filter_map(|r| Some((r.id.clone(), detections.get(r.detection)?.center)))
+        .collect();
     StationFix {
+        reflector_matches,
         methods,
         estimate,
         concerns,
