@@ -73,11 +73,21 @@ fn fused_locates_every_seed_station_near_the_truth_with_its_covariance() {
         );
         let c = v["covariance"].as_array().unwrap();
         assert_eq!(c.len(), 3);
-        for i in 0..3 {
-            assert_eq!(c[i].as_array().unwrap().len(), 3);
-            assert!(c[i][i].as_f64().unwrap() > 0.0);
-            for j in 0..3 {
-                let (a, b) = (c[i][j].as_f64().unwrap(), c[j][i].as_f64().unwrap());
+        let m: Vec<Vec<f64>> = c
+            .iter()
+            .map(|row| {
+                row.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        for (i, row) in m.iter().enumerate() {
+            assert_eq!(row.len(), 3);
+            assert!(row[i] > 0.0);
+            for (j, a) in row.iter().enumerate() {
+                let b = m[j][i];
                 assert!(
                     (a - b).abs() <= 1e-9 * a.abs().max(1e-12),
                     "{task}: not symmetric"
@@ -300,7 +310,7 @@ fn bad_requests_are_errors_that_say_what_is_wrong() {
     // A scan with no return at all: LOST, exit 1, with the reason.
     let nan = dir.path().join("nan.csv");
     let rows: String = (0..2118)
-        .map(|i| format!("{},nan,0\n", -3.14 + i as f64 * 0.00296))
+        .map(|i| format!("{},nan,0\n", -std::f64::consts::PI + i as f64 * 0.00296))
         .collect();
     std::fs::write(&nan, format!("angle,range,intensity\n{rows}")).unwrap();
     let out = plansight()
