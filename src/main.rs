@@ -434,17 +434,22 @@ fn run(opts: Opts) -> Result<Outcome> {
     }
 }
 
+/// The index of task `id`, or an error listing the tasks there are.
+fn task_index(project: &Project, tasks: &std::path::Path, id: &str) -> Result<usize> {
+    project.task_index(id).with_context(|| {
+        let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
+        format!(
+            "no task `{id}` in {} (tasks: {})",
+            tasks.display(),
+            ids.join(", ")
+        )
+    })
+}
+
 fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Outcome> {
     let project = Project::load(tasks)?;
     let indices: Vec<usize> = match only {
-        Some(id) => vec![project.task_index(id).with_context(|| {
-            let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
-            format!(
-                "no task `{id}` in {} (tasks: {})",
-                tasks.display(),
-                ids.join(", ")
-            )
-        })?],
+        Some(id) => vec![task_index(&project, tasks, id)?],
         None => (0..project.tasks.len()).collect(),
     };
     let mut report = PredictionReport {
@@ -489,14 +494,7 @@ fn locate(
     json: bool,
 ) -> Result<Outcome> {
     let project = Project::load(tasks)?;
-    let k = project.task_index(task).with_context(|| {
-        let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
-        format!(
-            "no task `{task}` in {} (tasks: {})",
-            tasks.display(),
-            ids.join(", ")
-        )
-    })?;
+    let k = task_index(&project, tasks, task)?;
     let scan = plansight::lidar::read_scan_csv(scan)?;
     let previous = previous.map(plansight::lidar::read_scan_csv).transpose()?;
     let located = plansight::pipeline::locate(
