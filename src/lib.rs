@@ -13,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod check;
+pub mod eval;
 pub mod geom;
 pub mod landmarks;
 pub mod lidar;

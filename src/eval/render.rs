@@ -1,0 +1,140 @@
+//! The evaluation as a terminal table and as CSV (one row per station × method).
+
+use super::{EvalReport, EvalRow};
+use std::fmt::Write;
+
+/// The CSV columns, the same names as [`EvalRow`]'s JSON fields.
+const COLUMNS: [&str; 13] = [
+    "task",
+    "station",
+    "condition",
+    "method",
+    "runs",
+    "with_pose",
+    "position_mean_mm",
+    "position_median_mm",
+    "position_p95_mm",
+    "heading_mean_deg",
+    "heading_median_deg",
+    "heading_p95_deg",
+    "median_time_ms",
+];
+
+/// The CSV header line (without the newline).
+pub fn csv_header() -> String {
+    COLUMNS.join(",")
+}
+
+/// A CSV field, quoted when it holds a comma, quote or line break (RFC 4180).
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// A number with enough digits to read back what the JSON holds to within
+/// display precision; empty when absent.
+fn num(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.6}")).unwrap_or_default()
+}
+
+/// `eval.csv`: the header, then one line per station × method.
+pub fn render_csv(report: &EvalReport) -> String {
+    let mut s = csv_header() + "\n";
+    for r in &report.rows {
+        let cells = [
+            field(&r.task),
+            field(r.station.as_deref().unwrap_or("")),
+            r.condition.to_string(),
+            field(&r.method),
+            r.runs.to_string(),
+            r.with_pose.to_string(),
+            num(r.position_mean_mm),
+            num(r.position_median_mm),
+            num(r.position_p95_mm),
+            num(r.heading_mean_deg),
+            num(r.heading_median_deg),
+            num(r.heading_p95_deg),
+            num(r.median_time_ms),
+        ];
+        s += &cells.join(",");
+        s.push('\n');
+    }
+    s
+}
+
+fn cell(v: Option<f64>, decimals: usize) -> String {
+    v.map_or("-".into(), |x| format!("{x:.decimals$}"))
+}
+
+fn line(s: &mut String, r: &EvalRow, first: bool) {
+    let (task, station, cond) = if first {
+        (
+            r.task.as_str(),
+            r.station.as_deref().unwrap_or("-"),
+            r.condition.to_string(),
+        )
+    } else {
+        ("", "", String::new())
+    };
+    let _ = writeln!(
+        s,
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>8}",
+        task,
+        station,
+        cond,
+        r.method,
+        format!("{}/{}", r.with_pose, r.runs),
+        cell(r.position_mean_mm, 2),
+        cell(r.position_median_mm, 2),
+        cell(r.position_p95_mm, 2),
+        cell(r.heading_mean_deg, 3),
+        cell(r.heading_median_deg, 3),
+        cell(r.heading_p95_deg, 3),
+        cell(r.median_time_ms, 3),
+    );
+}
+
+/// The terminal table: a block per station, a line per method.
+pub fn render_table(report: &EvalReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>23}  {:>20}  {:>8}",
+        "", "", "", "", "", "position error, mm", "heading error, °", "time"
+    );
+    let _ = writeln!(
+        s,
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>8}",
+        "task",
+        "station",
+        "cond",
+        "method",
+        "poses",
+        "mean",
+        "median",
+        "p95",
+        "mean",
+        "median",
+        "p95",
+        "median ms"
+    );
+    for task in &report.tasks {
+        let mut first = true;
+        for r in report.rows.iter().filter(|r| &r.task == task) {
+            line(&mut s, r, first);
+            first = false;
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n{} runs from seed {}, true poses up to {:.1} mm and {:.3}° off the plan; \
+         errors against the simulator's truth.\n\
+         all-icp, all-kdt-icp and gb-kdt-icp match the previous station's scan and do not run \
+         at the first; malobal and fused times are the fusion step alone.",
+        report.runs, report.seed, report.max_offset_mm, report.max_heading_deg
+    );
+    s
+}
