@@ -103,6 +103,31 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// The paper's §5 experiment (Figs. 9–11) by Monte Carlo: N seeded simulated
+    /// runs through the sequence with every method (all-icp, all-kdt-icp,
+    /// gb-kdt-icp, arti-ref-m, malobal, gb-model, fused); per station and method
+    /// the position and heading error against the truth (mean, median, p95), the
+    /// runs that gave a pose and the median time. Writes eval.csv, eval.json and
+    /// three SVG plots. Without a task file it evaluates the seed-site example.
+    Eval {
+        /// The task file (TOML); default: the built-in seed-site example.
+        tasks: Option<PathBuf>,
+        /// Seeded runs (all-icp is brute force: about 1 s per run on the seed site).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Seed of the first run; run r uses seed + r (run 0 = `run --seed S`).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory (default out/<task-file-stem>/eval/).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Print eval.json to stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
     Simulate {
         /// The task file (TOML).
@@ -297,6 +322,17 @@ fn run(opts: Opts) -> Result<Outcome> {
                 Outcome::CheckFailed
             })
         }
+        Command::Eval {
+            tasks,
+            runs,
+            seed,
+            out,
+            json,
+            quiet,
+        } => {
+            eval(tasks, runs, seed, out, json, quiet)?;
+            Ok(Outcome::Ok)
+        }
         Command::Simulate {
             tasks,
             out,
@@ -432,6 +468,63 @@ fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Ou
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Ok)
+}
+
+/// `plansight eval`: the library's `eval::evaluate` with a progress bar, and its files.
+fn eval(
+    tasks: Option<PathBuf>,
+    runs: usize,
+    seed: u64,
+    out: Option<PathBuf>,
+    json: bool,
+    quiet: bool,
+) -> Result<()> {
+    use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
+    if runs == 0 {
+        anyhow::bail!("--runs must be at least 1");
+    }
+    let stem = tasks.as_ref().map_or("seed-site".into(), |t| {
+        t.file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem).join("eval"));
+    // A bad task file is reported before anything is written.
+    let mkdir = |d: &PathBuf| {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("creating output directory {}", d.display()))
+    };
+    let project = match tasks {
+        Some(t) => Project::load(&t)?,
+        None => {
+            mkdir(&out)?;
+            Project::load(run::materialize_example(&out)?)?
+        }
+    };
+    mkdir(&out)?;
+    let total = (runs * project.tasks.len()) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    if quiet || json || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} stations ({elapsed}) {msg}")
+            .unwrap_or(indicatif::ProgressStyle::default_bar()),
+    );
+    let n = project.tasks.len().max(1);
+    let report = evaluate(&project, &EvalParams::new(&project, runs, seed), |done| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("run {}/{runs}", (done - 1) / n + 1));
+    })?;
+    bar.finish_and_clear();
+    let files = write_eval(&out, &report)?;
+    if json {
+        print_json(&report)?;
+    } else {
+        print_text(&render_table(&report))?;
+        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("wrote {}", names.join(", "));
+    }
+    Ok(())
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {

@@ -35,7 +35,7 @@ pub struct RunArgs {
 }
 
 /// Writes the embedded example under `dir` and returns its task file.
-fn materialize_example(dir: &Path) -> Result<PathBuf> {
+pub fn materialize_example(dir: &Path) -> Result<PathBuf> {
     let tasks = dir.join("example/tasks/seed-site.toml");
     let plan = dir.join("example/plans/seed-site.dxf");
     std::fs::create_dir_all(tasks.parent().unwrap_or(dir))?;
