@@ -8,6 +8,7 @@
 mod as_built;
 mod log;
 mod record;
+mod scan_check;
 mod station;
 
 pub use as_built::wall_deviations;
@@ -268,15 +269,44 @@ impl<'a> Runner<'a> {
             &mut self.malobal,
             &self.params,
         );
+        // The scan against the drawing at the estimate: names what localization
+        // quietly survived (a wall not built, a reflector missing, an obstacle)
+        // and refuses an estimate at which the scan does not fit the drawing.
+        let mut estimate_kept = fix.estimate.clone();
+        let mut concerns = fix.concerns.clone();
+        if scan.returns() == 0 {
+            concerns.insert(
+                0,
+                format!(
+                    "the scan has no returns: all {} beams are empty (sensor blocked, dirty or disconnected?)",
+                    scan.len()
+                ),
+            );
+        }
+        let skip: Vec<String> = (self.flagged_walls.iter())
+            .chain(fix.walls_excluded.iter().map(|e| &e.id))
+            .cloned()
+            .collect();
+        let check = fix
+            .estimate
+            .as_ref()
+            .map(|e| scan_check::check_scan(&project.scene_at(k), &scan, &e.pose, lidar, &skip))
+            .unwrap_or_default();
+        concerns.extend(check.poor_fit());
+        let misfit = check.misfit();
+        if let Some(m) = &misfit {
+            estimate_kept = None;
+            concerns.push(m.clone());
+        }
         let placement = verify_placement(
             &task.planned,
-            fix.estimate.as_ref(),
-            &fix.concerns,
+            estimate_kept.as_ref(),
+            &concerns,
             &project.tolerance,
         );
 
         // As-built check of the walls in view, at the final estimate.
-        let as_built = match &fix.estimate {
+        let as_built = match &estimate_kept {
             Some(e) => {
                 let model = WallModel::new(&scene, false, &[], 0.3);
                 let pts = crate::localize::icp::building_points(&scan, lidar.intensity_threshold);
@@ -285,6 +315,18 @@ impl<'a> Runner<'a> {
             None => Vec::new(),
         };
         let mut walls_excluded = fix.walls_excluded.clone();
+        let mut reflectors_excluded = fix.reflectors_excluded.clone();
+        if estimate_kept.is_some() {
+            walls_excluded.extend(check.walls_not_seen.iter().cloned());
+            reflectors_excluded.extend(
+                check
+                    .reflectors_not_seen
+                    .iter()
+                    .filter(|r| !reflectors_excluded.iter().any(|e| e.id == r.id))
+                    .cloned()
+                    .collect::<Vec<_>>(),
+            );
+        }
         for id in project
             .scene_at(k)
             .walls
@@ -304,19 +346,28 @@ impl<'a> Runner<'a> {
                 self.flagged_walls.push(d.wall.clone());
             }
         }
-        for e in &fix.walls_excluded {
+        // A wall the scan looks through is not built: it is matched no more.
+        let not_seen = check
+            .walls_not_seen
+            .iter()
+            .filter(|_| estimate_kept.is_some());
+        for e in fix.walls_excluded.iter().chain(not_seen) {
             if !self.flagged_walls.contains(&e.id) {
                 self.flagged_walls.push(e.id.clone());
             }
         }
 
         let mut methods = fix.methods.clone();
+        if let (Some(m), Some(fused)) = (&misfit, methods.iter_mut().find(|m| m.method == "fused"))
+        {
+            fused.status = format!("failed: {m}");
+        }
         if let Some(t) = &truth {
             for m in &mut methods {
                 m.error_to_truth = m.pose.as_ref().map(|p| station::error_to(t, p));
             }
         }
-        let estimate = fix.estimate.as_ref().map(|e| PoseXYT::from(&e.pose));
+        let estimate = estimate_kept.as_ref().map(|e| PoseXYT::from(&e.pose));
         let record = StationRecord {
             index: k,
             task: task.id.clone(),
@@ -325,7 +376,7 @@ impl<'a> Runner<'a> {
             verdict: placement.verdict,
             planned: PoseXYT::from(&task.planned),
             estimate,
-            covariance: fix.estimate.as_ref().map(|e| rows(&e.covariance)),
+            covariance: estimate_kept.as_ref().map(|e| rows(&e.covariance)),
             error_to_plan: placement.error_to_plan,
             correction: placement.correction,
             reasons: placement.reasons,
@@ -337,10 +388,15 @@ impl<'a> Runner<'a> {
                 .map(|r| r.id.clone())
                 .collect(),
             reflectors_used: fix.reflectors_used.clone(),
-            reflectors_excluded: fix.reflectors_excluded.clone(),
+            reflectors_excluded,
             walls_used: fix.walls_used.clone(),
             walls_excluded,
             as_built,
+            notes: if estimate_kept.is_some() {
+                check.notes
+            } else {
+                Vec::new()
+            },
             scan_source,
             truth: truth.map(|t| {
                 let e = estimate.as_ref().map(|p| station::error_to(&t, p));
@@ -351,7 +407,11 @@ impl<'a> Runner<'a> {
                 }
             }),
         };
-        self.previous = Some(fix.previous);
+        let mut previous = fix.previous;
+        if misfit.is_some() {
+            previous.pose = task.planned; // the refused estimate must not seed the next station
+        }
+        self.previous = Some(previous);
         Ok(record)
     }
 }

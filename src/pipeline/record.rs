@@ -104,6 +104,12 @@ pub struct StationRecord {
     pub walls_excluded: Vec<Excluded>,
     /// As-built deviations of the walls in view.
     pub as_built: Vec<WallDeviation>,
+    /// What the scan shows that the drawing does not explain, and the other
+    /// way round, when it does not change the verdict: many empty beams, an
+    /// unplanned obstacle in view (see `pipeline::scan_check`). Absent in
+    /// logs written before it existed.
+    #[serde(default)]
+    pub notes: Vec<String>,
     /// Where the scan came from: `simulated`, a CSV path, or a bag.
     pub scan_source: String,
     /// Ground truth, for simulated scans.

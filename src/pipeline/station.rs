@@ -244,6 +244,14 @@ pub fn localize_station(
             m.status =
                 format!("weak: {alternatives} other reflector poses fit as well (symmetric layout)")
         }
+        // With two or more detected, the fit failed because they disagree with
+        // the drawing's distances (a moved reflector, a ghost), not for want of them.
+        FixStatus::NotEnough if detections.len() >= 2 => {
+            m.status = format!(
+                "failed: {} bright objects detected, but no two of them fit the drawing's reflectors (one moved, or a ghost?)",
+                detections.len()
+            )
+        }
         FixStatus::NotEnough => {
             m.status = format!("failed: {} reflector(s) detected, need 2", detections.len())
         }
@@ -469,6 +477,11 @@ pub fn localize_station(
     methods.push(m);
 
     let estimate = fused.estimate;
+    // Without a reflector fix the detections could not be named above; the
+    // walls' pose names them now: a drawn reflector off its position, or a ghost.
+    if let (None, Some(e)) = (fix.pose, &estimate) {
+        name_detections_at(&mut reflectors_excluded, &fix, &detections, scene, &e.pose);
+    }
     let prev_pose = estimate.as_ref().map_or(prior, |e| e.pose);
     StationFix {
         methods,
@@ -483,6 +496,54 @@ pub fn localize_station(
             all_points,
             building_points: building,
         },
+    }
+}
+
+/// Re-describes the detections a failed reflector fix left unnamed, from the
+/// final pose: each is the nearest drawn reflector within the association
+/// gate (moved when it sits further off than its centre noise allows), else a ghost.
+fn name_detections_at(
+    excluded: &mut Vec<Excluded>,
+    fix: &ReflectorFix,
+    detections: &[Detection],
+    scene: &Scene,
+    pose: &Pose,
+) {
+    let gate = LocalizeParams::default().gate_m;
+    let unnamed: Vec<usize> = fix
+        .rejected
+        .iter()
+        .filter(|r| matches!(r.reason, crate::localize::RejectReason::NoReflectorInGate))
+        .map(|r| r.detection)
+        .collect();
+    excluded.retain(|e| !e.id.starts_with("bright object at bearing"));
+    for d in unnamed {
+        let det = &detections[d];
+        let w = pose * det.center;
+        let nearest = scene
+            .reflectors
+            .iter()
+            .map(|r| (r, (r.center - w).norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        // 3σ of the centre noise, and never under 20 mm (the pose's own error).
+        let noise = 3.0 * det.covariance.trace().max(0.0).sqrt();
+        excluded.push(match nearest {
+            Some((r, dist)) if dist <= gate => Excluded {
+                id: r.id.clone(),
+                reason: if dist > noise.max(0.02) {
+                    format!(
+                        "detected {:.0} mm from its drawn position at the walls' pose: moved or surveyed wrong? (not used: too few reflectors for a fix)",
+                        dist * 1000.0
+                    )
+                } else {
+                    "not used: too few reflectors for a fix (the walls carry the pose)".into()
+                },
+            },
+            _ => Excluded {
+                id: format!("bright object at ({:.3}, {:.3})", w.x, w.y),
+                reason: "matches no reflector of the drawing: a ghost (shiny surface, hi-vis vest?), ignored".into(),
+            },
+        });
     }
 }
 
@@ -631,6 +692,54 @@ fn resolve_conflict(
                         .push(format!("wall {} excluded: {}", e.id, e.reason));
                 }
                 out.walls_excluded = excluded;
+                out.estimate = Some(estimate);
+                return;
+            }
+        }
+    }
+    // 3. A wall off-plan that is the only one the matcher sees cannot be singled
+    //    out by comparing walls (step 2 needs two); at a sound reflector fix
+    //    (three or more consistent reflectors) its own points show how far off it stands.
+    if let (Some(rp), Some(r), FixStatus::Ok) = (fix.pose, reflector_estimate(fix), &fix.status) {
+        let model = WallModel::new(scene, params.use_fixed, &[], 0.3);
+        let mut off =
+            super::as_built::wall_deviations(&model, wall_points, &rp, params.wall_outlier_m);
+        off.retain(|d| d.flagged);
+        off.sort_by(|a, b| b.offset_m.abs().total_cmp(&a.offset_m.abs()));
+        off.truncate(3);
+        if !off.is_empty() {
+            let mut rest = scene.clone();
+            rest.walls.retain(|w| !off.iter().any(|d| d.wall == w.id));
+            let walls_left = match gb_model_robust(&rest, wall_points, &rp, lidar, params).0 {
+                Ok((reg, _)) => Some(PoseEstimate {
+                    pose: reg.pose,
+                    covariance: reg.covariance,
+                }),
+                Err(_) => None,
+            };
+            let estimate = match &walls_left {
+                Some(w2) => match fuse_information(&r, w2, INTEGRITY_GATE) {
+                    Fusion::Consistent { estimate, .. } => Some(estimate),
+                    Fusion::Inconsistent { .. } => None,
+                },
+                None => Some(r.clone()), // no other wall: the reflectors alone
+            };
+            if let Some(estimate) = estimate {
+                out.use_reflectors = true;
+                out.use_walls = walls_left.is_some();
+                for d in &off {
+                    let reason = format!(
+                        "at the reflector fix its {} scan points sit {:.1} mm off the drawing on average: built off-plan?",
+                        d.points,
+                        d.offset_m * 1000.0
+                    );
+                    out.concerns
+                        .push(format!("wall {} excluded: {reason}", d.wall));
+                    out.walls_excluded.push(Excluded {
+                        id: d.wall.clone(),
+                        reason,
+                    });
+                }
                 out.estimate = Some(estimate);
                 return;
             }

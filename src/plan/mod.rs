@@ -204,4 +204,41 @@ impl SitePlan {
     pub fn station(&self, id: &str) -> Option<&Station> {
         self.stations.iter().find(|s| s.id == id)
     }
+
+    /// A sentence when the drawing's scale is implausible for a site, which
+    /// almost always means wrong units (a millimetre drawing read as metres
+    /// gives 100 m reflectors; metres read as millimetres, 0.1 mm ones).
+    /// Reflector columns are the one item of known size on every drawing.
+    pub fn units_implausible(&self) -> Option<String> {
+        let (lo, hi) = REFLECTOR_DIAMETER_RANGE_M;
+        let odd: Vec<&Reflector> = self
+            .reflectors
+            .iter()
+            .filter(|r| !(lo..=hi).contains(&r.diameter))
+            .collect();
+        let r = odd.first()?;
+        let size = self.extents.size();
+        Some(format!(
+            "{} of {} reflectors (e.g. {}, {:.4} m across) are not {} to {} m across, and the site measures {:.1} × {:.1} m: the drawing's units look wrong (read as {}{}); set [plan] units in the task file",
+            odd.len(),
+            self.reflectors.len(),
+            r.id,
+            r.diameter,
+            lo,
+            hi,
+            size.x,
+            size.y,
+            self.units,
+            if self.units_overridden {
+                ", from the task file"
+            } else {
+                ", from $INSUNITS"
+            }
+        ))
+    }
 }
+
+/// Diameters a reflector column plausibly has, metres: 10 mm film strips to
+/// 1 m drums. Wrong units scale them by 25.4 (inches), 100 or 1000 and land
+/// outside; a ×10 slip (mm read as cm) is caught only for reflectors over 100 mm.
+pub const REFLECTOR_DIAMETER_RANGE_M: (f64, f64) = (0.01, 1.0);

@@ -104,6 +104,16 @@ impl Project {
         if plan.reflectors.is_empty() {
             return Err(at(file.plan.file.span().start, K::NoReflectors(plan_path)));
         }
+        // Wrong units give a plan 1000× too large or small that loads fine and
+        // then localizes nowhere (every station LOST for no stated reason).
+        if let Some(m) = plan.units_implausible() {
+            let offset = file
+                .plan
+                .units
+                .as_ref()
+                .map_or(file.plan.file.span().start, |u| u.span().start);
+            return Err(at(offset, K::BadValue(format!("[plan] {m}"))));
+        }
         if file.tasks.is_empty() {
             return Err(SequenceError::new(path, None, K::NoTasks));
         }

@@ -63,6 +63,10 @@ pub struct Placement {
     pub reasons: Vec<String>,
 }
 
+/// An error to the plan beyond this is no placement error (metres, radians).
+const FAR_OFF_M: f64 = 1.0;
+const FAR_OFF_RAD: f64 = 0.5;
+
 /// Verifies an estimate against the planned pose. `concerns` are the
 /// localization's own warnings (a source excluded, a weak direction): any of
 /// them turns a would-be PASS or FAIL into DEGRADED. No estimate means LOST.
@@ -116,11 +120,18 @@ pub fn verify_placement(
         Verdict::Degraded
     } else if !within {
         reasons.push(format!(
-            "{:.1} mm and {:.3}° from the plan (tolerance {} mm, {}°)",
+            "{:.1} mm and {:.3}° from the plan (tolerance {} mm, {}°){}",
             dist * 1000.0,
             e[2].to_degrees(),
             tol.position_mm,
-            tol.heading_deg
+            tol.heading_deg,
+            // No drive places a robot metres or tens of degrees off: the
+            // correction is right for this scan, but the scan may be the problem.
+            if dist > FAR_OFF_M || e[2].abs() > FAR_OFF_RAD {
+                ": far more than a placement error; is the robot at the right station, and is this the task's own scan?"
+            } else {
+                ""
+            }
         ));
         Verdict::Fail
     } else if !certain {

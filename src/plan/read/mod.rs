@@ -89,7 +89,7 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
     warnings.extend(conv.warnings.into_sentences());
     let out = conv.out;
 
-    Ok(SitePlan {
+    let mut plan = SitePlan {
         path,
         version,
         units,
@@ -103,7 +103,12 @@ pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, Plan
         layers: layer_infos(layers, &opts.roles),
         entity_counts,
         warnings,
-    })
+    };
+    // `inspect` shows it; a task file refuses such a plan (sequence::Project).
+    if let Some(w) = plan.units_implausible() {
+        plan.warnings.push(w);
+    }
+    Ok(plan)
 }
 
 /// Second attempt for ASCII files the reader rejected over parts plansight does

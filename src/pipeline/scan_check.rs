@@ -1,0 +1,275 @@
+//! The scan against the drawing at the final estimate, beam by beam: what the
+//! drawing predicts and the scan does not show (a wall not built yet, a
+//! reflector missing, many empty beams), and what the scan shows that the
+//! drawing does not (an unplanned obstacle). Localization is robust to these
+//! faults; this check makes them visible in the station record.
+
+use super::record::Excluded;
+use crate::geom::{Point, Pose, Vec2};
+use crate::lidar::{LidarModel, Scan};
+use crate::sequence::Scene;
+use crate::visibility::{SceneCaster, Target};
+use std::collections::BTreeMap;
+
+/// A return within this distance of the predicted surface is explained by it,
+/// metres (at least 10 σ of the range noise).
+const EXPLAINED_M: f64 = 0.15;
+/// A wall is "not seen" when it should take this many beams or more ...
+const MIN_WALL_BEAMS: usize = 20;
+/// ... and this fraction of them pass through it or return nothing.
+const WALL_MISSING_FRACTION: f64 = 0.8;
+/// A reflector is "not seen" when this many beams or more should hit it and
+/// none returns bright near it (fewer: too near the edge of detectability).
+const MIN_REFLECTOR_BEAMS: usize = 5;
+/// Empty beams where a surface is predicted, above this fraction, are noted.
+const DROPOUT_NOTE_FRACTION: f64 = 0.2;
+/// An unexplained cluster is noted from this many beams and this size, metres
+/// (smaller ones are people's legs, cables, ghosts already reported).
+const MIN_CLUSTER_BEAMS: usize = 10;
+const MIN_CLUSTER_SIZE_M: f64 = 0.2;
+/// Consecutive unexplained points further apart than this start a new cluster, metres.
+const CLUSTER_GAP_M: f64 = 0.3;
+/// At most this many clusters are described.
+const MAX_CLUSTER_NOTES: usize = 3;
+/// Below this fraction of returns landing on the drawn surfaces the estimate
+/// is refused: at a wrong pose (a kidnapped robot, another station's scan)
+/// most returns land nowhere near the drawing; at the right one, even with a
+/// wall not built and a pallet in view, well over half do.
+const MIN_EXPLAINED_FRACTION: f64 = 0.5;
+/// Below this fraction the estimate stands but cannot verify the placement
+/// (DEGRADED): fault-free simulated stations explain ≥ 99.9 % of these
+/// returns, stations with a wall not built, a pallet in view or 30 % dropouts
+/// ≥ 98 %, while a scan from the mirror-image room of the demo floor matched
+/// at the wrong room still explains 79 %.
+const GOOD_EXPLAINED_FRACTION: f64 = 0.9;
+/// ... judged from this many returns where the drawing has a surface.
+const MIN_RETURNS_FOR_FIT: usize = 50;
+
+/// What [`check_scan`] found.
+#[derive(Debug, Default)]
+pub(super) struct ScanCheck {
+    /// Standing walls of the drawing that the scan looks through.
+    pub walls_not_seen: Vec<Excluded>,
+    /// Reflectors that should be in view but return nothing bright.
+    pub reflectors_not_seen: Vec<Excluded>,
+    /// Observations that do not change the verdict (dropouts, obstacles).
+    pub notes: Vec<String>,
+    /// Returns of beams toward a drawn surface ...
+    pub returned: usize,
+    /// ... and those that land on it.
+    pub explained: usize,
+}
+
+impl ScanCheck {
+    fn explained_fraction(&self) -> f64 {
+        self.explained as f64 / self.returned.max(1) as f64
+    }
+
+    /// Why the scan fits the drawing at the estimate only in part (a
+    /// concern: DEGRADED), if it does; `None` also when [`Self::misfit`] applies.
+    pub fn poor_fit(&self) -> Option<String> {
+        let f = self.explained_fraction();
+        (self.returned >= MIN_RETURNS_FOR_FIT
+            && (MIN_EXPLAINED_FRACTION..GOOD_EXPLAINED_FRACTION).contains(&f))
+        .then(|| {
+            format!(
+                "the scan fits the drawing only in part at the estimate: {:.0} % of the {} returns toward drawn surfaces land on them (a look-alike place, another station's scan, or much unplanned clutter?)",
+                100.0 * f,
+                self.returned
+            )
+        })
+    }
+
+    /// Why the estimate cannot be where the scan was taken, if it cannot.
+    pub fn misfit(&self) -> Option<String> {
+        let f = self.explained_fraction();
+        (self.returned >= MIN_RETURNS_FOR_FIT && f < MIN_EXPLAINED_FRACTION).then(|| {
+            format!(
+                "the scan does not fit the drawing at the estimate: only {:.0} % of the {} returns toward drawn surfaces land on them (wrong place, a kidnapped robot, or another station's scan?)",
+                100.0 * f,
+                self.returned
+            )
+        })
+    }
+}
+
+#[derive(Default)]
+struct Count {
+    predicted: usize,
+    missing: usize,
+}
+
+/// Compares `scan`, taken at `pose`, with the scene it should show (the
+/// drawing's, with every standing wall). Beams toward the walls in `skip`
+/// (already reported off-plan) are not judged: their faults are named.
+pub(super) fn check_scan(
+    scene: &Scene,
+    scan: &Scan,
+    pose: &Pose,
+    lidar: &LidarModel,
+    skip: &[String],
+) -> ScanCheck {
+    let caster = SceneCaster::new(scene);
+    let gate = EXPLAINED_M.max(10.0 * lidar.range_sigma_m);
+    let origin = Point::from(pose.translation.vector);
+    let heading = pose.rotation.angle();
+    let mut walls: BTreeMap<usize, Count> = BTreeMap::new();
+    let mut reflectors: BTreeMap<usize, Count> = BTreeMap::new();
+    // Per beam: predicted surface missing (empty or beyond it), and the wall it was.
+    let mut empty: Vec<(usize, Option<usize>)> = Vec::new();
+    let mut predicted = 0usize;
+    let mut unexplained: Vec<(usize, Point)> = Vec::new();
+    let (mut out_returned, mut out_explained) = (0, 0);
+    for i in 0..scan.len() {
+        let r = scan.ranges[i];
+        let a = heading + scan.angles[i];
+        let hit = caster
+            .cast_ray(&origin, &Vec2::new(a.cos(), a.sin()), lidar.max_range_m)
+            .filter(|h| h.range >= lidar.min_range_m);
+        let Some(h) = hit else {
+            if r.is_finite() {
+                unexplained.push((i, pose * scan.point(i).unwrap_or(Point::origin())));
+            }
+            continue;
+        };
+        if let Target::Wall(w) = h.target
+            && skip.contains(&scene.walls[w].id)
+        {
+            continue;
+        }
+        predicted += 1;
+        let seen = r.is_finite() && (r - h.range).abs() <= gate;
+        out_returned += usize::from(r.is_finite());
+        out_explained += usize::from(seen);
+        let beyond = !r.is_finite() || r > h.range + gate;
+        if r.is_finite() && r < h.range - gate {
+            unexplained.push((i, pose * scan.point(i).unwrap_or(Point::origin())));
+        }
+        match h.target {
+            Target::Wall(w) => {
+                let c = walls.entry(w).or_default();
+                c.predicted += 1;
+                c.missing += usize::from(beyond);
+                if !r.is_finite() {
+                    empty.push((i, Some(w)));
+                }
+            }
+            Target::Reflector(k) => {
+                let c = reflectors.entry(k).or_default();
+                c.predicted += 1;
+                let bright = !scan.intensities[i].is_finite()
+                    || scan.intensities[i] >= lidar.intensity_threshold;
+                c.missing += usize::from(!(seen && bright));
+                if !r.is_finite() {
+                    empty.push((i, None));
+                }
+            }
+            Target::Fixed(_) => {
+                if !r.is_finite() {
+                    empty.push((i, None));
+                }
+            }
+        }
+    }
+
+    let mut out = ScanCheck {
+        returned: out_returned,
+        explained: out_explained,
+        ..Default::default()
+    };
+    let mut gone: Vec<usize> = Vec::new();
+    for (&w, c) in &walls {
+        if c.predicted >= MIN_WALL_BEAMS
+            && c.missing as f64 >= WALL_MISSING_FRACTION * c.predicted as f64
+        {
+            gone.push(w);
+            out.walls_not_seen.push(Excluded {
+                id: scene.walls[w].id.clone(),
+                reason: format!(
+                    "not seen where the drawing has it: {} of the {} beams toward it pass through or return nothing (not built yet?)",
+                    c.missing, c.predicted
+                ),
+            });
+        }
+    }
+    for (&k, c) in &reflectors {
+        if c.predicted >= MIN_REFLECTOR_BEAMS && c.missing == c.predicted {
+            out.reflectors_not_seen.push(Excluded {
+                id: scene.reflectors[k].id.clone(),
+                reason: format!(
+                    "not seen: none of the {} beams toward it returns bright (missing, covered or dirty?)",
+                    c.predicted
+                ),
+            });
+        }
+    }
+    // Empty beams, not counting those through a wall that is not there.
+    let through_gone: usize = gone.iter().map(|w| walls[w].predicted).sum();
+    let n_empty = empty
+        .iter()
+        .filter(|(_, w)| w.is_none_or(|w| !gone.contains(&w)))
+        .count();
+    let expected = predicted.saturating_sub(through_gone);
+    if expected > 0 && n_empty as f64 > DROPOUT_NOTE_FRACTION * expected as f64 {
+        out.notes.push(format!(
+            "{:.0} % of the {expected} beams that the drawing expects a return from came back empty (dropouts: dust, rain, a dark or glossy surface?)",
+            100.0 * n_empty as f64 / expected as f64
+        ));
+    }
+    out.notes.extend(cluster_notes(&unexplained, scan.len()));
+    out
+}
+
+/// Groups unexplained returns (beam index, world point) into clusters of
+/// neighbouring beams and describes the large ones.
+fn cluster_notes(points: &[(usize, Point)], beams: usize) -> Vec<String> {
+    let mut clusters: Vec<Vec<Point>> = Vec::new();
+    let mut last: Option<(usize, Point)> = None;
+    for &(i, p) in points {
+        let joins = last.is_some_and(|(j, q)| i - j <= 3 && (p - q).norm() <= CLUSTER_GAP_M);
+        match clusters.last_mut() {
+            Some(c) if joins => c.push(p),
+            _ => clusters.push(vec![p]),
+        }
+        last = Some((i, p));
+    }
+    // A cluster across the 360° seam is one.
+    if clusters.len() > 1
+        && let (Some(&(i0, p0)), Some(&(i1, p1))) = (points.first(), points.last())
+        && i0 + beams - i1 <= 3
+        && (p0 - p1).norm() <= CLUSTER_GAP_M
+    {
+        let first = clusters.remove(0);
+        clusters.last_mut().expect("two or more").extend(first);
+    }
+    let mut big: Vec<(usize, Point, f64)> = clusters
+        .iter()
+        .filter(|c| c.len() >= MIN_CLUSTER_BEAMS)
+        .filter_map(|c| {
+            let n = c.len() as f64;
+            let centre = Point::from(c.iter().fold(Vec2::zeros(), |s, p| s + p.coords) / n);
+            let mut b = crate::geom::Aabb::empty();
+            c.iter().for_each(|p| b.extend(p));
+            let size = b.size().norm();
+            (size >= MIN_CLUSTER_SIZE_M).then_some((c.len(), centre, size))
+        })
+        .collect();
+    big.sort_by_key(|b| std::cmp::Reverse(b.0));
+    let mut notes: Vec<String> = big
+        .iter()
+        .take(MAX_CLUSTER_NOTES)
+        .map(|(n, c, size)| {
+            format!(
+                "{n} beams hit something the drawing does not have around ({:.2}, {:.2}), {size:.2} m across (an unplanned obstacle: a pallet, a machine?)",
+                c.x, c.y
+            )
+        })
+        .collect();
+    if big.len() > MAX_CLUSTER_NOTES {
+        notes.push(format!(
+            "and {} more such unplanned objects",
+            big.len() - MAX_CLUSTER_NOTES
+        ));
+    }
+    notes
+}
