@@ -51,9 +51,22 @@ pub struct SegmentGrid {
     starts: Vec<u32>,
     items: Vec<u32>,
     gate: f64,
-    /// Per segment, b − a and |b − a|² exactly as `Segment::closest` computes them,
-    /// so the per-query distances need no recomputation of either.
-    dirs: Vec<(Vec2, f64)>,
+    /// Per segment, what a query needs in one cache line: no recomputation of
+    /// b − a or 1/|b − a|² per point and candidate.
+    hot: Vec<HotSegment>,
+}
+
+/// The per-query data of a segment: start, direction, 1/|d|² and unit normal.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct HotSegment {
+    /// Start point a.
+    pub a: Point,
+    /// b − a.
+    pub d: Vec2,
+    /// 1/|b − a|² (segments are never zero-length: `ModelSegment::new` drops those).
+    pub inv_l2: f64,
+    /// Unit normal (left of a→b).
+    pub normal: Vec2,
 }
 
 impl SegmentGrid {
@@ -137,15 +150,20 @@ impl SegmentGrid {
             items.extend_from_slice(list);
         }
         starts.push(items.len() as u32);
-        let dirs = segments
+        let hot = segments
             .iter()
             .map(|s| {
                 let d = s.segment.b - s.segment.a;
-                (d, d.norm_squared())
+                HotSegment {
+                    a: s.segment.a,
+                    d,
+                    inv_l2: 1.0 / d.norm_squared(),
+                    normal: s.normal,
+                }
             })
             .collect();
         SegmentGrid {
-            dirs,
+            hot,
             segments,
             origin,
             cell,
@@ -190,13 +208,31 @@ impl SegmentGrid {
     }
 
     /// The search behind [`nearest_where`](Self::nearest_where); `accept` also gets
-    /// the segment's index. Candidates are compared on squared distances, with the
-    /// square root taken only to break near-ties exactly as comparing distances
-    /// would (the first of equal distances wins), and once for the answer.
+    /// the segment's index.
     pub(crate) fn nearest_accepted(
         &self,
         p: &Point,
         accept: impl Fn(usize, &ModelSegment) -> bool,
+    ) -> Option<(usize, f64)> {
+        self.nearest_by_index(p, |i| accept(i, &self.segments[i]))
+            .map(|(i, s2)| (i, s2.sqrt()))
+    }
+
+    /// The per-query data of segment `i` (for the registration's hot loop).
+    #[inline]
+    pub(crate) fn hot(&self, i: usize) -> &HotSegment {
+        &self.hot[i]
+    }
+
+    /// The nearest segment among those `accept` allows: its index and *squared*
+    /// distance. Candidates are compared on squared distances, with the square
+    /// root taken only to break near-ties exactly as comparing distances would
+    /// (the first of equal distances wins).
+    #[inline]
+    pub(crate) fn nearest_by_index(
+        &self,
+        p: &Point,
+        accept: impl Fn(usize) -> bool,
     ) -> Option<(usize, f64)> {
         let fx = (p.x - self.origin.x) / self.cell;
         let fy = (p.y - self.origin.y) / self.cell;
@@ -207,9 +243,10 @@ impl SegmentGrid {
         let c = fy as usize * self.nx + fx as usize;
         let gate2 = self.gate * self.gate;
         let mut best: Option<(usize, f64)> = None; // (index, squared distance)
-        for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
+        let (lo, hi) = (self.starts[c] as usize, self.starts[c + 1] as usize);
+        for &i in &self.items[lo..hi] {
             let i = i as usize;
-            if !accept(i, &self.segments[i]) {
+            if !accept(i) {
                 continue;
             }
             let s2 = self.distance2(i, p);
@@ -217,21 +254,15 @@ impl SegmentGrid {
                 best = Some((i, s2));
             }
         }
-        best.map(|(i, s2)| (i, s2.sqrt()))
+        best
     }
 
-    /// Squared distance from `p` to segment `i`, the same arithmetic as
-    /// `Segment::distance` before its square root.
+    /// Squared distance from `p` to segment `i`.
     #[inline]
     fn distance2(&self, i: usize, p: &Point) -> f64 {
-        let a = self.segments[i].segment.a;
-        let (d, l2) = self.dirs[i];
-        let t = if l2 > 0.0 {
-            ((p - a).dot(&d) / l2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        ((a + d * t) - p).norm_squared()
+        let h = &self.hot[i];
+        let t = ((p - h.a).dot(&h.d) * h.inv_l2).clamp(0.0, 1.0);
+        ((h.a + h.d * t) - p).norm_squared()
     }
 }
 

@@ -119,12 +119,42 @@ fn signed_area(points: &[Point]) -> f64 {
 
 /// The scan points that may lie on buildings: returns below the reflector
 /// intensity threshold, in scan order (robot frame).
+///
+/// The same points as [`Scan::point`] to within 1e-14 relative: on evenly
+/// spaced beams (every simulated or real scan) the beam directions come from
+/// a rotation recurrence, re-seeded with an exact `sin_cos` every 32 beams,
+/// instead of one `sin_cos` per beam (a tenth of the `gb-model` time).
 pub fn building_points(scan: &Scan, intensity_threshold: f64) -> Vec<Point> {
-    (0..scan.len())
+    const RESEED: usize = 32;
+    let n = scan.len();
+    let a = &scan.angles;
+    let step = if n > 1 { a[1] - a[0] } else { 0.0 };
+    let even = n > 1
+        && step.is_finite()
+        && a.windows(2)
+            .all(|w| ((w[1] - w[0]) - step).abs() <= 1e-12 * step.abs().max(1.0));
+    let (ds, dc) = step.sin_cos();
+    let mut out = Vec::with_capacity(n);
+    let (mut s, mut c) = (0.0, 1.0);
+    for i in 0..n {
+        if even {
+            if i % RESEED == 0 {
+                (s, c) = a[i].sin_cos();
+            } else {
+                (s, c) = (s * dc + c * ds, c * dc - s * ds);
+            }
+        }
         // Unknown intensity (NaN) counts as a building point.
-        .filter(|&i| scan.intensities[i].is_nan() || scan.intensities[i] < intensity_threshold)
-        .filter_map(|i| scan.point(i))
-        .collect()
+        let building = scan.intensities[i].is_nan() || scan.intensities[i] < intensity_threshold;
+        let r = scan.ranges[i];
+        if building && r.is_finite() {
+            if !even {
+                (s, c) = a[i].sin_cos();
+            }
+            out.push(Point::new(r * c, r * s));
+        }
+    }
+    out
 }
 
 /// `gb-model`: registers the scan's building points to the drawing's standing walls.

@@ -91,6 +91,8 @@ pub struct Registration {
     pub information: Matrix3<f64>,
     /// Gauss–Newton iterations run.
     pub iterations: usize,
+    /// Association passes run (each looks every point up in the grid once).
+    pub associations: usize,
     /// True when the step fell below the tolerances.
     pub converged: bool,
     /// RMS of the inlier residuals, metres.
@@ -125,17 +127,64 @@ pub enum IcpError {
 const MIN_MATCHES: usize = 6;
 /// Largest rotation of one Gauss–Newton step, radians.
 const MAX_ROTATION_STEP: f64 = 0.05;
+/// Association passes at most (each one looks every point up in the grid).
+const MAX_PASSES: usize = 8;
+/// Re-associate while a pass moves the scan by more than this many σ (at the
+/// mean range): below it, no nearest-segment choice, gate or weight changes
+/// enough to matter (a point near a boundary moves by at most this much).
+const REASSOCIATE_SIGMA: f64 = 0.1;
+/// Reweightings (gate and Huber weights from the residuals) per association, at
+/// most. One: reweighting without re-associating costs about as much as it
+/// saves (measured: 20 % more instructions with up to ten).
+const MAX_REWEIGHTS: usize = 1;
 
-/// One matched point.
+/// One matched point. The residual at pose (x, y, θ) is linear in
+/// v = (cos θ, sin θ, x, y, −1): r = u·v with u = (n·p, n·p⊥, nₓ, n_y, n·a),
+/// p⊥ = (−p_y, p_x). So one pass over the matches gives the moment matrix
+/// M = Σ w u uᵀ, and every Gauss–Newton step on this association is O(1).
 struct Match {
-    residual: f64,
-    jacobian: Vector3<f64>,
+    u: [f64; 5],
+    /// The ML weight 1/(σ² cos²β), cos²β floored.
+    ml: f64,
+    /// The residual's own σ: σ·|cos β|, floored likewise (Huber's unit).
+    sigma: f64,
+    /// ML × Huber at the current weighting; 0 outside the gate.
     weight: f64,
     owner: usize,
 }
 
+impl Match {
+    #[inline]
+    fn residual(&self, v: &[f64; 5]) -> f64 {
+        self.u[0] * v[0] + self.u[1] * v[1] + self.u[2] * v[2] + self.u[3] * v[3] + self.u[4] * v[4]
+    }
+}
+
+/// v = (cos θ, sin θ, x, y, −1): the pose as the residuals see it.
+fn pose_vector(x: f64, y: f64, th: f64) -> [f64; 5] {
+    let (s, c) = th.sin_cos();
+    [c, s, x, y, -1.0]
+}
+
+/// A scan point with what every pass needs, fixed in the robot frame.
+struct ScanPoint {
+    p: Vec2,
+    /// Unit beam direction.
+    beam: Vec2,
+    /// Unit tangent of the local scan line, if the neighbourhood is a line.
+    tangent: Option<Vec2>,
+}
+
 /// Registers scan points (robot frame, scan order, NaN-free) to the grid's segments.
 /// Scan order matters: neighbours give the local scan-line direction for the normal check.
+///
+/// Iteratively reweighted Gauss–Newton in passes: each pass associates every
+/// point with its nearest acceptable face at the current pose (gate, Huber and
+/// ML weights from the residuals there), then runs Gauss–Newton to convergence
+/// on that association from its moment matrix (no per-point work per step).
+/// Passes repeat until one moves the scan by less than a tenth of σ and the
+/// robust gate has settled: the fixed point of re-associating at every step,
+/// with typically two or three grid lookups per point instead of one per step.
 pub fn register_points_to_lines(
     points: &[Point],
     grid: &SegmentGrid,
@@ -153,35 +202,119 @@ pub fn register_points_to_lines(
     // ±5σ: a straight run then has a scatter ratio of ~3σ²/(5σ)² ≈ 0.12, under the 0.25 cut;
     // wider windows straddle more corners (worse on the seed site's ring of plates).
     let tangents = scan_tangents(points, (5.0 * params.sigma_m).max(0.03), 0.1);
-    let mean_range =
-        (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
+    let mut range_sum = 0.0;
+    let scan: Vec<ScanPoint> = points
+        .iter()
+        .zip(tangents)
+        .map(|(p, tangent)| {
+            let r = p.coords.norm();
+            range_sum += r;
+            ScanPoint {
+                p: p.coords,
+                beam: p.coords / r.max(1e-12),
+                tangent,
+            }
+        })
+        .collect();
+    let mean_range = (range_sum / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
     let mut matches: Vec<Match> = Vec::with_capacity(points.len());
     let mut facing: Vec<bool> = Vec::with_capacity(grid.segments().len());
     let mut abs: Vec<f64> = Vec::with_capacity(points.len());
     let mut iterations = 0;
+    let mut associations = 0;
     let mut converged = false;
-    let h = loop {
-        collect_matches(
-            points,
-            &tangents,
-            grid,
-            (x, y, th),
-            gate,
-            params,
-            &mut facing,
-            &mut matches,
-        );
-        if matches.len() < MIN_MATCHES {
-            return Err(IcpError::TooFewMatches {
-                matched: matches.len(),
-                needed: MIN_MATCHES,
-            });
+    let motion = |a: (f64, f64, f64), b: (f64, f64, f64)| {
+        Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
+    };
+    let still = REASSOCIATE_SIGMA * params.sigma_m;
+    let (m, inliers) = loop {
+        collect_matches(&scan, grid, (x, y, th), params, &mut facing, &mut matches);
+        associations += 1;
+        let assoc_start = (x, y, th);
+        let mut reweights = 0;
+        // Reweight (gate, Huber) and solve on this association until the weights settle.
+        let (m, inliers, settled, gate_settled) = loop {
+            let inliers = reweight(&mut matches, &pose_vector(x, y, th), gate, params);
+            if inliers < MIN_MATCHES {
+                return Err(IcpError::TooFewMatches {
+                    matched: inliers,
+                    needed: MIN_MATCHES,
+                });
+            }
+            let m = moments(&matches);
+            let start = (x, y, th);
+            let settled = gauss_newton(
+                &m,
+                (&mut x, &mut y, &mut th),
+                gate,
+                mean_range,
+                params,
+                &mut iterations,
+            );
+            // Adaptive gate: a robust scale of the residuals at the new pose,
+            // never below min_gate.
+            let new_gate = robust_gate(&matches, &pose_vector(x, y, th), params, &mut abs);
+            let gate_settled = (new_gate - gate).abs() <= 0.1 * gate;
+            gate = new_gate;
+            reweights += 1;
+            if (settled && gate_settled && motion(start, (x, y, th)) < still)
+                || iterations >= params.max_iterations
+                || reweights >= MAX_REWEIGHTS
+            {
+                break (m, inliers, settled, gate_settled);
+            }
+        };
+        if settled && gate_settled && motion(assoc_start, (x, y, th)) < still {
+            converged = true;
+            break (m, inliers);
         }
-        let (h, g) = normal_equations(&matches);
-        if converged || iterations == params.max_iterations {
-            break h;
+        if iterations >= params.max_iterations || associations >= MAX_PASSES {
+            break (m, inliers);
         }
+    };
+
+    // Residual scale: the reduced chi-square of the weighted residuals, never
+    // below 1 so that model error can only widen the covariance.
+    let v = pose_vector(x, y, th);
+    let (h, _) = normal_equations(&m, x, y, th);
+    let n = inliers as f64;
+    let chi2 = quadratic(&m, &v).max(0.0);
+    let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
+    let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
+    let per_owner = owner_stats(&matches, &v);
+    let sum2: f64 = per_owner
+        .iter()
+        .map(|o| o.rms * o.rms * o.points as f64)
+        .sum();
+    let rms = (sum2 / n).sqrt();
+    Ok(Registration {
+        pose: pose(x, y, th),
+        covariance: cov,
+        information: h,
+        iterations,
+        associations,
+        converged,
+        rms_residual: rms,
+        inliers,
+        inlier_ratio: n / points.len().max(1) as f64,
+        degenerate,
+        per_owner,
+    })
+}
+
+/// Gauss–Newton on fixed weights from the moments, to the step tolerances (true)
+/// or the iteration limit (false).
+fn gauss_newton(
+    m: &[[f64; 5]; 5],
+    (x, y, th): (&mut f64, &mut f64, &mut f64),
+    gate: f64,
+    mean_range: f64,
+    params: &PointToLineParams,
+    iterations: &mut usize,
+) -> bool {
+    while *iterations < params.max_iterations {
+        let (h, g) = normal_equations(m, *x, *y, *th);
         let mut step = -solve_truncated(&h, &g, mean_range);
         // A trust region: one step never moves further than the gate or turns more
         // than a few degrees, so a poor association cannot throw the pose away.
@@ -190,51 +323,132 @@ pub fn register_points_to_lines(
             .min(MAX_ROTATION_STEP / dr.max(1e-300))
             .min(1.0);
         step *= shrink;
-        iterations += 1;
-        x += step.x;
-        y += step.y;
-        th = wrap_angle(th + step.z);
-        // Adaptive gate: a robust scale of the residuals, never below min_gate.
-        abs.clear();
-        abs.extend(matches.iter().map(|m| m.residual.abs()));
-        let mid = abs.len() / 2;
-        let median = *abs.select_nth_unstable_by(mid, f64::total_cmp).1;
-        gate = (6.0 * 1.4826 * median).clamp(params.min_gate_m, params.initial_gate_m);
-        converged = Vec2::new(step.x, step.y).norm() < params.tol_translation_m
-            && step.z.abs() < params.tol_rotation_rad;
-    };
-
-    // Residual scale: the reduced chi-square of the weighted residuals, never
-    // below 1 so that model error can only widen the covariance.
-    let n = matches.len() as f64;
-    let chi2: f64 = matches
-        .iter()
-        .map(|m| m.weight * m.residual * m.residual)
-        .sum();
-    let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
-    let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
-    let rms = (matches.iter().map(|m| m.residual * m.residual).sum::<f64>() / n).sqrt();
-    Ok(Registration {
-        pose: pose(x, y, th),
-        covariance: cov,
-        information: h,
-        iterations,
-        converged,
-        rms_residual: rms,
-        inliers: matches.len(),
-        inlier_ratio: n / points.len().max(1) as f64,
-        degenerate,
-        per_owner: owner_stats(&matches),
-    })
+        *iterations += 1;
+        *x += step.x;
+        *y += step.y;
+        *th = wrap_angle(*th + step.z);
+        if Vec2::new(step.x, step.y).norm() < params.tol_translation_m
+            && step.z.abs() < params.tol_rotation_rad
+        {
+            return true;
+        }
+    }
+    false
 }
 
-/// H = Σ w JᵀJ and g = Σ w r J.
-fn normal_equations(matches: &[Match]) -> (Matrix3<f64>, Vector3<f64>) {
+/// Sets every match's weight at pose `v`: 0 outside the gate, else ML × Huber
+/// on the residual in units of its own σ. Returns the matches inside the gate.
+fn reweight(matches: &mut [Match], v: &[f64; 5], gate: f64, params: &PointToLineParams) -> usize {
+    let mut inliers = 0;
+    for mt in matches.iter_mut() {
+        let r = mt.residual(v).abs();
+        mt.weight = if r > gate {
+            0.0
+        } else {
+            inliers += 1;
+            let z = r / mt.sigma;
+            mt.ml
+                * if z <= params.huber_k {
+                    1.0
+                } else {
+                    params.huber_k / z
+                }
+        };
+    }
+    inliers
+}
+
+/// 6 × 1.4826 × the median |residual| of the matches inside the gate, clamped
+/// to [min_gate, initial_gate]. The median is taken over at most ~512 of them
+/// (every k-th): a scale estimate, not worth a full selection per pass.
+fn robust_gate(
+    matches: &[Match],
+    v: &[f64; 5],
+    params: &PointToLineParams,
+    abs: &mut Vec<f64>,
+) -> f64 {
+    let stride = (matches.len() / 512).max(1);
+    abs.clear();
+    abs.extend(
+        matches
+            .iter()
+            .step_by(stride)
+            .filter(|mt| mt.weight > 0.0)
+            .map(|mt| mt.residual(v).abs()),
+    );
+    if abs.is_empty() {
+        return params.initial_gate_m;
+    }
+    let mid = abs.len() / 2;
+    let median = *abs.select_nth_unstable_by(mid, f64::total_cmp).1;
+    (6.0 * 1.4826 * median).clamp(params.min_gate_m, params.initial_gate_m)
+}
+
+/// M = Σ w u uᵀ (see [`Match`]), its 15 distinct entries accumulated
+/// unrolled (the loop nest with bounds checks cost twice as much).
+fn moments(matches: &[Match]) -> [[f64; 5]; 5] {
+    let mut a = [0.0f64; 15];
+    for mt in matches.iter().filter(|mt| mt.weight > 0.0) {
+        let [u0, u1, u2, u3, u4] = mt.u;
+        let w = mt.weight;
+        let (w0, w1, w2, w3, w4) = (w * u0, w * u1, w * u2, w * u3, w * u4);
+        a[0] += w0 * u0;
+        a[1] += w0 * u1;
+        a[2] += w0 * u2;
+        a[3] += w0 * u3;
+        a[4] += w0 * u4;
+        a[5] += w1 * u1;
+        a[6] += w1 * u2;
+        a[7] += w1 * u3;
+        a[8] += w1 * u4;
+        a[9] += w2 * u2;
+        a[10] += w2 * u3;
+        a[11] += w2 * u4;
+        a[12] += w3 * u3;
+        a[13] += w3 * u4;
+        a[14] += w4 * u4;
+    }
+    [
+        [a[0], a[1], a[2], a[3], a[4]],
+        [a[1], a[5], a[6], a[7], a[8]],
+        [a[2], a[6], a[9], a[10], a[11]],
+        [a[3], a[7], a[10], a[12], a[13]],
+        [a[4], a[8], a[11], a[13], a[14]],
+    ]
+}
+
+/// vᵀ M v = Σ w r².
+fn quadratic(m: &[[f64; 5]; 5], v: &[f64; 5]) -> f64 {
+    (0..5)
+        .map(|i| v[i] * (0..5).map(|j| m[i][j] * v[j]).sum::<f64>())
+        .sum()
+}
+
+/// H = Σ w JᵀJ and g = Σ w r J at (x, y, θ), from the moments: the Jacobian
+/// is J = A u with rows (0,0,1,0,0), (0,0,0,1,0), (−sin θ, cos θ, 0,0,0), so
+/// H = A M Aᵀ and g = A M v.
+fn normal_equations(m: &[[f64; 5]; 5], x: f64, y: f64, th: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let v = pose_vector(x, y, th);
+    let (c, s) = (v[0], v[1]);
+    let a = [
+        [0.0, 0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0, 0.0],
+        [-s, c, 0.0, 0.0, 0.0],
+    ];
+    // AM (3×5).
+    let mut am = [[0.0; 5]; 3];
+    for r in 0..3 {
+        for j in 0..5 {
+            am[r][j] = (0..5).map(|k| a[r][k] * m[k][j]).sum();
+        }
+    }
     let mut h = Matrix3::zeros();
     let mut g = Vector3::zeros();
-    for m in matches {
-        h += m.weight * m.jacobian * m.jacobian.transpose();
-        g += m.weight * m.residual * m.jacobian;
+    for r in 0..3 {
+        for q in 0..3 {
+            h[(r, q)] = (0..5).map(|k| am[r][k] * a[q][k]).sum();
+        }
+        g[r] = (0..5).map(|k| am[r][k] * v[k]).sum();
     }
     (h, g)
 }
@@ -243,6 +457,9 @@ fn normal_equations(matches: &[Match]) -> (Matrix3<f64>, Vector3<f64>) {
 /// the neighbours within `half_span` (so that range noise, not beam spacing,
 /// sets the baseline). `None` where the neighbourhood is not a line (a corner,
 /// clutter, a break in the scan): the normal check is then skipped.
+///
+/// The window sums come from prefix sums, so each fit is O(1) after the
+/// window is found.
 fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<Vec2>> {
     let n = points.len();
     // Whether the scan line is unbroken between points j and j + 1: once per pair,
@@ -251,70 +468,103 @@ fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<V
         .windows(2)
         .map(|w| (w[0] - w[1]).norm() < max_gap)
         .collect();
+    // Prefix sums of x, y, x², xy, y² about the first point (smaller numbers,
+    // less cancellation in the differences).
+    let o = points.first().map_or(Vec2::zeros(), |p| p.coords);
+    let mut pre = Vec::with_capacity(n + 1);
+    let mut acc = [0.0f64; 5];
+    pre.push(acc);
+    for p in points {
+        let d = p.coords - o;
+        acc[0] += d.x;
+        acc[1] += d.y;
+        acc[2] += d.x * d.x;
+        acc[3] += d.x * d.y;
+        acc[4] += d.y * d.y;
+        pre.push(acc);
+    }
     let span2 = half_span * half_span;
-    (0..n)
-        .map(|i| {
-            let c = points[i];
-            let near = |q: &Point| within(&(q - c), half_span, span2);
-            let mut lo = i;
-            while lo > 0 && unbroken[lo - 1] && near(&points[lo - 1]) {
-                lo -= 1;
-            }
-            let mut hi = i;
-            while hi + 1 < n && unbroken[hi] && near(&points[hi + 1]) {
-                hi += 1;
-            }
-            principal_axis(&points[lo..=hi])
-        })
-        .collect()
+    let near = |a: &Point, b: &Point| within(&(a - b), half_span, span2);
+    // The window slides with i (two pointers): along a line the points near p_i
+    // are a contiguous run that moves forward with i, so each bound moves O(1)
+    // steps per point on average instead of re-growing the whole window.
+    let (mut lo, mut hi, mut run_start) = (0usize, 0usize, 0usize);
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let c = &points[i];
+        if i > 0 && !unbroken[i - 1] {
+            run_start = i;
+        }
+        lo = lo.max(run_start);
+        while lo < i && !near(&points[lo], c) {
+            lo += 1;
+        }
+        hi = hi.max(i);
+        while hi > i && !near(&points[hi], c) {
+            hi -= 1;
+        }
+        while hi + 1 < n && unbroken[hi] && near(&points[hi + 1], c) {
+            hi += 1;
+        }
+        let k = hi + 1 - lo;
+        if k < 5 {
+            out.push(None);
+            continue;
+        }
+        let (a, b) = (&pre[lo], &pre[hi + 1]);
+        let s: [f64; 5] = std::array::from_fn(|j| b[j] - a[j]);
+        let kf = k as f64;
+        let (mx, my) = (s[0] / kf, s[1] / kf);
+        out.push(principal_axis(
+            s[2] - kf * mx * mx,
+            s[3] - kf * mx * my,
+            s[4] - kf * my * my,
+        ));
+    }
+    out
 }
 
-/// The unit principal axis of a window of at least 5 points that is a line.
-fn principal_axis(w: &[Point]) -> Option<Vec2> {
-    if w.len() < 5 {
-        return None;
-    }
-    let k = w.len() as f64;
-    let m = w.iter().fold(Vec2::zeros(), |a, p| a + p.coords) / k;
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in w {
-        let d = p.coords - m;
-        sxx += d.x * d.x;
-        sxy += d.x * d.y;
-        syy += d.y * d.y;
-    }
-    // Eigen-decomposition of the 2×2 scatter matrix.
+/// The unit principal axis of a scatter matrix [[sxx, sxy], [sxy, syy]] that
+/// is a line (the minor eigenvalue under a quarter of the major one).
+fn principal_axis(sxx: f64, sxy: f64, syy: f64) -> Option<Vec2> {
     let tr = sxx + syy;
     let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
     let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
     if l1.is_nan() || l1 <= 0.0 || l2 > 0.25 * l1 {
         return None;
     }
-    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    Some(Vec2::new(angle.cos(), angle.sin()))
+    // The eigenvector of l1, from the better-conditioned row of (S − l1 I).
+    let v = if sxx >= syy {
+        Vec2::new(l1 - syy, sxy)
+    } else {
+        Vec2::new(sxy, l1 - sxx)
+    };
+    let len = v.norm();
+    (len > 0.0).then(|| v / len)
 }
 
-/// Matches every point to its nearest acceptable face and appends the residual,
-/// Jacobian and weight to `out`. `facing` is scratch space (one flag per segment).
-#[allow(clippy::too_many_arguments)]
+/// Matches every point to its nearest acceptable face at pose (x, y, θ) and
+/// writes the residual coefficients and base weights of each match within the
+/// initial gate to `out` (the adaptive gate and Huber act in [`reweight`]).
+/// `facing` is scratch space (one flag per segment).
 fn collect_matches(
-    points: &[Point],
-    tangents: &[Option<Vec2>],
+    scan: &[ScanPoint],
     grid: &SegmentGrid,
     (x, y, th): (f64, f64, f64),
-    gate: f64,
     params: &PointToLineParams,
     facing: &mut Vec<bool>,
     out: &mut Vec<Match>,
 ) {
     out.clear();
     let (s, c) = th.sin_cos();
+    let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
     let sensor = Point::new(x, y);
-    let sigma2 = params.sigma_m * params.sigma_m;
+    let inv_sigma2 = 1.0 / (params.sigma_m * params.sigma_m);
     let cos_max_normal = params.max_normal_angle_rad.cos();
     let sin_max_normal = (1.0 - cos_max_normal * cos_max_normal).sqrt();
+    let min_cos = params.min_cos_incidence;
     // Which faces are seen from the sensor side depends on the pose only: once per
-    // iteration, not once per point and candidate.
+    // pass, not once per point and candidate.
     facing.clear();
     facing.extend(grid.segments().iter().map(|seg| {
         let side = sensor - seg.segment.a;
@@ -323,42 +573,42 @@ fn collect_matches(
             None => seg.normal.dot(&side).abs() > 1e-9,
         }
     }));
-    for (i, p) in points.iter().enumerate() {
-        let rp = Vec2::new(c * p.x - s * p.y, s * p.x + c * p.y);
+    for sp in scan {
+        let rp = rot(sp.p);
         let w = Point::new(x + rp.x, y + rp.y);
-        let beam = rp / rp.norm().max(1e-12);
-        let tangent = tangents[i].map(|t| Vec2::new(c * t.x - s * t.y, s * t.x + c * t.y));
-        let accept = |k: usize, seg: &super::grid::ModelSegment| {
+        let beam = rot(sp.beam);
+        let tangent = sp.tangent.map(rot);
+        let accept = |k: usize| {
             // The face must be seen from the sensor side, not grazing, and run
             // along the local scan line.
+            let n = grid.hot(k).normal;
             facing[k]
-                && seg.normal.dot(&beam).abs() >= params.min_cos_incidence
-                && tangent.is_none_or(|t| seg.normal.dot(&t).abs() <= sin_max_normal)
+                && n.dot(&beam).abs() >= min_cos
+                && tangent.is_none_or(|t| n.dot(&t).abs() <= sin_max_normal)
         };
-        let Some((k, _)) = grid.nearest_accepted(&w, accept) else {
+        let Some((k, _)) = grid.nearest_by_index(&w, accept) else {
             continue;
         };
-        let seg = &grid.segments()[k];
+        let seg = grid.hot(k);
         let n = seg.normal;
-        let r = n.dot(&(w - seg.segment.a));
-        if r.abs() > gate {
+        let r = n.dot(&(w - seg.a));
+        if r.abs() > params.initial_gate_m {
             continue;
         }
         let cos2 = n.dot(&beam).powi(2).max(params.weight_cos2_floor);
-        let ml = 1.0 / (sigma2 * cos2);
-        // Huber on the residual in units of its own σ.
-        let z = r.abs() / (params.sigma_m * cos2.sqrt());
-        let huber = if z <= params.huber_k {
-            1.0
-        } else {
-            params.huber_k / z
-        };
-        let drp = Vec2::new(-rp.y, rp.x); // R′p = d(Rp)/dθ
+        let p = sp.p;
         out.push(Match {
-            residual: r,
-            jacobian: Vector3::new(n.x, n.y, n.dot(&drp)),
-            weight: ml * huber,
-            owner: seg.owner,
+            u: [
+                n.x * p.x + n.y * p.y,
+                n.y * p.x - n.x * p.y,
+                n.x,
+                n.y,
+                n.dot(&seg.a.coords),
+            ],
+            ml: inv_sigma2 / cos2,
+            sigma: params.sigma_m * cos2.sqrt(),
+            weight: 0.0,
+            owner: grid.segments()[k].owner,
         });
     }
 }
@@ -416,16 +666,20 @@ fn covariance_and_degeneracy(
     (d * cov_s * d, weak)
 }
 
-fn owner_stats(matches: &[Match]) -> Vec<OwnerResidual> {
-    let mut by: std::collections::BTreeMap<usize, (usize, f64, f64)> =
-        std::collections::BTreeMap::new();
-    for m in matches {
-        let e = by.entry(m.owner).or_default();
+fn owner_stats(matches: &[Match], v: &[f64; 5]) -> Vec<OwnerResidual> {
+    let owners = matches.iter().map(|m| m.owner + 1).max().unwrap_or(0);
+    // Indexed by owner (few structures): no map, one allocation.
+    let mut by = vec![(0usize, 0.0f64, 0.0f64); owners];
+    for m in matches.iter().filter(|m| m.weight > 0.0) {
+        let r = m.residual(v);
+        let e = &mut by[m.owner];
         e.0 += 1;
-        e.1 += m.residual;
-        e.2 += m.residual * m.residual;
+        e.1 += r;
+        e.2 += r * r;
     }
     by.into_iter()
+        .enumerate()
+        .filter(|(_, e)| e.0 > 0)
         .map(|(owner, (k, s, s2))| OwnerResidual {
             owner,
             points: k,
