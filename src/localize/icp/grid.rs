@@ -107,7 +107,15 @@ impl SegmentGrid {
         // to those that can be nearest for some point of the cell: a segment farther
         // from the centre than (nearest + diagonal) never wins.
         let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
-        let mut per_cell: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+        let centre = |ci: usize| {
+            Point::new(
+                origin.x + ((ci % nx) as f64 + 0.5) * cell,
+                origin.y + ((ci / nx) as f64 + 0.5) * cell,
+            )
+        };
+        // (cell, segment) pairs in one flat list, then a counting sort into CSR:
+        // a Vec per cell cost more in allocations than the distances themselves.
+        let mut pairs: Vec<(u32, u32)> = Vec::new();
         for (i, s) in segments.iter().enumerate() {
             let mut b = Aabb::empty();
             b.extend(&s.segment.a);
@@ -119,37 +127,50 @@ impl SegmentGrid {
                 Self::cell_of(origin, cell, &Point::new(b.max.x + reach, b.max.y + reach));
             for cy in y0..=y1.min(ny - 1) {
                 for cx in x0..=x1.min(nx - 1) {
-                    let c = Point::new(
-                        origin.x + (cx as f64 + 0.5) * cell,
-                        origin.y + (cy as f64 + 0.5) * cell,
-                    );
-                    if s.segment.distance(&c) <= reach {
-                        per_cell[cy * nx + cx].push(i as u32);
+                    let ci = cy * nx + cx;
+                    if s.segment.distance(&centre(ci)) <= reach {
+                        pairs.push((ci as u32, i as u32));
                     }
                 }
             }
         }
-        let mut starts = Vec::with_capacity(nx * ny + 1);
-        let mut items = Vec::new();
-        for (ci, list) in per_cell.iter_mut().enumerate() {
-            starts.push(items.len() as u32);
+        let mut starts = vec![0u32; nx * ny + 1];
+        for &(ci, _) in &pairs {
+            starts[ci as usize + 1] += 1;
+        }
+        for ci in 0..nx * ny {
+            starts[ci + 1] += starts[ci];
+        }
+        let mut fill = starts.clone();
+        let mut sorted = vec![0u32; pairs.len()];
+        // Pairs come segment by segment, so each cell's list stays in segment order.
+        for &(ci, i) in &pairs {
+            sorted[fill[ci as usize] as usize] = i;
+            fill[ci as usize] += 1;
+        }
+        drop(pairs);
+        // Prune each cell to the segments that can be nearest for some point of it:
+        // a segment farther from the centre than (nearest + diagonal) never wins.
+        let mut items = Vec::with_capacity(sorted.len());
+        let mut kept = Vec::with_capacity(nx * ny + 1);
+        kept.push(0u32);
+        for ci in 0..nx * ny {
+            let list = &sorted[starts[ci] as usize..starts[ci + 1] as usize];
             if list.len() > 1 {
-                let (cx, cy) = (ci % nx, ci / nx);
-                let c = Point::new(
-                    origin.x + (cx as f64 + 0.5) * cell,
-                    origin.y + (cy as f64 + 0.5) * cell,
-                );
+                let c = centre(ci);
                 let best = list
                     .iter()
                     .map(|&i| segments[i as usize].segment.distance(&c))
                     .fold(f64::INFINITY, f64::min);
-                list.retain(|&i| {
+                items.extend(list.iter().copied().filter(|&i| {
                     segments[i as usize].segment.distance(&c) <= best + 2.0 * half_diag + 1e-12
-                });
+                }));
+            } else {
+                items.extend_from_slice(list);
             }
-            items.extend_from_slice(list);
+            kept.push(items.len() as u32);
         }
-        starts.push(items.len() as u32);
+        let starts = kept;
         let hot = segments
             .iter()
             .map(|s| {
