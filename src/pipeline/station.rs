@@ -150,6 +150,16 @@ fn reflector_estimate(fix: &ReflectorFix) -> Option<PoseEstimate> {
 
 /// Registers to the walls, leaving out walls whose points sit consistently off
 /// the drawing (built off-plan), up to three of them.
+///
+/// Which wall is off is decided by leaving each suspect out in turn (a suspect:
+/// a wall with at least 10 points whose mean residual exceeds
+/// `wall_outlier_m`): the registration pulled by an off-plan wall spreads the
+/// misfit over the correct walls too, so the wall with the largest mean is
+/// not necessarily the culprit. The exclusion after which every remaining
+/// wall fits is taken; when several single exclusions each make the rest fit
+/// (e.g. two walls that alone fix the same direction), the walls cannot be
+/// told apart and all of those suspects are left out, so the direction must
+/// come from the reflectors or the result is weak.
 fn gb_model_robust(
     scene: &Scene,
     points: &[Point],
@@ -157,46 +167,130 @@ fn gb_model_robust(
     lidar: &LidarModel,
     params: &StationParams,
 ) -> (Result<(Registration, WallModel), String>, Vec<Excluded>) {
+    const MAX_EXCLUDED: usize = 3;
+    // Walls tried by leaving them out, besides the suspects (each costs a model
+    // build and a registration, only at stations where some wall is off).
+    const MAX_CANDIDATES: usize = 8;
     let p2l = PointToLineParams {
         sigma_m: lidar.range_sigma_m.max(1e-4),
         ..Default::default()
     };
-    let mut excluded: Vec<Excluded> = Vec::new();
-    loop {
-        let ids: Vec<String> = excluded.iter().map(|e| e.id.clone()).collect();
-        let model = WallModel::new(scene, params.use_fixed, &ids, p2l.initial_gate_m);
+    let register = |excluded: &[String]| -> Result<(Registration, WallModel), String> {
+        let model = WallModel::new(scene, params.use_fixed, excluded, p2l.initial_gate_m);
         if model.is_empty() {
-            return (
-                Err("no standing wall or fixed structure to match".into()),
-                excluded,
-            );
+            return Err("no standing wall or fixed structure to match".into());
         }
-        let reg = match register_points_to_lines(points, model.grid(), prior, &p2l) {
-            Ok(r) => r,
-            Err(e) => return (Err(e.to_string()), excluded),
-        };
-        // The worst-fitting wall, if it stands out from the rest.
-        let worst = reg
+        register_points_to_lines(points, model.grid(), prior, &p2l)
+            .map(|r| (r, model))
+            .map_err(|e| e.to_string())
+    };
+    // Walls with enough points sitting off the drawing, worst first.
+    let suspects = |reg: &Registration, model: &WallModel| -> Vec<(String, usize, f64)> {
+        let mut v: Vec<(String, usize, f64)> = reg
             .per_owner
             .iter()
-            .filter(|o| o.points >= 10 && matches!(model.owner(o.owner), ModelOwner::Wall(..)))
-            .max_by(|a, b| a.mean.abs().total_cmp(&b.mean.abs()));
-        match worst {
-            Some(o)
-                if o.mean.abs() > params.wall_outlier_m
-                    && excluded.len() < 3
-                    && reg.per_owner.len() > 1 =>
-            {
-                excluded.push(Excluded {
-                    id: model.owner(o.owner).id().to_string(),
-                    reason: format!(
-                        "its {} scan points sit {:.1} mm off the drawing on average: built off-plan?",
-                        o.points,
-                        o.mean * 1000.0
-                    ),
-                });
+            .filter(|o| {
+                o.points >= 10
+                    && o.mean.abs() > params.wall_outlier_m
+                    && matches!(model.owner(o.owner), ModelOwner::Wall(..))
+            })
+            .map(|o| (model.owner(o.owner).id().to_string(), o.points, o.mean))
+            .collect();
+        v.sort_by(|a, b| b.2.abs().total_cmp(&a.2.abs()));
+        v
+    };
+    let mut excluded: Vec<Excluded> = Vec::new();
+    let mut ids: Vec<String> = Vec::new();
+    let mut current = match register(&ids) {
+        Ok(r) => r,
+        Err(e) => return (Err(e), excluded),
+    };
+    loop {
+        let found = suspects(&current.0, &current.1);
+        if found.is_empty() || excluded.len() >= MAX_EXCLUDED || current.0.per_owner.len() <= 1 {
+            return (Ok(current), excluded);
+        }
+        // Leave each candidate out; keep the exclusions after which nothing is
+        // suspect. Candidates: the suspects and the walls with the most points
+        // (an off-plan wall that pulled the pose onto itself can fit well while
+        // the correct walls look off).
+        let mut candidates = found.clone();
+        let mut by_points: Vec<&crate::localize::icp::OwnerResidual> = current
+            .0
+            .per_owner
+            .iter()
+            .filter(|o| o.points >= 10 && matches!(current.1.owner(o.owner), ModelOwner::Wall(..)))
+            .collect();
+        by_points.sort_by(|a, b| b.points.cmp(&a.points));
+        for o in by_points.into_iter().take(MAX_CANDIDATES) {
+            let id = current.1.owner(o.owner).id();
+            if !candidates.iter().any(|c| c.0 == id) {
+                candidates.push((id.to_string(), o.points, o.mean));
             }
-            _ => return (Ok((reg, model)), excluded),
+        }
+        let mut clean: Vec<((String, usize, f64), (Registration, WallModel))> = Vec::new();
+        let mut fallback: Option<((String, usize, f64), (Registration, WallModel), f64)> = None;
+        for s in &candidates {
+            let mut trial = ids.clone();
+            trial.push(s.0.clone());
+            let Ok(r) = register(&trial) else { continue };
+            let rest = suspects(&r.0, &r.1);
+            if rest.is_empty() {
+                clean.push((s.clone(), r));
+            } else {
+                let worst = rest[0].2.abs();
+                if fallback.as_ref().is_none_or(|f| worst < f.2) {
+                    fallback = Some((s.clone(), r, worst));
+                }
+            }
+        }
+        let reason = |(_, points, mean): &(String, usize, f64), ambiguous: bool| {
+            format!(
+                "its {points} scan points sit {:.1} mm off the drawing on average: built off-plan?{}",
+                mean * 1000.0,
+                if ambiguous {
+                    " (leaving out any one of several walls makes the rest fit: they cannot be told apart)"
+                } else {
+                    ""
+                }
+            )
+        };
+        match clean.len() {
+            0 => {
+                // No single exclusion explains it: drop the one that helps most and look again.
+                let Some((s, r, _)) = fallback else {
+                    return (Ok(current), excluded);
+                };
+                excluded.push(Excluded {
+                    id: s.0.clone(),
+                    reason: reason(&s, false),
+                });
+                ids.push(s.0);
+                current = r;
+            }
+            1 => {
+                let (s, r) = clean.pop().expect("one");
+                excluded.push(Excluded {
+                    id: s.0.clone(),
+                    reason: reason(&s, false),
+                });
+                ids.push(s.0);
+                current = r;
+            }
+            _ => {
+                for (s, _) in &clean {
+                    excluded.push(Excluded {
+                        id: s.0.clone(),
+                        reason: reason(s, true),
+                    });
+                    ids.push(s.0.clone());
+                }
+                current = match register(&ids) {
+                    Ok(r) => r,
+                    Err(e) => return (Err(e), excluded),
+                };
+                return (Ok(current), excluded);
+            }
         }
     }
 }
