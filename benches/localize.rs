@@ -4,12 +4,18 @@
 //!   `WallModel`: seed-site stations g, i, k (0.17°: 2,117 beams) and demo-floor
 //!   stations (0.1°: 3,600 beams);
 //! - `reflectors/seed_b`: reflector extraction + trilateration;
-//! - `full/seed_*`: extraction + trilateration + gb-model + information fusion;
+//! - `full/*`: extraction + trilateration + gb-model + information fusion
+//!   (seed e, g; demo-floor S8, condition 2);
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
-//!   seed stations (`all-icp`, `all-kdt-icp`, `gb-kdt-icp`);
+//!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
+//!   `gb-kdt-icp`). On these simulated sites nearly every return is a building
+//!   point (1,749 of 1,776 at seed i; 2,733 of 3,412 at demo S8), so the Gb
+//!   subset saves little per iteration and the iteration counts decide — the
+//!   paper's ×2 came from a scene with much clutter (see the printed counts);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
-//! Run with `taskset -c 0 cargo bench --bench localize`. Times are on-CPU time
+//! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
+//! gives opt-level 2 without rebuilding the release dependencies). Times are on-CPU time
 //! of the bench thread (`CLOCK_THREAD_CPUTIME_ID`, see `support/cpu_time.rs`).
 
 #[path = "support/cpu_time.rs"]
@@ -169,7 +175,7 @@ fn bench_gb_model(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
     g.finish();
 }
 
-fn bench_reflectors_and_fusion(c: &mut Criterion<CpuTime>, seed: &Project) {
+fn bench_reflectors_and_fusion(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
     let mut g = c.benchmark_group("reflectors");
     g.sample_size(20)
         .warm_up_time(Duration::from_millis(300))
@@ -205,19 +211,22 @@ fn bench_reflectors_and_fusion(c: &mut Criterion<CpuTime>, seed: &Project) {
     g.sample_size(20)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1));
-    for id in ["e", "g"] {
-        let s = station(seed, id, 7);
-        let extract = extract_params(seed, &s.scene);
+    // Seed e, g: condition 2 on 2,117 beams; demo S8: condition 2 (corridor
+    // reflectors and walls) on 3,600 beams.
+    for (name, p, id) in [
+        ("seed_e", seed, "e"),
+        ("seed_g", seed, "g"),
+        ("demo_S8", demo, "S8"),
+    ] {
+        let s = station(p, id, 7);
+        let extract = extract_params(p, &s.scene);
         // Timed either way: an inconsistent pair costs the same work.
-        match locate_fused(seed, &s, &extract) {
-            Ok(fused) => eprintln!(
-                "full/seed_{id}: error {:?}",
-                error_mm_mdeg(&fused, &s.truth)
-            ),
-            Err(e) => eprintln!("full/seed_{id}: {e}"),
+        match locate_fused(p, &s, &extract) {
+            Ok(fused) => eprintln!("full/{name}: error {:?}", error_mm_mdeg(&fused, &s.truth)),
+            Err(e) => eprintln!("full/{name}: {e}"),
         }
-        g.bench_function(format!("seed_{id}"), |b| {
-            b.iter(|| locate_fused(seed, black_box(&s), &extract))
+        g.bench_function(name, |b| {
+            b.iter(|| locate_fused(p, black_box(&s), &extract))
         });
     }
     g.finish();
@@ -299,7 +308,7 @@ fn bench_model_build(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project)
 fn bench(c: &mut Criterion<CpuTime>) {
     let (seed, demo) = (project("seed-site"), project("demo-floor"));
     bench_gb_model(c, &seed, &demo);
-    bench_reflectors_and_fusion(c, &seed);
+    bench_reflectors_and_fusion(c, &seed, &demo);
     bench_scan_to_scan(c, &seed, &demo);
     bench_model_build(c, &seed, &demo);
 }

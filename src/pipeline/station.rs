@@ -167,6 +167,9 @@ fn gb_model_robust(
     lidar: &LidarModel,
     params: &StationParams,
 ) -> (Result<(Registration, WallModel), String>, Vec<Excluded>) {
+    // (wall id, points, mean residual) and a registration with its model.
+    type Suspect = (String, usize, f64);
+    type Fit = (Registration, WallModel);
     const MAX_EXCLUDED: usize = 3;
     // Walls tried by leaving them out, besides the suspects (each costs a model
     // build and a registration, only at stations where some wall is off).
@@ -221,15 +224,15 @@ fn gb_model_robust(
             .iter()
             .filter(|o| o.points >= 10 && matches!(current.1.owner(o.owner), ModelOwner::Wall(..)))
             .collect();
-        by_points.sort_by(|a, b| b.points.cmp(&a.points));
+        by_points.sort_by_key(|o| std::cmp::Reverse(o.points));
         for o in by_points.into_iter().take(MAX_CANDIDATES) {
             let id = current.1.owner(o.owner).id();
             if !candidates.iter().any(|c| c.0 == id) {
                 candidates.push((id.to_string(), o.points, o.mean));
             }
         }
-        let mut clean: Vec<((String, usize, f64), (Registration, WallModel))> = Vec::new();
-        let mut fallback: Option<((String, usize, f64), (Registration, WallModel), f64)> = None;
+        let mut clean: Vec<(Suspect, Fit)> = Vec::new();
+        let mut fallback: Option<(Suspect, Fit, f64)> = None;
         for s in &candidates {
             let mut trial = ids.clone();
             trial.push(s.0.clone());

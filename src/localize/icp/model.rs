@@ -136,10 +136,10 @@ pub fn building_points(scan: &Scan, intensity_threshold: f64) -> Vec<Point> {
     let (ds, dc) = step.sin_cos();
     let mut out = Vec::with_capacity(n);
     let (mut s, mut c) = (0.0, 1.0);
-    for i in 0..n {
+    for (i, &angle) in a.iter().enumerate() {
         if even {
             if i % RESEED == 0 {
-                (s, c) = a[i].sin_cos();
+                (s, c) = angle.sin_cos();
             } else {
                 (s, c) = (s * dc + c * ds, c * dc - s * ds);
             }
@@ -149,7 +149,7 @@ pub fn building_points(scan: &Scan, intensity_threshold: f64) -> Vec<Point> {
         let r = scan.ranges[i];
         if building && r.is_finite() {
             if !even {
-                (s, c) = a[i].sin_cos();
+                (s, c) = angle.sin_cos();
             }
             out.push(Point::new(r * c, r * s));
         }
