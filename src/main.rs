@@ -103,6 +103,59 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Localize one scan at one task: the pose, its covariance, the reflectors
+    /// used and their residuals, and the placement verdict against the plan
+    /// (exit 1 when LOST).
+    Locate {
+        /// The task file (TOML).
+        tasks: PathBuf,
+        /// The task the scan was taken at (its scene state and planned pose).
+        #[arg(long)]
+        task: String,
+        /// The scan (CSV `angle,range,intensity`).
+        #[arg(long)]
+        scan: PathBuf,
+        /// reflectors (= arti-ref-m), all-icp, all-kdt-icp, gb-kdt-icp,
+        /// malobal, gb-model or fused.
+        #[arg(long, default_value = "fused")]
+        method: plansight::pipeline::Method,
+        /// The previous task's scan, for the scan-to-scan methods (all-icp,
+        /// all-kdt-icp, gb-kdt-icp, malobal).
+        #[arg(long, value_name = "CSV")]
+        previous: Option<PathBuf>,
+        /// Prior pose X,Y,THETA (metres, radians, drawing frame) instead of the
+        /// planned pose: e.g. where the robot believes it is.
+        #[arg(long, allow_hyphen_values = true)]
+        prior: Option<plansight::localize::icp::InitPose>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's §5 experiment (Figs. 9–11) by Monte Carlo: N seeded simulated
+    /// runs through the sequence with every method (all-icp, all-kdt-icp,
+    /// gb-kdt-icp, arti-ref-m, malobal, gb-model, fused); per station and method
+    /// the position and heading error against the truth (mean, median, p95), the
+    /// runs that gave a pose and the median time. Writes eval.csv, eval.json and
+    /// three SVG plots. Without a task file it evaluates the seed-site example.
+    Eval {
+        /// The task file (TOML); default: the built-in seed-site example.
+        tasks: Option<PathBuf>,
+        /// Seeded runs (all-icp is brute force: about 1 s per run on the seed site).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Seed of the first run; run r uses seed + r (run 0 = `run --seed S`).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory (default out/<task-file-stem>/eval/).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Print eval.json to stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
     Simulate {
         /// The task file (TOML).
@@ -297,6 +350,34 @@ fn run(opts: Opts) -> Result<Outcome> {
                 Outcome::CheckFailed
             })
         }
+        Command::Locate {
+            tasks,
+            task,
+            scan,
+            method,
+            previous,
+            prior,
+            json,
+        } => locate(
+            &tasks,
+            &task,
+            &scan,
+            method,
+            previous.as_deref(),
+            prior,
+            json,
+        ),
+        Command::Eval {
+            tasks,
+            runs,
+            seed,
+            out,
+            json,
+            quiet,
+        } => {
+            eval(tasks, runs, seed, out, json, quiet)?;
+            Ok(Outcome::Ok)
+        }
         Command::Simulate {
             tasks,
             out,
@@ -389,17 +470,22 @@ fn run(opts: Opts) -> Result<Outcome> {
     }
 }
 
+/// The index of task `id`, or an error listing the tasks there are.
+fn task_index(project: &Project, tasks: &std::path::Path, id: &str) -> Result<usize> {
+    project.task_index(id).with_context(|| {
+        let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
+        format!(
+            "no task `{id}` in {} (tasks: {})",
+            tasks.display(),
+            ids.join(", ")
+        )
+    })
+}
+
 fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Outcome> {
     let project = Project::load(tasks)?;
     let indices: Vec<usize> = match only {
-        Some(id) => vec![project.task_index(id).with_context(|| {
-            let ids: Vec<&str> = project.tasks.iter().map(|t| t.id.as_str()).collect();
-            format!(
-                "no task `{id}` in {} (tasks: {})",
-                tasks.display(),
-                ids.join(", ")
-            )
-        })?],
+        Some(id) => vec![task_index(&project, tasks, id)?],
         None => (0..project.tasks.len()).collect(),
     };
     let mut report = PredictionReport {
@@ -432,6 +518,100 @@ fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Ou
         return Ok(Outcome::CheckFailed);
     }
     Ok(Outcome::Ok)
+}
+
+fn locate(
+    tasks: &std::path::Path,
+    task: &str,
+    scan: &std::path::Path,
+    method: plansight::pipeline::Method,
+    previous: Option<&std::path::Path>,
+    prior: Option<plansight::localize::icp::InitPose>,
+    json: bool,
+) -> Result<Outcome> {
+    let project = Project::load(tasks)?;
+    let k = task_index(&project, tasks, task)?;
+    let scan = plansight::lidar::read_scan_csv(scan)?;
+    let previous = previous.map(plansight::lidar::read_scan_csv).transpose()?;
+    let located = plansight::pipeline::locate(
+        &project,
+        &plansight::pipeline::LocateRequest {
+            task: k,
+            scan: &scan,
+            previous_scan: previous.as_ref(),
+            prior: prior.map(|p| p.0),
+            method,
+        },
+    )?;
+    if json {
+        print_json(&located)?;
+    } else {
+        print_text(&located.render_text())?;
+    }
+    Ok(
+        if located.status == plansight::pipeline::LocateStatus::Lost {
+            Outcome::CheckFailed
+        } else {
+            Outcome::Ok
+        },
+    )
+}
+
+/// `plansight eval`: the library's `eval::evaluate` with a progress bar, and its files.
+fn eval(
+    tasks: Option<PathBuf>,
+    runs: usize,
+    seed: u64,
+    out: Option<PathBuf>,
+    json: bool,
+    quiet: bool,
+) -> Result<()> {
+    use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
+    if runs == 0 {
+        anyhow::bail!("--runs must be at least 1");
+    }
+    let stem = tasks.as_ref().map_or("seed-site".into(), |t| {
+        t.file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(stem).join("eval"));
+    // A bad task file is reported before anything is written.
+    let mkdir = |d: &PathBuf| {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("creating output directory {}", d.display()))
+    };
+    let project = match tasks {
+        Some(t) => Project::load(&t)?,
+        None => {
+            mkdir(&out)?;
+            Project::load(run::materialize_example(&out)?)?
+        }
+    };
+    mkdir(&out)?;
+    let total = (runs * project.tasks.len()) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    if quiet || json || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} stations ({elapsed}) {msg}")
+            .unwrap_or(indicatif::ProgressStyle::default_bar()),
+    );
+    let n = project.tasks.len().max(1);
+    let report = evaluate(&project, &EvalParams::new(&project, runs, seed), |done| {
+        bar.set_position(done as u64);
+        bar.set_message(format!("run {}/{runs}", (done - 1) / n + 1));
+    })?;
+    bar.finish_and_clear();
+    let files = write_eval(&out, &report)?;
+    if json {
+        print_json(&report)?;
+    } else {
+        print_text(&render_table(&report))?;
+        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("wrote {}", names.join(", "));
+    }
+    Ok(())
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {
