@@ -381,8 +381,10 @@ fn a_kidnapped_robot_is_recovered_by_the_reflectors_or_lost_never_passed() {
                 let back = truth * pose(c.dx, c.dy, c.dtheta);
                 assert!((back.translation.vector - t.translation.vector).norm() < 0.01);
             }
+            // LOST, saying why: a pose the scan refutes, or no source converged.
             Verdict::Lost => assert!(
-                said(&r).contains("does not fit the drawing"),
+                said(&r).contains("does not fit the drawing")
+                    || said(&r).contains("neither the reflectors nor the walls gave a usable pose"),
                 "{}",
                 said(&r)
             ),
