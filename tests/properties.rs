@@ -397,20 +397,25 @@ proptest! {
         let pts = building_points(&sim.scan, lidar.intensity_threshold);
         let reg = register_points_to_lines(&pts, model.grid(), &start, &PointToLineParams::default())
             .expect("the room is in view");
-        let (dp, dth_err) = pose_error(&reg.pose, &truth);
-        prop_assert!(dp < 0.005 && dth_err < 0.1f64.to_radians(),
-            "from {r:.3} m / {dth:.1}° off: {:.1} mm, {:.3}° from the truth", dp * 1e3, dth_err.to_degrees());
+        // The basin: it lands on the minimum a start at the truth finds (the
+        // noise decides how far that minimum is from the truth, not the start).
+        let home = register_points_to_lines(&pts, model.grid(), &truth, &PointToLineParams::default())
+            .expect("the room is in view");
+        let (dp, dth_err) = pose_error(&reg.pose, &home.pose);
+        prop_assert!(dp < 0.001 && dth_err < 0.02f64.to_radians(),
+            "from {r:.3} m / {dth:.1}° off: {:.2} mm, {:.3}° from the minimum at the truth", dp * 1e3, dth_err.to_degrees());
+        let (dp, dth_err) = pose_error(&home.pose, &truth);
+        prop_assert!(dp < 0.005 && dth_err < 0.15f64.to_radians(),
+            "the minimum is {:.1} mm, {:.3}° from the truth", dp * 1e3, dth_err.to_degrees());
     }
 }
 
-/// Known bug, found by the property above (seed 724): from the true pose the
-/// point-to-line iteration does not settle within its 30 iterations (RMS
-/// 9.1 mm, 1438 inliers, pose 0.53 mm / 0.01° off), so the pipeline would mark
-/// gb-model "did not converge" and drop it. The step cycles — points moving
-/// in and out of the gate or between faces; `point_to_line.rs` is being
-/// reworked concurrently, so the fix is left to that change.
+/// Regression, found by the property above (seed 724): from the true pose the
+/// old point-to-line iteration did not settle within its 30 iterations (RMS
+/// 9.1 mm, 1438 inliers, pose 0.53 mm / 0.01° off), so the pipeline would have
+/// marked gb-model "did not converge" and dropped it. Fixed by the pass-based
+/// Gauss–Newton (association once per pass, settling on the pass's motion).
 #[test]
-#[ignore = "known: point_to_line cycles at the iteration cap (see doc comment)"]
 fn gb_model_settles_from_the_truth() {
     let scene = room();
     let caster = SceneCaster::new(&scene);

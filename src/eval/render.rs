@@ -133,7 +133,7 @@ pub fn render_table(report: &EvalReport) -> String {
         "\n{} runs from seed {}, true poses up to {:.1} mm and {:.3}° off the plan; \
          errors against the simulator's truth.\n\
          all-icp, all-kdt-icp and gb-kdt-icp match the previous station's scan and do not run \
-         at the first; malobal and fused times are the fusion step alone.",
+         at the first; malobal and fused times are their whole chain (sources + fusion).",
         report.runs, report.seed, report.max_offset_mm, report.max_heading_deg
     );
     s

@@ -50,7 +50,7 @@ impl Default for PointToLineParams {
             min_cos_incidence: 0.02,
             weight_cos2_floor: 0.01,
             max_normal_angle_rad: 30f64.to_radians(),
-            max_iterations: 30,
+            max_iterations: 60,
             tol_translation_m: 1e-6,
             tol_rotation_rad: 1e-7,
         }
@@ -127,8 +127,9 @@ pub enum IcpError {
 const MIN_MATCHES: usize = 6;
 /// Largest rotation of one Gauss–Newton step, radians.
 const MAX_ROTATION_STEP: f64 = 0.05;
-/// Association passes at most (each one looks every point up in the grid).
-const MAX_PASSES: usize = 8;
+/// Association passes at most (each one looks every point up in the grid);
+/// fault-free stations settle in 2–4, starts 15° off need more (tests/properties.rs).
+const MAX_PASSES: usize = 16;
 /// Re-associate while a pass moves the scan by more than this many σ (at the
 /// mean range): below it, no nearest-segment choice, gate or weight changes
 /// enough to matter (a point near a boundary moves by at most this much).
