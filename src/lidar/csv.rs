@@ -10,8 +10,9 @@ use super::Scan;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Scan files larger than this are refused (a 360° scan at 0.1° is ~100 kB).
-const MAX_SCAN_FILE_BYTES: u64 = 256 << 20;
+/// Scan files larger than this are refused (a 360° scan at 0.1° is ~100 kB;
+/// 16 MiB is a 500,000-beam scan, and parsing holds about 4 times the file).
+const MAX_SCAN_FILE_BYTES: u64 = 16 << 20;
 
 /// Why a scan file could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -68,7 +69,13 @@ pub fn read_scan_csv(path: &Path) -> Result<Scan, ScanFileError> {
         });
     }
     let bytes = std::fs::read(path).map_err(io)?;
-    parse_scan_csv(path, &String::from_utf8_lossy(&bytes))
+    parse_scan_csv_bytes(path, &bytes)
+}
+
+/// Parses the bytes of a scan file (invalid UTF-8 is replaced, then fails as
+/// a malformed number); `path` is only used in error messages.
+pub fn parse_scan_csv_bytes(path: &Path, bytes: &[u8]) -> Result<Scan, ScanFileError> {
+    parse_scan_csv(path, &String::from_utf8_lossy(bytes))
 }
 
 /// Parses CSV scan text; `path` is only used in error messages.

@@ -14,7 +14,7 @@ mod simulate;
 pub mod stations;
 
 pub use bag::{BagError, BagScans, read_bag, read_timed_scans};
-pub use csv::{ScanFileError, parse_scan_csv, read_scan_csv, write_scan_csv};
+pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
 pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
 pub use stations::{StationTiming, StopParams, scans_for_tasks};

@@ -39,7 +39,9 @@ pub enum PlanError {
         reason: String,
     },
     /// The file is larger than plansight reads.
-    #[error("{path} is {size} bytes, larger than the {limit}-byte limit for a drawing")]
+    #[error(
+        "{path} is {size} bytes, larger than the {limit}-byte limit for a drawing (set PLANSIGHT_MAX_DXF_MB to raise it)"
+    )]
     TooLarge {
         /// The drawing.
         path: PathBuf,

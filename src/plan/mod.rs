@@ -195,6 +195,17 @@ impl SitePlan {
         read::load(path.into(), opts)
     }
 
+    /// Converts a DXF drawing held in memory, exactly as [`SitePlan::load`]
+    /// would the file: `path` only names the drawing in errors and in
+    /// [`SitePlan::path`]. Never panics on bad input.
+    pub fn from_bytes(
+        path: impl Into<PathBuf>,
+        bytes: &[u8],
+        opts: &ImportOptions,
+    ) -> Result<SitePlan, PlanError> {
+        read::from_bytes(path.into(), bytes, opts)
+    }
+
     /// The wall with this id (handle).
     pub fn wall(&self, id: &str) -> Option<&Wall> {
         self.walls.iter().find(|w| w.id.eq_ignore_ascii_case(id))

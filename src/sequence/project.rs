@@ -10,8 +10,9 @@ use crate::verify::Tolerance;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// Task files larger than this are not a build sequence.
-const MAX_TASK_FILE_BYTES: u64 = 64 << 20;
+/// Task files larger than this are not a build sequence (10,000 tasks are
+/// about 1 MB; parsing holds several times the file).
+const MAX_TASK_FILE_BYTES: u64 = 16 << 20;
 
 /// One construction station in sequence order.
 #[derive(Clone, Debug)]
@@ -62,6 +63,24 @@ impl Project {
     /// Checks task-file text as if it were read from `path` (plan paths are
     /// relative to `path`'s folder).
     pub fn from_toml(path: &Path, text: &str) -> Result<Project, SequenceError> {
+        Project::from_toml_with_plan(path, text, |plan_path, opts| {
+            if !plan_path.is_file() {
+                return Err(K::MissingPlan(plan_path.to_path_buf()));
+            }
+            SitePlan::load(plan_path, opts).map_err(K::Plan)
+        })
+    }
+
+    /// [`Project::from_toml`] with the drawing supplied by `load_plan`, called
+    /// once with the `[plan] file` path (joined to `path`'s folder) and the
+    /// import options the task file asks for. For callers that hold the
+    /// drawing already (a fuzzer, a test, a server); errors it returns are
+    /// reported at the `file` key.
+    pub fn from_toml_with_plan(
+        path: &Path,
+        text: &str,
+        load_plan: impl FnOnce(&Path, &ImportOptions) -> Result<SitePlan, K>,
+    ) -> Result<Project, SequenceError> {
         let at = |offset: usize, kind| {
             SequenceError::new(path, Some(Location::of_offset(text, offset)), kind)
         };
@@ -92,15 +111,11 @@ impl Project {
 
         let base = path.parent().unwrap_or(Path::new("."));
         let plan_path = base.join(file.plan.file.get_ref());
-        if !plan_path.is_file() {
-            return Err(at(file.plan.file.span().start, K::MissingPlan(plan_path)));
-        }
         let opts = ImportOptions {
             units_override,
             roles: file.layers.clone(),
         };
-        let plan = SitePlan::load(&plan_path, &opts)
-            .map_err(|e| at(file.plan.file.span().start, K::Plan(e)))?;
+        let plan = load_plan(&plan_path, &opts).map_err(|k| at(file.plan.file.span().start, k))?;
         if plan.reflectors.is_empty() {
             return Err(at(file.plan.file.span().start, K::NoReflectors(plan_path)));
         }

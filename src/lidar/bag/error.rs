@@ -62,6 +62,17 @@ pub enum BagError {
         /// What the MCAP reader found.
         source: mcap::McapError,
     },
+    /// A schema, channel or message record is malformed (a length that runs
+    /// past the record, invalid UTF-8, an unknown or redefined id).
+    #[error("{}: corrupt MCAP after {messages} message(s): {what}", path.display())]
+    BadRecord {
+        /// The `.mcap` file.
+        path: PathBuf,
+        /// Messages read before the fault.
+        messages: usize,
+        /// What is wrong, naming the record.
+        what: String,
+    },
     /// No LaserScan topic in the bag.
     #[error(
         "{}: no sensor_msgs/msg/LaserScan topic (topics: {})", path.display(), list(topics)

@@ -5,9 +5,9 @@ use super::cdr::{LaserScanMsg, decode_laser_scan};
 use super::format::{ScanFormat, detect_format};
 use super::info::{TopicAcc, TopicInfo};
 use crate::lidar::Scan;
-use mcap::sans_io::LinearReaderOptions;
-use std::collections::BTreeMap;
-use std::io::BufReader;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use std::collections::{BTreeMap, HashMap};
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 /// The ROS 2 type name of a laser scan.
@@ -47,6 +47,27 @@ pub fn read_bag(path: &Path, topic: Option<&str>) -> Result<BagScans, BagError> 
     for f in &files {
         read_mcap_file(f, topic, &mut topics)?;
     }
+    choose_topic(path, topic, topics)
+}
+
+/// [`read_bag`] on one MCAP file's bytes from `reader` (streamed, never held
+/// whole); `path` only names the file in errors.
+pub fn read_mcap_reader(
+    path: &Path,
+    reader: impl Read,
+    topic: Option<&str>,
+) -> Result<BagScans, BagError> {
+    let mut topics: BTreeMap<String, TopicAcc> = BTreeMap::new();
+    read_mcap_stream(path, reader, topic, &mut topics)?;
+    choose_topic(path, topic, topics)
+}
+
+/// The scans of the requested (or only) LaserScan topic.
+fn choose_topic(
+    path: &Path,
+    topic: Option<&str>,
+    mut topics: BTreeMap<String, TopicAcc>,
+) -> Result<BagScans, BagError> {
     let laser: Vec<String> = topics
         .iter()
         .filter(|(_, t)| t.is_laser_scan())
@@ -101,46 +122,258 @@ pub(super) fn read_mcap_file(
     topics: &mut BTreeMap<String, TopicAcc>,
 ) -> Result<(), BagError> {
     let file = std::fs::File::open(path).map_err(|e| BagError::io(path, e))?;
+    read_mcap_stream(path, BufReader::new(file), only, topics)
+}
+
+/// [`read_mcap_file`] on any byte stream; `path` names it in errors.
+///
+/// The `mcap` crate frames records (magic, record lengths against
+/// [`MAX_RECORD_BYTES`], chunk CRCs and decompression), but the schema,
+/// channel and message records are decoded here: the crate's record parser
+/// reserves whatever a string or byte-array length claims before checking it
+/// against the record (a 45-byte file asked for 4 GB, fuzz target `bag`).
+fn read_mcap_stream(
+    path: &Path,
+    mut reader: impl Read,
+    only: Option<&str>,
+    topics: &mut BTreeMap<String, TopicAcc>,
+) -> Result<(), BagError> {
     let opts = LinearReaderOptions::default()
         .with_record_length_limit(MAX_RECORD_BYTES)
-        .with_prevalidate_chunk_crcs(true);
-    let reader = mcap::io::MessageReader::new_with_options(BufReader::new(file), opts);
-    for (messages, m) in reader.enumerate() {
-        let m = m.map_err(|source| BagError::Mcap {
-            path: path.to_path_buf(),
-            messages,
-            source,
-        })?;
-        let ch = &m.channel;
-        let type_name = ch
-            .schema
-            .as_ref()
-            .map_or("(no schema)", |s| s.name.as_str());
-        let is_scan = is_laser_scan_type(type_name) && ch.message_encoding == "cdr";
-        let acc = topics
-            .entry(ch.topic.clone())
-            .or_insert_with(|| TopicAcc::new(type_name, is_scan));
-        let log_time = m.log_time as f64 * 1e-9;
-        if !is_scan || only.is_some_and(|t| t != ch.topic) {
-            acc.count_other(log_time);
-            continue;
-        }
-        let index = acc.count();
-        let msg = decode_laser_scan(&m.data).map_err(|source| BagError::BadMessage {
-            path: path.to_path_buf(),
-            topic: ch.topic.clone(),
-            index,
-            source,
-        })?;
-        let (stamp, scan) = scan_from_msg(&msg, log_time).map_err(|reason| BagError::BadScan {
-            path: path.to_path_buf(),
-            topic: ch.topic.clone(),
-            index,
-            reason,
-        })?;
-        acc.add_scan(&msg, stamp, scan);
+        .with_prevalidate_chunk_crcs(true)
+        .with_emit_chunks(false);
+    let mut linear = LinearReader::new_with_options(opts);
+    let mut ids = Channels::default();
+    let mut messages = 0usize;
+    let mcap_err = |messages, source| BagError::Mcap {
+        path: path.to_path_buf(),
+        messages,
+        source,
+    };
+    while let Some(event) = linear.next_event() {
+        let need = match event.map_err(|e| mcap_err(messages, e))? {
+            LinearReadEvent::ReadRequest(need) => need,
+            LinearReadEvent::Record { opcode, data } => {
+                let m = ids
+                    .record(opcode, data)
+                    .map_err(|what| BagError::BadRecord {
+                        path: path.to_path_buf(),
+                        messages,
+                        what,
+                    })?;
+                if let Some((ch, log_time, payload)) = m {
+                    on_message(path, ch, log_time, payload, only, topics)?;
+                    messages += 1;
+                }
+                continue;
+            }
+        };
+        let buf = linear.insert(need);
+        let n = loop {
+            match reader.read(buf) {
+                Ok(n) => break n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(mcap_err(messages, e.into())),
+            }
+        };
+        linear.notify_read(n);
     }
     Ok(())
+}
+
+/// One message of the bag: counted, and decoded when it is a LaserScan of the
+/// topic asked for.
+fn on_message(
+    path: &Path,
+    ch: &ChannelInfo,
+    log_time_ns: u64,
+    data: &[u8],
+    only: Option<&str>,
+    topics: &mut BTreeMap<String, TopicAcc>,
+) -> Result<(), BagError> {
+    let type_name = ch.schema_name.as_deref().unwrap_or("(no schema)");
+    let is_scan = is_laser_scan_type(type_name) && ch.message_encoding == "cdr";
+    let acc = topics
+        .entry(ch.topic.clone())
+        .or_insert_with(|| TopicAcc::new(type_name, is_scan));
+    let log_time = log_time_ns as f64 * 1e-9;
+    if !is_scan || only.is_some_and(|t| t != ch.topic) {
+        acc.count_other(log_time);
+        return Ok(());
+    }
+    let index = acc.count();
+    let msg = decode_laser_scan(data).map_err(|source| BagError::BadMessage {
+        path: path.to_path_buf(),
+        topic: ch.topic.clone(),
+        index,
+        source,
+    })?;
+    let (stamp, scan) = scan_from_msg(&msg, log_time).map_err(|reason| BagError::BadScan {
+        path: path.to_path_buf(),
+        topic: ch.topic.clone(),
+        index,
+        reason,
+    })?;
+    acc.add_scan(&msg, stamp, scan);
+    Ok(())
+}
+
+/// What a message needs from its channel.
+#[derive(PartialEq)]
+struct ChannelInfo {
+    topic: String,
+    schema_id: u16,
+    schema_name: Option<String>,
+    message_encoding: String,
+}
+
+/// Schemas and channels by id, as the records define them. The summary
+/// section repeats them; a repeat must match.
+#[derive(Default)]
+struct Channels {
+    /// Schema id → (name, encoding).
+    schemas: HashMap<u16, (String, String)>,
+    channels: HashMap<u16, ChannelInfo>,
+}
+
+/// A message record: its channel, log time (ns) and payload.
+type RecordMessage<'c, 'a> = (&'c ChannelInfo, u64, &'a [u8]);
+
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+
+impl Channels {
+    /// Takes in one record; a message comes back with its channel, log time
+    /// (ns) and payload. Records plansight does not use are skipped unparsed.
+    fn record<'a>(
+        &mut self,
+        opcode: u8,
+        data: &'a [u8],
+    ) -> Result<Option<RecordMessage<'_, 'a>>, String> {
+        let mut f = Fields { data, pos: 0 };
+        match opcode {
+            OP_SCHEMA => {
+                let what = "schema record";
+                let id = f.u16(what)?;
+                let name = f.string(what)?;
+                let encoding = f.string(what)?;
+                let n = f.u32(what)?;
+                f.bytes(n as usize, what)?;
+                if id == 0 {
+                    return Err(format!("{what} `{name}` has the reserved id 0"));
+                }
+                let new = (name.to_owned(), encoding.to_owned());
+                match self.schemas.get(&id) {
+                    Some(old) if *old != new => {
+                        Err(format!("schema {id} is defined twice, differently"))
+                    }
+                    Some(_) => Ok(None),
+                    None => {
+                        self.schemas.insert(id, new);
+                        Ok(None)
+                    }
+                }
+            }
+            OP_CHANNEL => {
+                let what = "channel record";
+                let id = f.u16(what)?;
+                let schema_id = f.u16(what)?;
+                let topic = f.string(what)?;
+                let message_encoding = f.string(what)?;
+                let n = f.u32(what)?;
+                f.bytes(n as usize, what)?; // metadata map: not used
+                let schema_name = match schema_id {
+                    0 => None,
+                    s => Some(
+                        self.schemas
+                            .get(&s)
+                            .ok_or_else(|| {
+                                format!("channel `{topic}` refers to unknown schema {s}")
+                            })?
+                            .0
+                            .clone(),
+                    ),
+                };
+                let new = ChannelInfo {
+                    topic: topic.to_owned(),
+                    schema_id,
+                    schema_name,
+                    message_encoding: message_encoding.to_owned(),
+                };
+                match self.channels.get(&id) {
+                    Some(old) if *old != new => Err(format!(
+                        "channel {id} (`{topic}`) is defined twice, differently"
+                    )),
+                    Some(_) => Ok(None),
+                    None => {
+                        self.channels.insert(id, new);
+                        Ok(None)
+                    }
+                }
+            }
+            OP_MESSAGE => {
+                let what = "message record";
+                let channel = f.u16(what)?;
+                let sequence = f.u32(what)?;
+                let log_time = f.u64(what)?;
+                let _publish_time = f.u64(what)?;
+                let ch = self.channels.get(&channel).ok_or_else(|| {
+                    format!("message {sequence} refers to unknown channel {channel}")
+                })?;
+                Ok(Some((ch, log_time, &data[f.pos..])))
+            }
+            // Reserved by the spec: zeros (a sparse or wiped file) would
+            // otherwise stream by as empty unknown records, 9 bytes at a time.
+            0x00 => Err("record with the reserved opcode 0x00: not MCAP data".into()),
+            _ => Ok(None),
+        }
+    }
+}
+
+/// Little-endian MCAP record fields, every length checked against the record.
+struct Fields<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Fields<'a> {
+    fn bytes(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len());
+        let Some(end) = end else {
+            return Err(format!(
+                "{what} of {} bytes has a field of {n} bytes at offset {}",
+                self.data.len(),
+                self.pos
+            ));
+        };
+        let s = &self.data[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], String> {
+        let b = self.bytes(N, what)?;
+        Ok(b.try_into().expect("N bytes"))
+    }
+
+    fn u16(&mut self, what: &str) -> Result<u16, String> {
+        self.array(what).map(u16::from_le_bytes)
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, String> {
+        self.array(what).map(u32::from_le_bytes)
+    }
+
+    fn u64(&mut self, what: &str) -> Result<u64, String> {
+        self.array(what).map(u64::from_le_bytes)
+    }
+
+    fn string(&mut self, what: &str) -> Result<&'a str, String> {
+        let n = self.u32(what)?;
+        let b = self.bytes(n as usize, what)?;
+        std::str::from_utf8(b).map_err(|_| format!("{what} has a string that is not UTF-8"))
+    }
 }
 
 /// rosbag2 writes `sensor_msgs/msg/LaserScan`; some converters drop the `msg/`.

@@ -31,7 +31,9 @@ pub use error::BagError;
 pub use format::{ScanFormat, detect_format};
 pub use info::{BeamLayout, ScansReport, TopicInfo, describe_scans};
 pub(crate) use info::{RawLayout, TopicAcc};
-pub use mcap_read::{BagScans, LASER_SCAN_TYPE, MAX_RECORD_BYTES, read_bag, scan_from_msg};
+pub use mcap_read::{
+    BagScans, LASER_SCAN_TYPE, MAX_RECORD_BYTES, read_bag, read_mcap_reader, scan_from_msg,
+};
 
 pub use super::carmen::{CarmenLog, CarmenOptions, CarmenScan, OdomRecord, read_carmen};
 

@@ -49,13 +49,23 @@ pub fn inspect(path: &Path, opts: &ImportOptions) -> Result<InspectReport, PlanE
 
 pub(super) fn load(path: PathBuf, opts: &ImportOptions) -> Result<SitePlan, PlanError> {
     let bytes = source::read_limited(&path)?;
-    let raw = source::check_structure(&path, &bytes)?;
+    from_bytes(path, &bytes, opts)
+}
+
+/// The import proper, on the whole file in memory; `path` names the drawing
+/// in errors and in [`SitePlan::path`].
+pub(super) fn from_bytes(
+    path: PathBuf,
+    bytes: &[u8],
+    opts: &ImportOptions,
+) -> Result<SitePlan, PlanError> {
+    source::check_size(&path, bytes.len() as u64)?;
+    let raw = source::check_structure(&path, bytes)?;
     let mut warnings = Vec::new();
-    let drawing = match source::parse(&path, &bytes) {
+    let drawing = match source::parse(&path, bytes) {
         Ok(d) => d,
-        Err(first) => retry(&path, &bytes, raw.ascii.is_some(), first, &mut warnings)?,
+        Err(first) => retry(&path, bytes, raw.ascii.is_some(), first, &mut warnings)?,
     };
-    drop(bytes);
 
     let (units, scale_to_m) = units_of(&drawing, opts, &mut warnings);
     let version = if raw.has_version {

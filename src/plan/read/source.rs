@@ -6,8 +6,13 @@ use super::raw_scan::{AsciiScan, scan_ascii};
 use std::io::Read;
 use std::path::Path;
 
-/// Largest drawing plansight reads (256 MiB); real site plans are a few MiB.
-pub(super) const MAX_BYTES: u64 = 256 << 20;
+/// Largest drawing plansight reads by default (64 MiB); real site plans are a
+/// few MiB. The whole drawing is in memory at once (the `dxf` reader does not
+/// stream) at about 35 times its size for a LINE-only file (50 MB: 1.7 GB
+/// peak), so this limit is what bounds memory. [`MAX_BYTES_ENV`] raises it.
+pub(super) const MAX_BYTES: u64 = 64 << 20;
+/// Environment variable that replaces [`MAX_BYTES`], in MiB.
+pub(crate) const MAX_BYTES_ENV: &str = "PLANSIGHT_MAX_DXF_MB";
 const BINARY_SENTINEL: &[u8] = b"AutoCAD Binary DXF\r\n\x1a\0";
 
 /// What a look at the raw bytes tells before the reader runs.
@@ -19,7 +24,29 @@ pub(super) struct RawFacts {
     pub ascii: Option<AsciiScan>,
 }
 
-/// Reads the file, enforcing [`MAX_BYTES`].
+/// The size limit in bytes: [`MAX_BYTES`], or [`MAX_BYTES_ENV`] MiB when set
+/// to a number.
+pub(super) fn max_bytes() -> u64 {
+    std::env::var(MAX_BYTES_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .map_or(MAX_BYTES, |mb| mb.saturating_mul(1 << 20))
+}
+
+/// Refuses a drawing of `size` bytes above [`max_bytes`].
+pub(super) fn check_size(path: &Path, size: u64) -> Result<(), PlanError> {
+    let limit = max_bytes();
+    if size > limit {
+        return Err(PlanError::TooLarge {
+            path: path.to_path_buf(),
+            size,
+            limit,
+        });
+    }
+    Ok(())
+}
+
+/// Reads the file, enforcing [`max_bytes`] before anything is allocated.
 pub(super) fn read_limited(path: &Path) -> Result<Vec<u8>, PlanError> {
     let io = |source| PlanError::Io {
         path: path.to_path_buf(),
@@ -27,25 +54,13 @@ pub(super) fn read_limited(path: &Path) -> Result<Vec<u8>, PlanError> {
     };
     let file = std::fs::File::open(path).map_err(io)?;
     let size = file.metadata().map_err(io)?.len();
-    if size > MAX_BYTES {
-        return Err(PlanError::TooLarge {
-            path: path.to_path_buf(),
-            size,
-            limit: MAX_BYTES,
-        });
-    }
+    check_size(path, size)?;
     let mut bytes = Vec::with_capacity(size as usize);
     // `take` guards against a file that grows while being read.
-    file.take(MAX_BYTES + 1)
+    file.take(max_bytes().saturating_add(1))
         .read_to_end(&mut bytes)
         .map_err(io)?;
-    if bytes.len() as u64 > MAX_BYTES {
-        return Err(PlanError::TooLarge {
-            path: path.to_path_buf(),
-            size: bytes.len() as u64,
-            limit: MAX_BYTES,
-        });
-    }
+    check_size(path, bytes.len() as u64)?;
     Ok(bytes)
 }
 
