@@ -183,3 +183,21 @@ fn seed_corpus_gives_known_answers() {
         assert!(!bag.scans.is_empty(), "{name}");
     }
 }
+
+#[test]
+fn mcap_chunk_record_longer_than_its_chunk_is_an_error_not_a_panic() {
+    // Found by `bag` after 6,644 runs (once the 4 GB schema was fixed): an
+    // uncompressed chunk declares fewer record bytes than its inner record
+    // holds, and the `mcap` crate's reader underflows `compressed_remaining`
+    // (a panic with overflow checks, as in tests and debug builds; wrapped
+    // and mis-framed in release, where the file then fails as truncated).
+    let found = include_bytes!("fixtures/fuzz/bag-chunk-record-overruns-chunk.mcap");
+    let e = read_mcap_reader(Path::new("t.mcap"), found.as_slice(), None).unwrap_err();
+    if cfg!(debug_assertions) {
+        assert!(
+            matches!(&e, BagError::ReaderPanicked { messages: 0, message, .. } if message.contains("overflow")),
+            "{e}"
+        );
+    }
+    assert!(e.to_string().starts_with("t.mcap: "), "{e}");
+}

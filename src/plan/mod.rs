@@ -18,6 +18,7 @@ mod write;
 
 pub use error::PlanError;
 pub use layers::{LayerRoles, Role, normalise_layer_name};
+pub(crate) use read::catch_reader_panic;
 pub use read::{ImportOptions, InspectIds, InspectReport, inspect};
 pub use units::Units;
 pub use write::{PlanWriter, WriteEntity};

@@ -73,6 +73,16 @@ pub enum BagError {
         /// What is wrong, naming the record.
         what: String,
     },
+    /// The `mcap` crate's reader panicked on this file (caught).
+    #[error("{}: the MCAP reader failed after {messages} message(s) ({message}); the file is probably corrupt", path.display())]
+    ReaderPanicked {
+        /// The `.mcap` file.
+        path: PathBuf,
+        /// Messages read before the fault.
+        messages: usize,
+        /// The panic message.
+        message: String,
+    },
     /// No LaserScan topic in the bag.
     #[error(
         "{}: no sensor_msgs/msg/LaserScan topic (topics: {})", path.display(), list(topics)

@@ -131,7 +131,7 @@ pub(super) fn read_mcap_file(
 /// [`MAX_RECORD_BYTES`], chunk CRCs and decompression), but the schema,
 /// channel and message records are decoded here: the crate's record parser
 /// reserves whatever a string or byte-array length claims before checking it
-/// against the record (a 45-byte file asked for 4 GB, fuzz target `bag`).
+/// against the record (a 401-byte file asked for 4 GB, fuzz target `bag`).
 fn read_mcap_stream(
     path: &Path,
     mut reader: impl Read,
@@ -150,12 +150,31 @@ fn read_mcap_stream(
         messages,
         source,
     };
-    while let Some(event) = linear.next_event() {
-        let need = match event.map_err(|e| mcap_err(messages, e))? {
-            LinearReadEvent::ReadRequest(need) => need,
-            LinearReadEvent::Record { opcode, data } => {
+    loop {
+        // The crate's chunk framing can panic (an inner record longer than
+        // its chunk underflows a subtraction, mcap 0.26 linear_reader.rs:745,
+        // fuzz target `bag`); the event is copied out of the guard.
+        let event = crate::plan::catch_reader_panic(|| match linear.next_event() {
+            None => Ok(None),
+            Some(Err(e)) => Err(e),
+            Some(Ok(LinearReadEvent::ReadRequest(need))) => Ok(Some(Event::Read(need))),
+            Some(Ok(LinearReadEvent::Record { opcode, data })) => {
+                Ok(Some(Event::Record(opcode, data.to_vec())))
+            }
+        })
+        .map_err(|message| BagError::ReaderPanicked {
+            path: path.to_path_buf(),
+            messages,
+            message,
+        })?;
+        let Some(event) = event.map_err(|e| mcap_err(messages, e))? else {
+            break;
+        };
+        let need = match event {
+            Event::Read(need) => need,
+            Event::Record(opcode, data) => {
                 let m = ids
-                    .record(opcode, data)
+                    .record(opcode, &data)
                     .map_err(|what| BagError::BadRecord {
                         path: path.to_path_buf(),
                         messages,
@@ -234,6 +253,12 @@ struct Channels {
     /// Schema id → (name, encoding).
     schemas: HashMap<u16, (String, String)>,
     channels: HashMap<u16, ChannelInfo>,
+}
+
+/// One step of the linear reader, owned so it can leave the panic guard.
+enum Event {
+    Read(usize),
+    Record(u8, Vec<u8>),
 }
 
 /// A message record: its channel, log time (ns) and payload.

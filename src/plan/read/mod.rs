@@ -27,6 +27,7 @@ mod warn;
 mod xform;
 
 pub use report::{InspectIds, InspectReport};
+pub(crate) use source::catch_reader_panic;
 
 use super::{LayerInfo, LayerRoles, PlanError, Role, SitePlan, Units};
 use convert::{Converter, Frame};

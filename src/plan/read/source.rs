@@ -112,9 +112,7 @@ fn contains(hay: &[u8], needle: &[u8]) -> bool {
 /// [`PlanError`]s. The crate panics on some header date values (`$TDCREATE`
 /// 40 `1e20`) and, under some time zones, on any date.
 pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<dxf::Drawing, PlanError> {
-    quiet::install();
-    let result = std::panic::catch_unwind(|| {
-        let _guard = quiet::Silence::new();
+    let result = catch_reader_panic(|| {
         let mut reader = bytes;
         dxf::Drawing::load(&mut reader)
     });
@@ -124,18 +122,28 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<dxf::Drawing, PlanError
             path: path.to_path_buf(),
             message: e.to_string(),
         }),
-        Err(payload) => {
-            let message = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".to_string());
-            Err(PlanError::ReaderPanicked {
-                path: path.to_path_buf(),
-                message,
-            })
-        }
+        Err(message) => Err(PlanError::ReaderPanicked {
+            path: path.to_path_buf(),
+            message,
+        }),
     }
+}
+
+/// Runs a third-party reader, turning a panic into its message (and keeping
+/// it off stderr): bad input must give an error, whatever the crate does.
+pub(crate) fn catch_reader_panic<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    quiet::install();
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let _guard = quiet::Silence::new();
+        f()
+    }))
+    .map_err(|payload| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".to_string())
+    })
 }
 
 /// Keeps the default panic message off stderr while the reader runs on this
