@@ -18,6 +18,7 @@ mod write;
 
 pub use error::PlanError;
 pub use layers::{LayerRoles, Role, normalise_layer_name};
+pub(crate) use read::catch_reader_panic;
 pub use read::{ImportOptions, InspectIds, InspectReport, inspect};
 pub use units::Units;
 pub use write::{PlanWriter, WriteEntity};
@@ -193,6 +194,17 @@ impl SitePlan {
     /// Loads and converts a DXF drawing. Never panics on bad input.
     pub fn load(path: impl Into<PathBuf>, opts: &ImportOptions) -> Result<SitePlan, PlanError> {
         read::load(path.into(), opts)
+    }
+
+    /// Converts a DXF drawing held in memory, exactly as [`SitePlan::load`]
+    /// would the file: `path` only names the drawing in errors and in
+    /// [`SitePlan::path`]. Never panics on bad input.
+    pub fn from_bytes(
+        path: impl Into<PathBuf>,
+        bytes: &[u8],
+        opts: &ImportOptions,
+    ) -> Result<SitePlan, PlanError> {
+        read::from_bytes(path.into(), bytes, opts)
     }
 
     /// The wall with this id (handle).
