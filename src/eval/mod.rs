@@ -27,15 +27,15 @@ use std::path::{Path, PathBuf};
 
 /// The methods, in the order of the tables and plots: the paper's four, then
 /// plansight's own.
-pub const METHODS: [&str; 7] = [
-    "arti-ref-m",
-    "all-icp",
-    "all-kdt-icp",
-    "gb-kdt-icp",
-    "malobal",
-    "gb-model",
-    "fused",
-];
+pub const METHODS: [&str; 7] = {
+    let mut names = [""; 7];
+    let mut i = 0;
+    while i < 7 {
+        names[i] = crate::pipeline::Method::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 
 /// What to evaluate.
 #[derive(Clone, Debug, PartialEq)]

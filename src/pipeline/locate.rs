@@ -48,7 +48,7 @@ impl Method {
     ];
 
     /// The name in reports (`arti-ref-m`, `gb-model`, ...).
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Method::ArtiRefM => "arti-ref-m",
             Method::AllIcp => "all-icp",
