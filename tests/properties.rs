@@ -384,27 +384,80 @@ proptest! {
         dth in -BASIN_DEG..BASIN_DEG,
         seed in 0..1000u64,
     ) {
-        let scene = room();
-        let caster = SceneCaster::new(&scene);
-        let model = WallModel::new(&scene, false, &[], 0.3);
-        let lidar = LidarModel::default();
-        let truth = pose(tx, ty, th);
-        let start = pose(tx + r * dir.cos(), ty + r * dir.sin(), th + dth.to_radians());
-        let sim = simulate_scan(&caster, &truth, &lidar, &SimParams::default(), seed);
-        let pts = building_points(&sim.scan, lidar.intensity_threshold);
-        let reg = register_points_to_lines(&pts, model.grid(), &start, &PointToLineParams::default())
-            .expect("the room is in view");
-        // The basin: it lands on the minimum a start at the truth finds (the
-        // noise decides how far that minimum is from the truth, not the start).
-        let home = register_points_to_lines(&pts, model.grid(), &truth, &PointToLineParams::default())
-            .expect("the room is in view");
-        let (dp, dth_err) = pose_error(&reg.pose, &home.pose);
-        prop_assert!(dp < 0.001 && dth_err < 0.02f64.to_radians(),
-            "from {r:.3} m / {dth:.1}° off: {:.2} mm, {:.3}° from the minimum at the truth", dp * 1e3, dth_err.to_degrees());
-        let (dp, dth_err) = pose_error(&home.pose, &truth);
-        prop_assert!(dp < 0.005 && dth_err < 0.15f64.to_radians(),
-            "the minimum is {:.1} mm, {:.3}° from the truth", dp * 1e3, dth_err.to_degrees());
+        let r = basin_case(tx, ty, th, r, dir, dth, seed);
+        prop_assert!(r.is_ok(), "{}", r.unwrap_err());
     }
+}
+
+/// One start of the basin property: `Err` says how far from the minimum it
+/// landed (or how far the minimum is from the truth).
+fn basin_case(
+    tx: f64,
+    ty: f64,
+    th: f64,
+    r: f64,
+    dir: f64,
+    dth: f64,
+    seed: u64,
+) -> Result<(), String> {
+    let scene = room();
+    let caster = SceneCaster::new(&scene);
+    let model = WallModel::new(&scene, false, &[], 0.3);
+    let lidar = LidarModel::default();
+    let truth = pose(tx, ty, th);
+    let start = pose(
+        tx + r * dir.cos(),
+        ty + r * dir.sin(),
+        th + dth.to_radians(),
+    );
+    let sim = simulate_scan(&caster, &truth, &lidar, &SimParams::default(), seed);
+    let pts = building_points(&sim.scan, lidar.intensity_threshold);
+    let reg = register_points_to_lines(&pts, model.grid(), &start, &PointToLineParams::default())
+        .expect("the room is in view");
+    // The basin: it lands on the minimum a start at the truth finds (the
+    // noise decides how far that minimum is from the truth, not the start).
+    let home = register_points_to_lines(&pts, model.grid(), &truth, &PointToLineParams::default())
+        .expect("the room is in view");
+    let (dp, dth_err) = pose_error(&reg.pose, &home.pose);
+    check(
+        dp < 0.001 && dth_err < 0.02f64.to_radians(),
+        format!(
+            "from {r:.3} m / {dth:.1}° off: {:.2} mm, {:.3}° from the minimum at the truth",
+            dp * 1e3,
+            dth_err.to_degrees()
+        ),
+    )?;
+    let (dp, dth_err) = pose_error(&home.pose, &truth);
+    check(
+        dp < 0.005 && dth_err < 0.15f64.to_radians(),
+        format!(
+            "the minimum is {:.1} mm, {:.3}° from the truth",
+            dp * 1e3,
+            dth_err.to_degrees()
+        ),
+    )?;
+    Ok(())
+}
+
+fn check(ok: bool, msg: String) -> Result<(), String> {
+    if ok { Ok(()) } else { Err(msg) }
+}
+
+/// Starts the property once found outside the basin (shrunk cases, before the
+/// 60-iteration / 16-pass limits): inside 10° they must land; the 14.7–14.9°
+/// ones are outside the guarantee and are not asserted.
+#[test]
+fn gb_model_basin_regressions() {
+    basin_case(
+        6.041539620637911,
+        1.2,
+        0.0,
+        0.20538438925638733,
+        0.0,
+        7.315378822489856,
+        0,
+    )
+    .unwrap();
 }
 
 /// Regression, found by the property above (seed 724): from the true pose the
