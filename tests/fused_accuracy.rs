@@ -144,12 +144,12 @@ fn demo_floor_fused_is_within_millimetres_at_every_station() {
 /// scan points in a fault-free run (the one that pulls hardest); both sites,
 /// 10 seeds per station.
 ///
-/// Known gap, asserted as such: at seed-site stations e, g and i the moved
-/// plate is one of two or three plates half a metre away and pulls the wall
-/// fit by ~30 mm and ~2.5°; the integrity check then refuses the pose (LOST
-/// at e and g, where the two-reflector fix disagrees) or degrades it naming
-/// the wrong plate (i, walls only). There the test asserts only that `fused`
-/// never reports such a pose as a PASS.
+/// Known gap, asserted as such: at seed-site stations e and g the moved plate
+/// is one of two plates half a metre away and pulls the wall fit by ~30 mm and
+/// ~2.5°; the two-reflector fix disagrees and the integrity check refuses the
+/// pose (LOST). There the test asserts only that `fused` never reports such a
+/// pose as a PASS. (At i and k, walls only, leaving the moved plate out now finds
+/// the truth: points past the end of a plate no longer match its end face.)
 #[test]
 fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
     let mut failures = Vec::new();
@@ -157,7 +157,7 @@ fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
     for (site, stations) in [
         (
             "seed-site",
-            &[("e", false), ("g", false), ("i", false), ("k", true)][..],
+            &[("e", false), ("g", false), ("i", true), ("k", true)][..],
         ),
         (
             "demo-floor",

@@ -44,7 +44,8 @@ impl ModelSegment {
 pub struct SegmentGrid {
     segments: Vec<ModelSegment>,
     origin: Point,
-    cell: f64,
+    /// 1/cell size: a query multiplies instead of dividing.
+    inv_cell: f64,
     nx: usize,
     ny: usize,
     /// `starts[c]..starts[c + 1]` indexes `items` for cell `c` (CSR layout: one allocation).
@@ -67,6 +68,8 @@ pub(crate) struct HotSegment {
     pub inv_l2: f64,
     /// Unit normal (left of a→b).
     pub normal: Vec2,
+    /// The owner (as [`ModelSegment::owner`]), here so a match touches one cache line.
+    pub owner: usize,
 }
 
 impl SegmentGrid {
@@ -180,6 +183,7 @@ impl SegmentGrid {
                     d,
                     inv_l2: 1.0 / d.norm_squared(),
                     normal: s.normal,
+                    owner: s.owner,
                 }
             })
             .collect();
@@ -187,7 +191,7 @@ impl SegmentGrid {
             hot,
             segments,
             origin,
-            cell,
+            inv_cell: 1.0 / cell,
             nx,
             ny,
             starts,
@@ -255,15 +259,22 @@ impl SegmentGrid {
         p: &Point,
         accept: impl Fn(usize) -> bool,
     ) -> Option<(usize, f64)> {
-        let fx = (p.x - self.origin.x) / self.cell;
-        let fy = (p.y - self.origin.y) / self.cell;
+        let fx = (p.x - self.origin.x) * self.inv_cell;
+        let fy = (p.y - self.origin.y) * self.inv_cell;
         // Also rejects NaN coordinates.
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
             return None;
         }
-        let c = fy as usize * self.nx + fx as usize;
-        let gate2 = self.gate * self.gate;
-        let mut best: Option<(usize, f64)> = None; // (index, squared distance)
+        // SAFETY: fx and fy are finite, non-negative and below nx, ny (checked just
+        // above), so truncation to usize is exact and in range. The checked `as`
+        // cast saturates, which cost a quarter of the lookup.
+        let (ix, iy): (usize, usize) = unsafe { (fx.to_int_unchecked(), fy.to_int_unchecked()) };
+        let c = iy * self.nx + ix;
+        // Ties within rounding of the gate or of each other are immaterial to a
+        // registration: plain comparisons of squared distances (the first of equal
+        // distances wins).
+        let mut best_i = usize::MAX;
+        let mut best2 = self.gate * self.gate;
         let (lo, hi) = (self.starts[c] as usize, self.starts[c + 1] as usize);
         for &i in &self.items[lo..hi] {
             let i = i as usize;
@@ -271,11 +282,12 @@ impl SegmentGrid {
                 continue;
             }
             let s2 = self.distance2(i, p);
-            if within_squared(s2, self.gate, gate2) && best.is_none_or(|(_, b2)| closer(s2, b2)) {
-                best = Some((i, s2));
+            if s2 < best2 || (best_i == usize::MAX && s2 == best2) {
+                best_i = i;
+                best2 = s2;
             }
         }
-        best
+        (best_i != usize::MAX).then_some((best_i, best2))
     }
 
     /// Squared distance from `p` to segment `i`.
@@ -284,38 +296,6 @@ impl SegmentGrid {
         let h = &self.hot[i];
         let t = ((p - h.a).dot(&h.d) * h.inv_l2).clamp(0.0, 1.0);
         ((h.a + h.d * t) - p).norm_squared()
-    }
-}
-
-/// `√s ≤ r` for a squared norm `s` and `r2 = r²`, decided without the square root
-/// unless `s` is within rounding of `r2`, where the exact test decides: the same
-/// answer as comparing `√s`, bit for bit.
-#[inline]
-pub(crate) fn within_squared(s: f64, r: f64, r2: f64) -> bool {
-    if s < r2 * (1.0 - 1e-9) {
-        true
-    } else if s > r2 * (1.0 + 1e-9) {
-        false
-    } else {
-        s.sqrt() <= r
-    }
-}
-
-/// `d.norm() <= r` via [`within_squared`].
-#[inline]
-pub(crate) fn within(d: &Vec2, r: f64, r2: f64) -> bool {
-    within_squared(d.norm_squared(), r, r2)
-}
-
-/// `√s < √b` for squared distances, exact as [`within_squared`].
-#[inline]
-fn closer(s: f64, b: f64) -> bool {
-    if s < b * (1.0 - 1e-9) {
-        true
-    } else if s > b * (1.0 + 1e-9) {
-        false
-    } else {
-        s.sqrt() < b.sqrt()
     }
 }
 

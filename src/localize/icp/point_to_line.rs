@@ -7,7 +7,7 @@
 //! of iterations because the residual is linear in t and nearly so in θ
 //! (Censi, ICRA 2008; the notes' §3a).
 
-use super::grid::{SegmentGrid, within};
+use super::grid::SegmentGrid;
 use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
 use nalgebra::{Matrix3, Vector3};
 
@@ -132,12 +132,20 @@ const MAX_ROTATION_STEP: f64 = 0.05;
 const MAX_PASSES: usize = 16;
 /// Re-associate while a pass moves the scan by more than this many σ (at the
 /// mean range): below it, no nearest-segment choice, gate or weight changes
-/// enough to matter (a point near a boundary moves by at most this much).
-const REASSOCIATE_SIGMA: f64 = 0.1;
+/// enough to matter (only points within this much of a decision boundary can
+/// change it, and those sit on the boundary's either side at nearly equal
+/// residuals). Measured with the coarse passes ahead (seed g, k, demo final, 100
+/// seeded runs each): the same RMSE vs truth as 0.1σ to 0.01 mm and 0.1 mdeg, one
+/// full pass fewer. Without them, 0.5σ cost demo final 1.5 mdeg of heading RMSE.
+const REASSOCIATE_SIGMA: f64 = 0.5;
 /// Reweightings (gate and Huber weights from the residuals) per association, at
 /// most. One: reweighting without re-associating costs about as much as it
 /// saves (measured: 20 % more instructions with up to ten).
 const MAX_REWEIGHTS: usize = 1;
+/// Coarse passes look up every this-many-th point ...
+const COARSE_STRIDE: usize = 4;
+/// ... when the subset still has this many points.
+const COARSE_MIN_POINTS: usize = 200;
 
 /// One matched point. The residual at pose (x, y, θ) is linear in
 /// v = (cos θ, sin θ, x, y, −1): r = u·v with u = (n·p, n·p⊥, nₓ, n_y, n·a),
@@ -145,10 +153,14 @@ const MAX_REWEIGHTS: usize = 1;
 /// M = Σ w u uᵀ, and every Gauss–Newton step on this association is O(1).
 struct Match {
     u: [f64; 5],
-    /// The ML weight 1/(σ² cos²β), cos²β floored.
+    /// The ML weight 1/(σ² cos²β), cos²β floored: also the inverse variance
+    /// of the residual, Huber's unit (z² = r² · ml).
     ml: f64,
-    /// The residual's own σ: σ·|cos β|, floored likewise (Huber's unit).
-    sigma: f64,
+    /// Squared distance, along the face, from the point's foot on the face's line
+    /// to the face (0 when the foot lies on it), at the association: a point past
+    /// the end of a short face (a plate's end, next to a wall left out of the
+    /// model) is near its line but not near the face, and must not count.
+    beyond2: f64,
     /// ML × Huber at the current weighting; 0 outside the gate.
     weight: f64,
     owner: usize,
@@ -170,10 +182,15 @@ fn pose_vector(x: f64, y: f64, th: f64) -> [f64; 5] {
 /// A scan point with what every pass needs, fixed in the robot frame.
 struct ScanPoint {
     p: Vec2,
-    /// Unit beam direction.
-    beam: Vec2,
-    /// Unit tangent of the local scan line, if the neighbourhood is a line.
-    tangent: Option<Vec2>,
+    /// 1/|p|: the unit beam direction is p/|p|, rotated with p.
+    inv_range: f64,
+    /// Direction of the local scan line (not normalised), or zero where the
+    /// neighbourhood is not a line.
+    tangent: Vec2,
+    /// sin²(max normal angle) · |tangent|²: a face with normal n runs along the
+    /// scan line when (n·tangent)² ≤ this (no square root per point; a zero
+    /// tangent passes, so no branch per candidate).
+    tangent_limit2: f64,
 }
 
 /// Registers scan points (robot frame, scan order, NaN-free) to the grid's segments.
@@ -202,18 +219,25 @@ pub fn register_points_to_lines(
     }
     // ±5σ: a straight run then has a scatter ratio of ~3σ²/(5σ)² ≈ 0.12, under the 0.25 cut;
     // wider windows straddle more corners (worse on the seed site's ring of plates).
-    let tangents = scan_tangents(points, (5.0 * params.sigma_m).max(0.03), 0.1);
+    let sin_max_normal = params.max_normal_angle_rad.sin();
+    let tangents = scan_tangents(
+        points,
+        (5.0 * params.sigma_m).max(0.03),
+        0.1,
+        sin_max_normal * sin_max_normal,
+    );
     let mut range_sum = 0.0;
     let scan: Vec<ScanPoint> = points
         .iter()
         .zip(tangents)
-        .map(|(p, tangent)| {
+        .map(|(p, (tangent, tangent_limit2))| {
             let r = p.coords.norm();
             range_sum += r;
             ScanPoint {
                 p: p.coords,
-                beam: p.coords / r.max(1e-12),
+                inv_range: 1.0 / r.max(1e-12),
                 tangent,
+                tangent_limit2,
             }
         })
         .collect();
@@ -229,8 +253,27 @@ pub fn register_points_to_lines(
         Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
     };
     let still = REASSOCIATE_SIGMA * params.sigma_m;
+    // Coarse to fine: passes on every COARSE_STRIDE-th point until one is still,
+    // then passes on all of them. The coarse passes walk the pose from the prior to
+    // within the noise of the optimum at a quarter of the cost; the full passes
+    // (usually one) settle it on every point, so the result and its covariance are
+    // those of the full scan.
+    let mut stride = if scan.len() >= COARSE_STRIDE * COARSE_MIN_POINTS {
+        COARSE_STRIDE
+    } else {
+        1
+    };
+    let mut last_pass = false;
     let (m, inliers) = loop {
-        collect_matches(&scan, grid, (x, y, th), params, &mut facing, &mut matches);
+        collect_matches(
+            &scan,
+            stride,
+            grid,
+            (x, y, th),
+            params,
+            &mut facing,
+            &mut matches,
+        );
         associations += 1;
         let assoc_start = (x, y, th);
         let mut reweights = 0;
@@ -238,6 +281,10 @@ pub fn register_points_to_lines(
         let (m, inliers, settled, gate_settled) = loop {
             let inliers = reweight(&mut matches, &pose_vector(x, y, th), gate, params);
             if inliers < MIN_MATCHES {
+                if stride > 1 {
+                    // The subset is too thin here: decide on every point.
+                    break (moments(&matches), inliers, false, false);
+                }
                 return Err(IcpError::TooFewMatches {
                     matched: inliers,
                     needed: MIN_MATCHES,
@@ -266,11 +313,21 @@ pub fn register_points_to_lines(
                 break (m, inliers, settled, gate_settled);
             }
         };
-        if settled && gate_settled && motion(assoc_start, (x, y, th)) < still {
+        let still_pass = settled && gate_settled && motion(assoc_start, (x, y, th)) < still;
+        let out_of_budget = iterations >= params.max_iterations || associations >= MAX_PASSES;
+        if stride > 1 {
+            if inliers < MIN_MATCHES || still_pass || out_of_budget {
+                // The answer always comes from a pass on every point.
+                stride = 1;
+                last_pass = out_of_budget;
+            }
+            continue;
+        }
+        if still_pass {
             converged = true;
             break (m, inliers);
         }
-        if iterations >= params.max_iterations || associations >= MAX_PASSES {
+        if out_of_budget || last_pass {
             break (m, inliers);
         }
     };
@@ -337,23 +394,25 @@ fn gauss_newton(
     false
 }
 
-/// Sets every match's weight at pose `v`: 0 outside the gate, else ML × Huber
+/// Sets every match's weight at pose `v`: 0 outside the gate (across or past the
+/// end of the face), else ML × Huber
 /// on the residual in units of its own σ. Returns the matches inside the gate.
 fn reweight(matches: &mut [Match], v: &[f64; 5], gate: f64, params: &PointToLineParams) -> usize {
     let mut inliers = 0;
+    let k2 = params.huber_k * params.huber_k;
+    let gate2 = gate * gate;
     for mt in matches.iter_mut() {
         let r = mt.residual(v).abs();
-        mt.weight = if r > gate {
+        mt.weight = if r > gate || mt.beyond2 > gate2 {
             0.0
         } else {
             inliers += 1;
-            let z = r / mt.sigma;
-            mt.ml
-                * if z <= params.huber_k {
-                    1.0
-                } else {
-                    params.huber_k / z
-                }
+            let z2 = r * r * mt.ml;
+            if z2 <= k2 {
+                mt.ml
+            } else {
+                mt.ml * params.huber_k / z2.sqrt()
+            }
         };
     }
     inliers
@@ -454,14 +513,19 @@ fn normal_equations(m: &[[f64; 5]; 5], x: f64, y: f64, th: f64) -> (Matrix3<f64>
     (h, g)
 }
 
-/// Unit tangent of the scan line at each point, from a principal-axis fit over
+/// Direction of the scan line at each point, from a principal-axis fit over
 /// the neighbours within `half_span` (so that range noise, not beam spacing,
 /// sets the baseline). `None` where the neighbourhood is not a line (a corner,
 /// clutter, a break in the scan): the normal check is then skipped.
 ///
 /// The window sums come from prefix sums, so each fit is O(1) after the
 /// window is found.
-fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<Vec2>> {
+fn scan_tangents(
+    points: &[Point],
+    half_span: f64,
+    max_gap: f64,
+    sin2_max_normal: f64,
+) -> Vec<(Vec2, f64)> {
     let n = points.len();
     // Whether the scan line is unbroken between points j and j + 1: once per pair,
     // not once per window that crosses it.
@@ -485,7 +549,8 @@ fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<V
         pre.push(acc);
     }
     let span2 = half_span * half_span;
-    let near = |a: &Point, b: &Point| within(&(a - b), half_span, span2);
+    // A window edge within rounding of half_span is immaterial: plain comparison.
+    let near = |a: &Point, b: &Point| (a - b).norm_squared() <= span2;
     // The window slides with i (two pointers): along a line the points near p_i
     // are a contiguous run that moves forward with i, so each bound moves O(1)
     // steps per point on average instead of re-growing the whole window.
@@ -509,47 +574,51 @@ fn scan_tangents(points: &[Point], half_span: f64, max_gap: f64) -> Vec<Option<V
         }
         let k = hi + 1 - lo;
         if k < 5 {
-            out.push(None);
+            out.push((Vec2::zeros(), 0.0));
             continue;
         }
         let (a, b) = (&pre[lo], &pre[hi + 1]);
         let s: [f64; 5] = std::array::from_fn(|j| b[j] - a[j]);
         let kf = k as f64;
-        let (mx, my) = (s[0] / kf, s[1] / kf);
-        out.push(principal_axis(
-            s[2] - kf * mx * mx,
-            s[3] - kf * mx * my,
-            s[4] - kf * my * my,
-        ));
+        // k × the scatter matrix (the axis does not depend on the scale): no division.
+        let axis = principal_axis(
+            kf * s[2] - s[0] * s[0],
+            kf * s[3] - s[0] * s[1],
+            kf * s[4] - s[1] * s[1],
+        );
+        out.push(axis.map_or((Vec2::zeros(), 0.0), |v| {
+            (v, sin2_max_normal * v.norm_squared())
+        }));
     }
     out
 }
 
-/// The unit principal axis of a scatter matrix [[sxx, sxy], [sxy, syy]] that
-/// is a line (the minor eigenvalue under a quarter of the major one).
+/// The principal axis (not normalised) of a scatter matrix [[sxx, sxy], [sxy, syy]]
+/// that is a line: the minor eigenvalue at most a quarter of the major one.
 fn principal_axis(sxx: f64, sxy: f64, syy: f64) -> Option<Vec2> {
     let tr = sxx + syy;
-    let disc = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
-    let (l1, l2) = ((tr + disc) / 2.0, (tr - disc) / 2.0);
-    if l1.is_nan() || l1 <= 0.0 || l2 > 0.25 * l1 {
+    let disc2 = (sxx - syy).powi(2) + 4.0 * sxy * sxy;
+    // l2 ≤ l1/4 with l1,2 = (tr ± disc)/2 ⟺ disc ≥ 0.6 tr: decided before the root.
+    if !(tr > 0.0 && disc2 >= 0.36 * tr * tr) {
         return None;
     }
+    let l1 = 0.5 * (tr + disc2.sqrt());
     // The eigenvector of l1, from the better-conditioned row of (S − l1 I).
     let v = if sxx >= syy {
         Vec2::new(l1 - syy, sxy)
     } else {
         Vec2::new(sxy, l1 - sxx)
     };
-    let len = v.norm();
-    (len > 0.0).then(|| v / len)
+    (v.norm_squared() > 0.0).then_some(v)
 }
 
-/// Matches every point to its nearest acceptable face at pose (x, y, θ) and
+/// Matches every `stride`-th point to its nearest acceptable face at pose (x, y, θ) and
 /// writes the residual coefficients and base weights of each match within the
 /// initial gate to `out` (the adaptive gate and Huber act in [`reweight`]).
 /// `facing` is scratch space (one flag per segment).
 fn collect_matches(
     scan: &[ScanPoint],
+    stride: usize,
     grid: &SegmentGrid,
     (x, y, th): (f64, f64, f64),
     params: &PointToLineParams,
@@ -561,8 +630,6 @@ fn collect_matches(
     let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
     let sensor = Point::new(x, y);
     let inv_sigma2 = 1.0 / (params.sigma_m * params.sigma_m);
-    let cos_max_normal = params.max_normal_angle_rad.cos();
-    let sin_max_normal = (1.0 - cos_max_normal * cos_max_normal).sqrt();
     let min_cos = params.min_cos_incidence;
     // Which faces are seen from the sensor side depends on the pose only: once per
     // pass, not once per point and candidate.
@@ -574,20 +641,20 @@ fn collect_matches(
             None => seg.normal.dot(&side).abs() > 1e-9,
         }
     }));
-    for sp in scan {
+    for sp in scan.iter().step_by(stride) {
         let rp = rot(sp.p);
         let w = Point::new(x + rp.x, y + rp.y);
-        let beam = rot(sp.beam);
-        let tangent = sp.tangent.map(rot);
+        let beam = rp * sp.inv_range;
+        let tangent = rot(sp.tangent);
+        let limit2 = sp.tangent_limit2;
         let accept = |k: usize| {
             // The face must be seen from the sensor side, not grazing, and run
             // along the local scan line.
             let n = grid.hot(k).normal;
-            facing[k]
-                && n.dot(&beam).abs() >= min_cos
-                && tangent.is_none_or(|t| n.dot(&t).abs() <= sin_max_normal)
+            let along = n.dot(&tangent);
+            facing[k] && n.dot(&beam).abs() >= min_cos && along * along <= limit2
         };
-        let Some((k, _)) = grid.nearest_by_index(&w, accept) else {
+        let Some((k, d2)) = grid.nearest_by_index(&w, accept) else {
             continue;
         };
         let seg = grid.hot(k);
@@ -607,9 +674,9 @@ fn collect_matches(
                 n.dot(&seg.a.coords),
             ],
             ml: inv_sigma2 / cos2,
-            sigma: params.sigma_m * cos2.sqrt(),
+            beyond2: (d2 - r * r).max(0.0),
             weight: 0.0,
-            owner: grid.segments()[k].owner,
+            owner: seg.owner,
         });
     }
 }
