@@ -18,7 +18,6 @@
 
 use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
 use plansight::sequence::Project;
-use plansight::verify::Verdict;
 
 fn project(name: &str) -> Project {
     Project::load(format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
@@ -144,28 +143,21 @@ fn demo_floor_fused_is_within_millimetres_at_every_station() {
 /// scan points in a fault-free run (the one that pulls hardest); both sites,
 /// 10 seeds per station.
 ///
-/// Known gap, asserted as such: at seed-site stations e and g the moved plate
-/// is one of two plates half a metre away and pulls the wall fit by ~30 mm and
-/// ~2.5°; the two-reflector fix disagrees and the integrity check refuses the
-/// pose (LOST). There the test asserts only that `fused` never reports such a
-/// pose as a PASS. (At i and k, walls only, leaving the moved plate out now finds
-/// the truth: points past the end of a plate no longer match its end face.)
+/// At seed-site stations e and g the moved plate is one of two in view and the
+/// fix rests on two reflectors: the fix and the walls disagree, and the plate's
+/// own points at the reflector fix show it off (the result is DEGRADED, with a
+/// note that a two-reflector fix cannot rule out a moved reflector). At i and k
+/// (walls only) leaving the moved plate out finds the truth.
 #[test]
 fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
     let mut failures = Vec::new();
     let mut checked = 0;
     for (site, stations) in [
-        (
-            "seed-site",
-            &[("e", false), ("g", false), ("i", true), ("k", true)][..],
-        ),
-        (
-            "demo-floor",
-            &[("S4", true), ("S8", true), ("S10", true), ("final", true)][..],
-        ),
+        ("seed-site", &["e", "g", "i", "k"][..]),
+        ("demo-floor", &["S4", "S8", "S10", "final"][..]),
     ] {
         let p = project(site);
-        for &(id, claim_holds) in stations {
+        for &id in stations {
             let k = p.task_index(id).unwrap();
             let clean = Runner::new(&p, ScanSource::simulated(0.03, 1f64.to_radians()), 0)
                 .step(k)
@@ -229,14 +221,7 @@ fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
                     flagged += 1;
                 } else {
                     worst_unflagged = worst_unflagged.max(e);
-                    if !claim_holds {
-                        if e > 0.003 && rec.verdict == Verdict::Pass {
-                            failures.push(format!(
-                                "{site} {id} seed {seed}: wall {wall} 30 mm off, fused {:.2} mm off and PASS",
-                                e * 1e3
-                            ));
-                        }
-                    } else if e > 0.003 {
+                    if e > 0.003 {
                         failures.push(format!(
                             "{site} {id} seed {seed}: wall {wall} 30 mm off, not flagged, fused {:.2} mm off",
                             e * 1e3

@@ -816,9 +816,15 @@ fn resolve_conflict(
         }
     }
     // 3. A wall off-plan that is the only one the matcher sees cannot be singled
-    //    out by comparing walls (step 2 needs two); at a sound reflector fix
-    //    (three or more consistent reflectors) its own points show how far off it stands.
-    if let (Some(rp), Some(r), FixStatus::Ok) = (fix.pose, reflector_estimate(fix), &fix.status) {
+    //    out by comparing walls (step 2 needs two); at a reflector fix its own
+    //    points show how far off it stands. Three or more consistent reflectors
+    //    vouch for the fix; two have one redundancy only (their distance), so a
+    //    reflector moved around the other could look like the wall: the result
+    //    then says so (DEGRADED either way, never a PASS).
+    let two_reflectors = matches!(fix.status, FixStatus::Weak(WeakReason::TwoReflectors));
+    if let (Some(rp), Some(r), FixStatus::Ok | FixStatus::Weak(WeakReason::TwoReflectors)) =
+        (fix.pose, reflector_estimate(fix), &fix.status)
+    {
         let model = WallModel::new(scene, params.use_fixed, &[], 0.3);
         let mut off =
             super::as_built::wall_deviations(&model, wall_points, &rp, params.wall_outlier_m);
@@ -828,7 +834,11 @@ fn resolve_conflict(
         if !off.is_empty() {
             let mut rest = scene.clone();
             rest.walls.retain(|w| !off.iter().any(|d| d.wall == w.id));
-            let walls_left = match gb_model_robust(&rest, wall_points, &rp, lidar, params).0 {
+            // The off-plan walls' own points go with them: offered to the walls
+            // left, they would match those walls' ends and pull the pose.
+            let off_ids: Vec<&str> = off.iter().map(|d| d.wall.as_str()).collect();
+            let points_left = points_away_from(&model, wall_points, &rp, &off_ids);
+            let walls_left = match gb_model_robust(&rest, &points_left, &rp, lidar, params).0 {
                 Ok((reg, _)) => Some(PoseEstimate {
                     pose: reg.pose,
                     covariance: reg.covariance,
@@ -847,9 +857,14 @@ fn resolve_conflict(
                 out.use_walls = walls_left.is_some();
                 for d in &off {
                     let reason = format!(
-                        "at the reflector fix its {} scan points sit {:.1} mm off the drawing on average: built off-plan?",
+                        "at the reflector fix its {} scan points sit {:.1} mm off the drawing on average: built off-plan?{}",
                         d.points,
-                        d.offset_m * 1000.0
+                        d.offset_m * 1000.0,
+                        if two_reflectors {
+                            " (the fix rests on two reflectors: a moved reflector would look the same)"
+                        } else {
+                            ""
+                        }
                     );
                     out.concerns
                         .push(format!("wall {} excluded: {reason}", d.wall));
@@ -872,6 +887,22 @@ fn resolve_conflict(
         ),
         None => format!("reflectors and walls disagree (d² = {d2:.0})"),
     });
+}
+
+/// The points that, seen from `pose`, are not near any face of the walls `ids`
+/// (within 0.1 m: a wall 30 mm off plus the noise), in scan order.
+fn points_away_from(model: &WallModel, points: &[Point], pose: &Pose, ids: &[&str]) -> Vec<Point> {
+    const NEAR_M: f64 = 0.1;
+    let grid = model.grid();
+    points
+        .iter()
+        .copied()
+        .filter(|p| {
+            !grid.nearest(&(pose * p)).is_some_and(|(k, d)| {
+                d <= NEAR_M && ids.contains(&model.owner(grid.segments()[k].owner).id())
+            })
+        })
+        .collect()
 }
 
 /// Position and heading error of a pose against the truth.
