@@ -142,10 +142,10 @@ const REASSOCIATE_SIGMA: f64 = 0.5;
 /// most. One: reweighting without re-associating costs about as much as it
 /// saves (measured: 20 % more instructions with up to ten).
 const MAX_REWEIGHTS: usize = 1;
-/// Coarse passes look up every this-many-th point ...
-const COARSE_STRIDE: usize = 4;
-/// ... when the subset still has this many points.
-const COARSE_MIN_POINTS: usize = 200;
+/// Coarse passes look up about this many points, evenly spread over the scan (none
+/// when the scan has fewer than twice as many). 150–400 gave the same RMSE vs
+/// truth (seed g, k, demo final; 100 runs each); fewer points, fewer instructions.
+const COARSE_POINTS: usize = 200;
 
 /// One matched point. The residual at pose (x, y, θ) is linear in
 /// v = (cos θ, sin θ, x, y, −1): r = u·v with u = (n·p, n·p⊥, nₓ, n_y, n·a),
@@ -253,16 +253,12 @@ pub fn register_points_to_lines(
         Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
     };
     let still = REASSOCIATE_SIGMA * params.sigma_m;
-    // Coarse to fine: passes on every COARSE_STRIDE-th point until one is still,
+    // Coarse to fine: passes on every `stride`-th point until one is still,
     // then passes on all of them. The coarse passes walk the pose from the prior to
     // within the noise of the optimum at a quarter of the cost; the full passes
     // (usually one) settle it on every point, so the result and its covariance are
     // those of the full scan.
-    let mut stride = if scan.len() >= COARSE_STRIDE * COARSE_MIN_POINTS {
-        COARSE_STRIDE
-    } else {
-        1
-    };
+    let mut stride = (scan.len() / COARSE_POINTS).max(1);
     let mut last_pass = false;
     let (m, inliers) = loop {
         collect_matches(
