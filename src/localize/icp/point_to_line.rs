@@ -179,6 +179,47 @@ fn pose_vector(x: f64, y: f64, th: f64) -> [f64; 5] {
     [c, s, x, y, -1.0]
 }
 
+/// The working memory of a registration, kept per thread between calls: fresh
+/// buffers of this size come from the kernel page by page, and the page faults
+/// cost a tenth of a localization.
+#[derive(Default)]
+struct Buffers {
+    scan: Vec<ScanPoint>,
+    prefix: Vec<[f64; 5]>,
+    matches: Vec<Match>,
+    facing: Vec<bool>,
+    abs: Vec<f64>,
+}
+
+thread_local! {
+    static BUFFERS: std::cell::RefCell<Buffers> = std::cell::RefCell::new(Buffers::default());
+}
+
+impl Buffers {
+    /// Points' worth of capacity kept between calls at most (a few MB).
+    const MAX_KEPT: usize = 1 << 16;
+
+    /// This thread's buffers (empty ones if they are in use).
+    fn take() -> Buffers {
+        BUFFERS
+            .try_with(|b| b.try_borrow_mut().map(|mut b| std::mem::take(&mut *b)).ok())
+            .ok()
+            .flatten()
+            .unwrap_or_default()
+    }
+
+    /// Keeps the buffers for the next call on this thread, unless they grew huge.
+    fn give_back(self) {
+        if self.scan.capacity() <= Self::MAX_KEPT && self.matches.capacity() <= Self::MAX_KEPT {
+            let _ = BUFFERS.try_with(|b| {
+                if let Ok(mut b) = b.try_borrow_mut() {
+                    *b = self;
+                }
+            });
+        }
+    }
+}
+
 /// A scan point with what every pass needs, fixed in the robot frame.
 struct ScanPoint {
     p: Vec2,
@@ -220,32 +261,25 @@ pub fn register_points_to_lines(
     // ±5σ: a straight run then has a scatter ratio of ~3σ²/(5σ)² ≈ 0.12, under the 0.25 cut;
     // wider windows straddle more corners (worse on the seed site's ring of plates).
     let sin_max_normal = params.max_normal_angle_rad.sin();
-    let tangents = scan_tangents(
+    let mut buffers = Buffers::take();
+    let Buffers {
+        scan,
+        prefix,
+        matches,
+        facing,
+        abs,
+    } = &mut buffers;
+    let range_sum = scan_points(
         points,
         (5.0 * params.sigma_m).max(0.03),
         0.1,
         sin_max_normal * sin_max_normal,
+        prefix,
+        scan,
     );
-    let mut range_sum = 0.0;
-    let scan: Vec<ScanPoint> = points
-        .iter()
-        .zip(tangents)
-        .map(|(p, (tangent, tangent_limit2))| {
-            let r = p.coords.norm();
-            range_sum += r;
-            ScanPoint {
-                p: p.coords,
-                inv_range: 1.0 / r.max(1e-12),
-                tangent,
-                tangent_limit2,
-            }
-        })
-        .collect();
+    let (scan, matches, facing, abs) = (&*scan, matches, facing, abs);
     let mean_range = (range_sum / points.len().max(1) as f64).max(0.5);
     let mut gate = params.initial_gate_m;
-    let mut matches: Vec<Match> = Vec::with_capacity(points.len());
-    let mut facing: Vec<bool> = Vec::with_capacity(grid.segments().len());
-    let mut abs: Vec<f64> = Vec::with_capacity(points.len());
     let mut iterations = 0;
     let mut associations = 0;
     let mut converged = false;
@@ -261,32 +295,24 @@ pub fn register_points_to_lines(
     let mut stride = (scan.len() / COARSE_POINTS).max(1);
     let mut last_pass = false;
     let (m, inliers) = loop {
-        collect_matches(
-            &scan,
-            stride,
-            grid,
-            (x, y, th),
-            params,
-            &mut facing,
-            &mut matches,
-        );
+        collect_matches(scan, stride, grid, (x, y, th), params, facing, matches);
         associations += 1;
         let assoc_start = (x, y, th);
         let mut reweights = 0;
         // Reweight (gate, Huber) and solve on this association until the weights settle.
         let (m, inliers, settled, gate_settled) = loop {
-            let inliers = reweight(&mut matches, &pose_vector(x, y, th), gate, params);
+            let inliers = reweight(matches, &pose_vector(x, y, th), gate, params);
             if inliers < MIN_MATCHES {
                 if stride > 1 {
                     // The subset is too thin here: decide on every point.
-                    break (moments(&matches), inliers, false, false);
+                    break (moments(matches), inliers, false, false);
                 }
                 return Err(IcpError::TooFewMatches {
                     matched: inliers,
                     needed: MIN_MATCHES,
                 });
             }
-            let m = moments(&matches);
+            let m = moments(matches);
             let start = (x, y, th);
             let settled = gauss_newton(
                 &m,
@@ -298,7 +324,7 @@ pub fn register_points_to_lines(
             );
             // Adaptive gate: a robust scale of the residuals at the new pose,
             // never below min_gate.
-            let new_gate = robust_gate(&matches, &pose_vector(x, y, th), params, &mut abs);
+            let new_gate = robust_gate(matches, &pose_vector(x, y, th), params, abs);
             let gate_settled = (new_gate - gate).abs() <= 0.1 * gate;
             gate = new_gate;
             reweights += 1;
@@ -336,7 +362,8 @@ pub fn register_points_to_lines(
     let chi2 = quadratic(&m, &v).max(0.0);
     let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
     let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
-    let per_owner = owner_stats(&matches, &v);
+    let per_owner = owner_stats(matches, &v);
+    buffers.give_back();
     let sum2: f64 = per_owner
         .iter()
         .map(|o| o.rms * o.rms * o.points as f64)
@@ -509,30 +536,35 @@ fn normal_equations(m: &[[f64; 5]; 5], x: f64, y: f64, th: f64) -> (Matrix3<f64>
     (h, g)
 }
 
-/// Direction of the scan line at each point, from a principal-axis fit over
-/// the neighbours within `half_span` (so that range noise, not beam spacing,
-/// sets the baseline). `None` where the neighbourhood is not a line (a corner,
-/// clutter, a break in the scan): the normal check is then skipped.
+/// The scan points with their beam and the direction of the scan line there,
+/// from a principal-axis fit over the neighbours within `half_span` (so that
+/// range noise, not beam spacing, sets the baseline); zero where the
+/// neighbourhood is not a line (a corner, clutter, a break in the scan), and the
+/// normal check then passes, into `out` (`pre` is scratch). Returns the sum of
+/// the ranges.
 ///
 /// The window sums come from prefix sums, so each fit is O(1) after the
-/// window is found.
-fn scan_tangents(
+/// window is found; the window slides with the point (two pointers): along a
+/// line the points near pᵢ are a run that moves forward with i, so each bound
+/// moves O(1) steps per point on average.
+fn scan_points(
     points: &[Point],
     half_span: f64,
     max_gap: f64,
     sin2_max_normal: f64,
-) -> Vec<(Vec2, f64)> {
+    pre: &mut Vec<[f64; 5]>,
+    out: &mut Vec<ScanPoint>,
+) -> f64 {
     let n = points.len();
-    // Whether the scan line is unbroken between points j and j + 1: once per pair,
-    // not once per window that crosses it.
-    let unbroken: Vec<bool> = points
-        .windows(2)
-        .map(|w| (w[0] - w[1]).norm() < max_gap)
-        .collect();
+    out.clear();
+    pre.clear();
+    let mut range_sum = 0.0;
+    if n == 0 {
+        return range_sum;
+    }
     // Prefix sums of x, y, x², xy, y² about the first point (smaller numbers,
     // less cancellation in the differences).
-    let o = points.first().map_or(Vec2::zeros(), |p| p.coords);
-    let mut pre = Vec::with_capacity(n + 1);
+    let o = points[0].coords;
     let mut acc = [0.0f64; 5];
     pre.push(acc);
     for p in points {
@@ -544,20 +576,24 @@ fn scan_tangents(
         acc[4] += d.y * d.y;
         pre.push(acc);
     }
-    let span2 = half_span * half_span;
+    let (span2, gap2) = (half_span * half_span, max_gap * max_gap);
     // A window edge within rounding of half_span is immaterial: plain comparison.
     let near = |a: &Point, b: &Point| (a - b).norm_squared() <= span2;
-    // The window slides with i (two pointers): along a line the points near p_i
-    // are a contiguous run that moves forward with i, so each bound moves O(1)
-    // steps per point on average instead of re-growing the whole window.
-    let (mut lo, mut hi, mut run_start) = (0usize, 0usize, 0usize);
-    let mut out = Vec::with_capacity(n);
-    for i in 0..n {
-        let c = &points[i];
-        if i > 0 && !unbroken[i - 1] {
-            run_start = i;
+    // The unbroken run [run_start, run_end) holding i: found once per run.
+    let run_end_from = |start: usize| {
+        let mut e = start + 1;
+        while e < n && (points[e] - points[e - 1]).norm_squared() < gap2 {
+            e += 1;
         }
-        lo = lo.max(run_start);
+        e
+    };
+    let (mut lo, mut hi) = (0usize, 0usize);
+    let mut run_end = run_end_from(0);
+    for (i, c) in points.iter().enumerate() {
+        if i == run_end {
+            run_end = run_end_from(i);
+            (lo, hi) = (i, i);
+        }
         while lo < i && !near(&points[lo], c) {
             lo += 1;
         }
@@ -565,28 +601,36 @@ fn scan_tangents(
         while hi > i && !near(&points[hi], c) {
             hi -= 1;
         }
-        while hi + 1 < n && unbroken[hi] && near(&points[hi + 1], c) {
+        while hi + 1 < run_end && near(&points[hi + 1], c) {
             hi += 1;
         }
         let k = hi + 1 - lo;
-        if k < 5 {
-            out.push((Vec2::zeros(), 0.0));
-            continue;
-        }
         let (a, b) = (&pre[lo], &pre[hi + 1]);
-        let s: [f64; 5] = std::array::from_fn(|j| b[j] - a[j]);
         let kf = k as f64;
+        let s: [f64; 5] = std::array::from_fn(|j| b[j] - a[j]);
         // k × the scatter matrix (the axis does not depend on the scale): no division.
-        let axis = principal_axis(
-            kf * s[2] - s[0] * s[0],
-            kf * s[3] - s[0] * s[1],
-            kf * s[4] - s[1] * s[1],
-        );
-        out.push(axis.map_or((Vec2::zeros(), 0.0), |v| {
+        let axis = if k < 5 {
+            None
+        } else {
+            principal_axis(
+                kf * s[2] - s[0] * s[0],
+                kf * s[3] - s[0] * s[1],
+                kf * s[4] - s[1] * s[1],
+            )
+        };
+        let (tangent, tangent_limit2) = axis.map_or((Vec2::zeros(), 0.0), |v| {
             (v, sin2_max_normal * v.norm_squared())
-        }));
+        });
+        let r = c.coords.norm();
+        range_sum += r;
+        out.push(ScanPoint {
+            p: c.coords,
+            inv_range: 1.0 / r.max(1e-12),
+            tangent,
+            tangent_limit2,
+        });
     }
-    out
+    range_sum
 }
 
 /// The principal axis (not normalised) of a scatter matrix [[sxx, sxy], [sxy, syy]]
