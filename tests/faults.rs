@@ -9,6 +9,7 @@ use plansight::geom::{Point, Pose, pose};
 use plansight::lidar::{Scan, SimParams};
 use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
 use plansight::plan::{ImportOptions, SitePlan, Units};
+use plansight::report::{RunReport, Summary, summary_table, write_html};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
 use std::collections::BTreeMap;
@@ -265,6 +266,27 @@ fn an_unplanned_pallet_in_view_is_noted_and_ignored() {
                 .unwrap()
         };
         assert!((at(note) - 6.1).abs() < 0.6, "{note}");
+        if seed == 1 {
+            // The site engineer sees the note in the terminal table and in report.html.
+            let report = RunReport {
+                plansight: "test".into(),
+                task_file: "demo-floor.toml".into(),
+                plan: "demo-floor.dxf".into(),
+                seed,
+                source: "simulator".into(),
+                tolerance: [10.0, 0.5],
+                summary: Summary::of(std::slice::from_ref(&r)),
+                stations: vec![r.clone()],
+            };
+            let table = summary_table(&report);
+            assert!(table.contains(&format!("note: {note}")), "{table}");
+            let dir = tempfile::tempdir().unwrap();
+            write_html(dir.path(), &p, &report, &[None]).unwrap();
+            let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+            // (The note holds no character HTML escapes.)
+            let cell = format!("<span class=\"note\">note: {note}</span>");
+            assert!(html.contains(&cell), "{html}");
+        }
     }
 }
 

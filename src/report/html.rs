@@ -2,6 +2,7 @@
 
 use super::{RunReport, station_svg};
 use crate::lidar::Scan;
+use crate::pipeline::StationRecord;
 use crate::sequence::Project;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -28,6 +29,7 @@ pub fn write_html(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>plansight — {}</title>\n<style>\
          body{{font-family:sans-serif;margin:2em;color:#222}} table{{border-collapse:collapse}} \
          td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} td.l,th.l{{text-align:left}} \
+         .note{{color:#666}} \
          .PASS{{color:#2ca02c}} .FAIL,.LOST{{color:#d62728;font-weight:bold}} .DEGRADED{{color:#ff7f0e;font-weight:bold}} \
          section.panel{{margin:2em 0;border-top:2px solid #eee}}</style></head><body>\n",
         esc(&report.task_file)
@@ -113,7 +115,7 @@ pub fn write_html(
             c,
             esc(&r.reflectors_used.join(", ")),
             esc(&r.walls_used.len().to_string()),
-            esc(&r.reasons.join("; "))
+            reasons_and_notes(r)
         );
     }
     h.push_str("</table>\n");
@@ -198,4 +200,17 @@ fn sanitize(s: &str) -> String {
             }
         })
         .collect()
+}
+
+/// The reasons for the verdict, then the notes (scan check, unexpected
+/// objects) in grey: escaped HTML for one table cell.
+fn reasons_and_notes(r: &StationRecord) -> String {
+    let mut cell = esc(&r.reasons.join("; "));
+    for n in &r.notes {
+        if !cell.is_empty() {
+            cell.push_str("<br>");
+        }
+        cell.push_str(&format!("<span class=\"note\">note: {}</span>", esc(n)));
+    }
+    cell
 }

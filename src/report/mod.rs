@@ -118,7 +118,12 @@ pub fn summary_table(report: &RunReport) -> String {
             errd,
             corr,
             refl,
-            r.reasons.join("; ")
+            r.reasons
+                .iter()
+                .cloned()
+                .chain(r.notes.iter().map(|n| format!("note: {n}")))
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
     let m = &report.summary;
