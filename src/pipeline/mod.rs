@@ -6,6 +6,7 @@
 //! → one [`StationRecord`], appended to the run log at once.
 
 mod as_built;
+mod clutter;
 mod locate;
 mod log;
 mod record;
@@ -13,6 +14,7 @@ mod scan_check;
 mod station;
 
 pub use as_built::wall_deviations;
+pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
 pub use locate::{
     LocateError, LocateRequest, LocateStatus, Located, LocatedPlacement, Method,
     ReflectorResidualOut, locate,
@@ -86,6 +88,27 @@ impl ScanSource {
         }
     }
 
+    /// This simulator with these as-built faults (e.g. [`SiteClutter::faults`]);
+    /// other sources are returned unchanged.
+    pub fn with_faults(self, faults: SimFaults) -> ScanSource {
+        match self {
+            ScanSource::Simulate {
+                params,
+                max_offset_m,
+                max_heading_rad,
+                true_poses,
+                ..
+            } => ScanSource::Simulate {
+                params,
+                max_offset_m,
+                max_heading_rad,
+                true_poses,
+                faults,
+            },
+            other => other,
+        }
+    }
+
     /// A short description for reports and the log header.
     pub fn describe(&self) -> String {
         match self {
@@ -156,6 +179,12 @@ impl<'a> Runner<'a> {
     pub fn with_extra(mut self, extra: ExtraMethods) -> Self {
         self.params.extra = extra;
         self
+    }
+
+    /// The last station stepped: its estimate and its points, all and
+    /// building (what the next station's scan-to-scan methods match).
+    pub fn previous(&self) -> Option<&PreviousStation> {
+        self.previous.as_ref()
     }
 
     /// The as-built scene the simulator sees at task k.
