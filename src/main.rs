@@ -155,6 +155,11 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Clutter the simulated site with N items (pallets, material stacks,
+        /// tubs, containers, a machine) and a hoarding around it, laid out
+        /// once from --seed; 0 = the drawing's structures only.
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        clutter: usize,
     },
     /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
     Simulate {
@@ -374,8 +379,9 @@ fn run(opts: Opts) -> Result<Outcome> {
             out,
             json,
             quiet,
+            clutter,
         } => {
-            eval(tasks, runs, seed, out, json, quiet)?;
+            eval(tasks, runs, seed, out, json, quiet, clutter)?;
             Ok(Outcome::Ok)
         }
         Command::Simulate {
@@ -557,6 +563,9 @@ fn locate(
     )
 }
 
+/// Largest `--clutter`: placement tries each item hundreds of times.
+const MAX_CLUTTER: usize = 1000;
+
 /// `plansight eval`: the library's `eval::evaluate` with a progress bar, and its files.
 fn eval(
     tasks: Option<PathBuf>,
@@ -565,10 +574,17 @@ fn eval(
     out: Option<PathBuf>,
     json: bool,
     quiet: bool,
+    clutter: usize,
 ) -> Result<()> {
     use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
     if runs == 0 {
         anyhow::bail!("--runs must be at least 1");
+    }
+    if clutter > MAX_CLUTTER {
+        anyhow::bail!(
+            "--clutter {clutter}: at most {MAX_CLUTTER} items (a site holds far fewer; \
+             each item is tried at hundreds of places)"
+        );
     }
     let stem = tasks.as_ref().map_or("seed-site".into(), |t| {
         t.file_stem()
@@ -598,7 +614,11 @@ fn eval(
             .unwrap_or(indicatif::ProgressStyle::default_bar()),
     );
     let n = project.tasks.len().max(1);
-    let report = evaluate(&project, &EvalParams::new(&project, runs, seed), |done| {
+    let params = EvalParams {
+        clutter,
+        ..EvalParams::new(&project, runs, seed)
+    };
+    let report = evaluate(&project, &params, |done| {
         bar.set_position(done as u64);
         bar.set_message(format!("run {}/{runs}", (done - 1) / n + 1));
     })?;

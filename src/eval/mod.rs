@@ -7,6 +7,12 @@
 //! simulator's truth (mean, median, 95th percentile), how many runs gave a
 //! pose, median time → [`EvalReport`] → terminal table, CSV, JSON, SVG plots.
 //!
+//! With [`EvalParams::clutter`] the simulated site also holds a hoarding and
+//! material stacks, containers, a machine ([`site_clutter`]): the scene of the
+//! paper, where many returns are not building points. The report states the
+//! clutter and, per station, the share of returns that are building points —
+//! what the Gb methods match, and what makes gb-kdt-icp cheaper than all-kdt-icp.
+//!
 //! # Units
 //! Errors are reported in millimetres and degrees, times in milliseconds (the
 //! field names say so); the offsets of the true poses in [`EvalParams`] are
@@ -20,9 +26,13 @@ pub use plots::{PlotKind, plot_svg};
 pub use render::{csv_header, render_csv, render_table};
 pub use stats::{Stats, percentile};
 
-use crate::pipeline::{ExtraMethods, PipelineError, Runner, ScanSource, StationRecord};
+use crate::pipeline::{
+    ClutterParams, ExtraMethods, PipelineError, Runner, ScanSource, SiteClutter, StationRecord,
+    site_clutter,
+};
 use crate::sequence::Project;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The methods, in the order of the tables and plots: the paper's four, then
@@ -48,6 +58,9 @@ pub struct EvalParams {
     pub max_offset_m: f64,
     /// ... and up to this heading error, radians.
     pub max_heading_rad: f64,
+    /// Site clutter items (with a hoarding around the site); 0 = none. The
+    /// layout is drawn once from `seed` and stands in every run.
+    pub clutter: usize,
 }
 
 impl EvalParams {
@@ -59,6 +72,7 @@ impl EvalParams {
             seed,
             max_offset_m: project.tolerance.position_mm / 2000.0,
             max_heading_rad: (project.tolerance.heading_deg / 2.0).to_radians(),
+            clutter: 0,
         }
     }
 }
@@ -96,6 +110,52 @@ pub struct EvalRow {
     pub median_time_ms: Option<f64>,
 }
 
+/// The site clutter of an evaluation.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvalClutter {
+    /// Items asked for (`--clutter N`); 0 = an uncluttered site.
+    pub items_requested: usize,
+    /// Items placed (fewer when the site's free space ran out).
+    pub items_placed: usize,
+    /// Items placed by kind (`pallet`, `material_stack`, `tub`, `container`, `machine`).
+    pub kinds: BTreeMap<String, usize>,
+    /// Whether a hoarding stands around the site.
+    pub fence: bool,
+    /// The layout's seed.
+    pub seed: u64,
+}
+
+impl From<&SiteClutter> for EvalClutter {
+    fn from(c: &SiteClutter) -> Self {
+        let mut kinds = BTreeMap::new();
+        for i in &c.items {
+            *kinds.entry(i.kind.name().to_string()).or_insert(0) += 1;
+        }
+        EvalClutter {
+            items_requested: c.requested,
+            items_placed: c.items.len(),
+            kinds,
+            fence: c.fence.is_some(),
+            seed: c.seed,
+        }
+    }
+}
+
+/// One station's scans: how many returns were building points (labelled as
+/// built walls by the prediction at the planned pose — what gb-kdt-icp
+/// matches; all-kdt-icp matches every return).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalStation {
+    /// Task id.
+    pub task: String,
+    /// Mean returns per scan.
+    pub returns_mean: f64,
+    /// Mean building points per scan.
+    pub building_points_mean: f64,
+    /// Building points over returns, all runs together (0 without returns).
+    pub building_fraction: f64,
+}
+
 /// The whole evaluation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
@@ -118,6 +178,12 @@ pub struct EvalReport {
     /// One row per station × method, stations in sequence order, methods in
     /// [`METHODS`] order.
     pub rows: Vec<EvalRow>,
+    /// The site clutter of the simulated scans.
+    #[serde(default)]
+    pub clutter: EvalClutter,
+    /// Per station in sequence order: returns and building points.
+    #[serde(default)]
+    pub stations: Vec<EvalStation>,
 }
 
 impl EvalReport {
@@ -169,15 +235,23 @@ pub fn evaluate(
         .map(|_| METHODS.iter().map(|_| Samples::default()).collect())
         .collect();
     let mut conditions = vec![0u8; n_tasks];
+    // Per task: returns and building points, summed over the runs.
+    let mut points = vec![(0usize, 0usize); n_tasks];
+    let clutter = site_clutter(project, &ClutterParams::new(params.clutter, params.seed));
     // Sequential on purpose: the times are part of the result, and runs in
     // parallel would compete for the cores they are timed on.
     for r in 0..params.runs {
-        let source = ScanSource::simulated(params.max_offset_m, params.max_heading_rad);
+        let source = ScanSource::simulated(params.max_offset_m, params.max_heading_rad)
+            .with_faults(clutter.faults());
         let mut runner = Runner::new(project, source, params.seed.wrapping_add(r as u64))
             .with_extra(ExtraMethods { all_points: true });
         for (k, by_method) in samples.iter_mut().enumerate() {
             let record = runner.step(k)?;
             conditions[k] = record.condition;
+            if let Some(prev) = runner.previous() {
+                points[k].0 += prev.all_points.len();
+                points[k].1 += prev.building_points.len();
+            }
             collect(&record, by_method);
             progress(r * n_tasks + k + 1);
         }
@@ -216,6 +290,22 @@ pub fn evaluate(
         tasks: project.tasks.iter().map(|t| t.id.clone()).collect(),
         methods: METHODS.iter().map(|m| (*m).into()).collect(),
         rows,
+        clutter: EvalClutter::from(&clutter),
+        stations: project
+            .tasks
+            .iter()
+            .zip(&points)
+            .map(|(t, &(all, building))| EvalStation {
+                task: t.id.clone(),
+                returns_mean: all as f64 / params.runs.max(1) as f64,
+                building_points_mean: building as f64 / params.runs.max(1) as f64,
+                building_fraction: if all > 0 {
+                    building as f64 / all as f64
+                } else {
+                    0.0
+                },
+            })
+            .collect(),
     })
 }
 

@@ -136,5 +136,48 @@ pub fn render_table(report: &EvalReport) -> String {
          at the first; malobal and fused times are their whole chain (sources + fusion).",
         report.runs, report.seed, report.max_offset_mm, report.max_heading_deg
     );
+    let c = &report.clutter;
+    if c.items_requested == 0 && !c.fence {
+        let _ = writeln!(
+            s,
+            "Site clutter: none (the drawing's walls, reflectors and fixed structures only)."
+        );
+    } else {
+        let kinds: Vec<String> = c.kinds.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        let _ = writeln!(
+            s,
+            "Site clutter (layout seed {}): {} of {} items placed ({}){}.",
+            c.seed,
+            c.items_placed,
+            c.items_requested,
+            if kinds.is_empty() {
+                "none".into()
+            } else {
+                kinds.join(", ")
+            },
+            if c.fence {
+                ", a hoarding around the site"
+            } else {
+                ""
+            }
+        );
+    }
+    if !report.stations.is_empty() {
+        let _ = writeln!(
+            s,
+            "Building points per scan (returns the prediction labels as built walls: \
+             what gb-kdt-icp matches; all-kdt-icp matches every return), mean over the runs:"
+        );
+        for st in &report.stations {
+            let _ = writeln!(
+                s,
+                "  {:<6} {:>7.0} of {:>5.0} returns  {:>5.1} %",
+                st.task,
+                st.building_points_mean,
+                st.returns_mean,
+                100.0 * st.building_fraction
+            );
+        }
+    }
     s
 }
