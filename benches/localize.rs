@@ -12,6 +12,15 @@
 //!   point (1,749 of 1,776 at seed i; 2,733 of 3,412 at demo S8), so the Gb
 //!   subset saves little per iteration and the iteration counts decide — the
 //!   paper's ×2 came from a scene with much clutter (see the printed counts);
+//! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
+//!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
+//!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
+//!   160 at S7→S8): seed g→i, demo S5→S6 (the shell nearly closed) and S7→S8
+//!   (closed shell, corridor). Building points are labelled as the pipeline labels them (the
+//!   cast at the planned pose hits a wall within 0.15 m of the return). The
+//!   printed lines give the point counts, the building fraction and the
+//!   errors; the ratio all/gb follows the share of returns that are not
+//!   building points (README "Accuracy and speed" has the measured table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
@@ -32,6 +41,7 @@ use plansight::localize::icp::{
     register_points_to_points,
 };
 use plansight::localize::{LocalizeParams, locate_with_reflectors};
+use plansight::pipeline::{ClutterParams, SiteClutter, site_clutter};
 use plansight::sequence::{Project, Scene};
 use plansight::visibility::{SceneCaster, Target};
 use std::hint::black_box;
@@ -291,6 +301,109 @@ fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project
     g.finish();
 }
 
+/// A station of a site cluttered with `clutter` (none when `None`): the scan
+/// sees the clutter, the labels come from the drawing at the planned pose
+/// with the pipeline's range check.
+fn station_in(p: &Project, id: &str, seed: u64, clutter: Option<&SiteClutter>) -> Station {
+    let k = p.task_index(id).expect("station exists");
+    let scene = p.scene_at(k);
+    let mut as_built = scene.clone();
+    if let Some(c) = clutter {
+        c.add_to_scene(&mut as_built);
+    }
+    let planned = p.tasks[k].planned;
+    let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), seed);
+    let scan = simulate_scan(
+        &SceneCaster::new(&as_built),
+        &truth,
+        &p.lidar,
+        &SimParams::default(),
+        seed,
+    )
+    .scan;
+    let wall_beams = SceneCaster::new(&scene)
+        .cast_scan(&planned, &p.lidar)
+        .iter()
+        .zip(&scan.ranges)
+        .map(|(h, r)| {
+            h.is_some_and(|h| matches!(h.target, Target::Wall(_)) && (h.range - r).abs() < 0.15)
+        })
+        .collect();
+    Station {
+        model: WallModel::new(&scene, true, &[], 0.3),
+        scene,
+        planned,
+        truth,
+        scan,
+        wall_beams,
+    }
+}
+
+fn bench_scan_to_scan_clutter(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
+    let mut g = c.benchmark_group("scan_to_scan_clutter");
+    g.sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    // (pair, project, previous, current, clutter items: 0 = the bare site).
+    let cases = [
+        ("seed_g_i", seed, "g", "i", 0),
+        ("seed_g_i", seed, "g", "i", 40),
+        ("demo_S5_S6", demo, "S5", "S6", 0),
+        ("demo_S5_S6", demo, "S5", "S6", 40),
+        ("demo_S7_S8", demo, "S7", "S8", 0),
+        ("demo_S7_S8", demo, "S7", "S8", 40),
+        ("demo_S7_S8", demo, "S7", "S8", 160),
+    ];
+    for (pair, p, a, b, items) in cases {
+        let clutter = site_clutter(p, &ClutterParams::new(items, 1));
+        let scene = if items == 0 {
+            "bare".to_string()
+        } else {
+            format!("clutter{items}")
+        };
+        let clutter = (items > 0).then_some(&clutter);
+        let (prev, cur) = (station_in(p, a, 7, clutter), station_in(p, b, 8, clutter));
+        let (all, building) = (points(&cur, false).len(), points(&cur, true).len());
+        eprintln!(
+            "scan_to_scan_clutter/{pair}_{scene}: {} of {} items placed; {building} of {all} returns are building points ({:.1} %)",
+            clutter.map_or(0, |c| c.items.len()),
+            items,
+            100.0 * building as f64 / all.max(1) as f64
+        );
+        for (method, walls_only) in [("all_kdt_icp", false), ("gb_kdt_icp", true)] {
+            let target: Vec<Point> = points(&prev, walls_only)
+                .iter()
+                .map(|q| prev.truth * q)
+                .collect();
+            let source = points(&cur, walls_only);
+            let params = PointToPointParams {
+                search: NeighbourSearch::KdTree,
+                ..Default::default()
+            };
+            let name = format!("{pair}_{scene}/{method}");
+            match register_points_to_points(&source, &target, &cur.planned, &params) {
+                Ok(r) => {
+                    let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
+                    eprintln!(
+                        "scan_to_scan_clutter/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
+                        source.len(),
+                        target.len(),
+                        r.iterations
+                    );
+                }
+                Err(e) => eprintln!("scan_to_scan_clutter/{name}: {e}"),
+            }
+            g.bench_function(&name, |b| {
+                b.iter(|| {
+                    register_points_to_points(black_box(&source), &target, &cur.planned, &params)
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
 fn bench_model_build(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
     let mut g = c.benchmark_group("wall_model_build");
     g.sample_size(10)
@@ -310,6 +423,7 @@ fn bench(c: &mut Criterion<CpuTime>) {
     bench_gb_model(c, &seed, &demo);
     bench_reflectors_and_fusion(c, &seed, &demo);
     bench_scan_to_scan(c, &seed, &demo);
+    bench_scan_to_scan_clutter(c, &seed, &demo);
     bench_model_build(c, &seed, &demo);
 }
 
