@@ -16,11 +16,17 @@
 //!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
 //!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
 //!   160 at S7→S8): seed g→i, demo S5→S6 (the shell nearly closed) and S7→S8
-//!   (closed shell, corridor). Building points are labelled as the pipeline labels them (the
-//!   cast at the planned pose hits a wall within 0.15 m of the return). The
-//!   printed lines give the point counts, the building fraction and the
-//!   errors; the ratio all/gb follows the share of returns that are not
-//!   building points (README "Accuracy and speed" has the measured table);
+//!   (closed shell, corridor). Building points are labelled as the pipeline
+//!   labels them (the cast at the planned pose hits a wall within 0.15 m of the
+//!   return). The printed lines give the point counts, the building fraction
+//!   and the errors. Per iteration gb-kdt-icp costs its share of the points,
+//!   but it often needs more iterations (the 50-iteration cap at S7→S8), so the
+//!   paper's ×2 is reached only below ≈ 40 % building points: measured all/gb =
+//!   1.57 (seed g→i bare, 98.5 % building: fewer iterations, not fewer points),
+//!   1.65 (seed, 82.6 %), 1.23 / 1.47 / 1.90 (S7→S8 bare 60.7 % / 40 items
+//!   49.1 % / 160 items 39.1 %), 0.84 (S5→S6 bare, 69.4 %) and 4.0 at S5→S6
+//!   with 40 items (40.0 %) where gb-kdt-icp lands 135 mm off (README "Accuracy
+//!   and speed" has the table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
