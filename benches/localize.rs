@@ -2,10 +2,13 @@
 //! to reach"), single thread:
 //! - `gb_model/*`: model-aided Gb-ICP (`locate_on_walls`) with a prebuilt
 //!   `WallModel`: seed-site stations g, i, k (0.17°: 2,117 beams) and demo-floor
-//!   stations (0.1°: 3,600 beams);
+//!   stations (0.1°: 3,600 beams). Measured 2026-12-14 (load ≈ 1.5, test and
+//!   release profiles): seed 0.17–0.24 ms, demo S4 0.18–0.23, S8 0.33–0.39,
+//!   final 0.38–0.46 ms (issue target 0.3 ms on 2,118 beams);
 //! - `reflectors/seed_b`: reflector extraction + trilateration;
 //! - `full/*`: extraction + trilateration + gb-model + information fusion
-//!   (seed e, g; demo-floor S8, condition 2);
+//!   (seed e, g; demo-floor S8, condition 2): 0.18, 0.18–0.23, 0.42–0.50 ms
+//!   (target 0.5 ms);
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
 //!   `gb-kdt-icp`). On these simulated sites nearly every return is a building

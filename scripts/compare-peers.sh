@@ -106,4 +106,7 @@ for case, key, tkey, mine, peers in [
         print(f"{case:<14} {name:<22} {ms:>10.3f} {it!s:>5} {e:>8.3f} {h:>9.2f} {ms / base:>12.2f}")
     for line in failed:
         print(line)
+    if p.get("passes", p["iterations"]) != p["iterations"]:
+        print(f"{'':<14} (plansight {p['method']}: {p['iterations']} Gauss-Newton steps, each O(1) on "
+              f"a moment matrix, over {p['passes']} association passes, the per-point work)")
 PYEOF

@@ -205,7 +205,7 @@ fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
                     },
                 }
             };
-            let (mut flagged, mut worst_unflagged) = (0, 0.0f64);
+            let (mut flagged, mut worst_unflagged, mut worst_flagged) = (0, 0.0f64, 0.0f64);
             let runs = 10;
             for seed in 0..runs {
                 let rec = Runner::new(&p, source(), seed).step(k).unwrap();
@@ -219,6 +219,14 @@ fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
                 checked += 1;
                 if is_flagged {
                     flagged += 1;
+                    worst_flagged = worst_flagged.max(e);
+                    // Flagged and pulled: never a confident PASS.
+                    if e > 0.003 && rec.verdict == plansight::verify::Verdict::Pass {
+                        failures.push(format!(
+                            "{site} {id} seed {seed}: wall {wall} flagged but fused {:.2} mm off and PASS",
+                            e * 1e3
+                        ));
+                    }
                 } else {
                     worst_unflagged = worst_unflagged.max(e);
                     if e > 0.003 {
@@ -230,7 +238,8 @@ fn a_wall_built_30_mm_off_the_drawing_does_not_pull_fused_or_is_flagged() {
                 }
             }
             eprintln!(
-                "{site} {id}: wall {wall} moved {offset:?}: flagged in {flagged}/{runs}, worst unflagged error {:.2} mm",
+                "{site} {id}: wall {wall} moved {offset:?}: flagged in {flagged}/{runs} (worst error {:.2} mm), worst unflagged error {:.2} mm",
+                worst_flagged * 1e3,
                 worst_unflagged * 1e3
             );
         }

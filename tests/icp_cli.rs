@@ -110,6 +110,9 @@ fn every_method_recovers_the_pose_against_segments_or_a_cloud() {
     assert!((v["y"].as_f64().unwrap() - truth.1).abs() < 1e-6, "{v}");
     assert!((v["theta"].as_f64().unwrap() - truth.2).abs() < 1e-7, "{v}");
     assert!(v["iterations"].as_u64().unwrap() <= 10, "{v}");
+    // A few association passes (the per-point work), at least one on every point.
+    let passes = v["passes"].as_u64().unwrap();
+    assert!((1..=6).contains(&passes), "{v}");
     assert!(v["median_ms"].as_f64().unwrap() > 0.0);
     assert_eq!(v["repeats"], 3);
 

@@ -2,7 +2,7 @@
 //! any task file.
 //!
 //! Project → N seeded simulated runs through the whole sequence (the
-//! [`Runner`](crate::pipeline::Runner), every method including the all-points
+//! [`Runner`], every method including the all-points
 //! ICP) → per station × method: position and heading error against the
 //! simulator's truth (mean, median, 95th percentile), how many runs gave a
 //! pose, median time → [`EvalReport`] → terminal table, CSV, JSON, SVG plots.

@@ -89,10 +89,14 @@ pub struct Registration {
     pub covariance: Matrix3<f64>,
     /// Information matrix Σ wᵢ Jᵢᵀ Jᵢ (before residual scaling).
     pub information: Matrix3<f64>,
-    /// Gauss–Newton iterations run.
+    /// Gauss–Newton steps run, in all passes (each step is O(1): it works on the
+    /// pass's moment matrix, not on the points).
     pub iterations: usize,
-    /// Association passes run (each looks every point up in the grid once).
+    /// Association passes run: the per-point work. The coarse ones look up about
+    /// 200 points, the rest every point once.
     pub associations: usize,
+    /// Of those, the passes on every point (usually one or two).
+    pub full_passes: usize,
     /// True when the step fell below the tolerances.
     pub converged: bool,
     /// RMS of the inlier residuals, metres.
@@ -282,6 +286,7 @@ pub fn register_points_to_lines(
     let mut gate = params.initial_gate_m;
     let mut iterations = 0;
     let mut associations = 0;
+    let mut full_passes = 0;
     let mut converged = false;
     let motion = |a: (f64, f64, f64), b: (f64, f64, f64)| {
         Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
@@ -297,6 +302,7 @@ pub fn register_points_to_lines(
     let (m, inliers) = loop {
         collect_matches(scan, stride, grid, (x, y, th), params, facing, matches);
         associations += 1;
+        full_passes += usize::from(stride == 1);
         let assoc_start = (x, y, th);
         let mut reweights = 0;
         // Reweight (gate, Huber) and solve on this association until the weights settle.
@@ -375,6 +381,7 @@ pub fn register_points_to_lines(
         information: h,
         iterations,
         associations,
+        full_passes,
         converged,
         rms_residual: rms,
         inliers,

@@ -106,8 +106,12 @@ pub struct CloudRegistrationReport {
     pub y: f64,
     /// θ, radians.
     pub theta: f64,
-    /// Iterations of the last run.
+    /// Iterations of the last run (for gb-model: Gauss–Newton steps, each O(1)
+    /// on a pass's moment matrix; see `passes`).
     pub iterations: usize,
+    /// For gb-model, the association passes (the per-point work): coarse ones on
+    /// ~200 points, then full ones; for point-to-point ICP, equal to `iterations`.
+    pub passes: usize,
     /// True when the step fell below the tolerances.
     pub converged: bool,
     /// Median time of one registration call over the repeats, milliseconds.
@@ -126,7 +130,7 @@ impl CloudRegistrationReport {
     /// Two lines of text for a terminal.
     pub fn render_text(&self) -> String {
         format!(
-            "{}: x {:.6} m  y {:.6} m  theta {:.7} rad ({:.5}°)  {} iterations{}\n\
+            "{}: x {:.6} m  y {:.6} m  theta {:.7} rad ({:.5}°)  {} iterations, {} passes{}\n\
              median {:.3} ms over {} runs (prep {:.3} ms); {} source points, {} target {}\n",
             self.method,
             self.x,
@@ -134,6 +138,7 @@ impl CloudRegistrationReport {
             self.theta,
             self.theta.to_degrees(),
             self.iterations,
+            self.passes,
             if self.converged {
                 ""
             } else {
@@ -196,7 +201,7 @@ pub fn register_cloud_files(
             times.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     };
-    let (est, iterations, converged, prep_ms, target_items) = match method {
+    let (est, (iterations, passes), converged, prep_ms, target_items) = match method {
         CloudMethod::PointToLine => {
             let path = req
                 .segments
@@ -224,7 +229,13 @@ pub fn register_cloud_files(
                 out = register_points_to_lines(&source, &grid, &req.init, &params);
             });
             let r = out?;
-            (r.pose, r.iterations, r.converged, prep, segs.len())
+            (
+                r.pose,
+                (r.iterations, r.associations),
+                r.converged,
+                prep,
+                segs.len(),
+            )
         }
         CloudMethod::AllIcp | CloudMethod::AllKdtIcp => {
             let path = req.target.as_ref().ok_or(CloudRegistrationError::Missing {
@@ -250,7 +261,13 @@ pub fn register_cloud_files(
                 out = register_points_to_points(&source, &target, &req.init, &params);
             });
             let r = out?;
-            (r.pose, r.iterations, r.converged, 0.0, target.len())
+            (
+                r.pose,
+                (r.iterations, r.iterations),
+                r.converged,
+                0.0,
+                target.len(),
+            )
         }
     };
     times.sort_by(f64::total_cmp);
@@ -266,6 +283,7 @@ pub fn register_cloud_files(
         y: est.translation.y,
         theta: est.rotation.angle(),
         iterations,
+        passes,
         converged,
         median_ms,
         prep_ms,
