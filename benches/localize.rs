@@ -40,7 +40,7 @@
 mod cpu_time;
 
 use cpu_time::CpuTime;
-use criterion::{Criterion, SamplingMode, criterion_group, criterion_main};
+use criterion::{BenchmarkGroup, Criterion, SamplingMode, criterion_group, criterion_main};
 use plansight::geom::{Point, Pose, wrap_angle};
 use plansight::landmarks::{ExtractParams, extract_reflectors, nominal_diameter};
 use plansight::lidar::{Scan, SimParams, draw_true_pose, simulate_scan};
@@ -259,6 +259,43 @@ fn points(s: &Station, walls_only: bool) -> Vec<Point> {
         .collect()
 }
 
+/// Times the point-to-point registration of `cur`'s scan onto `prev`'s (placed in
+/// the world at its true pose), all points or building points only, and prints
+/// the point counts, iterations and error.
+fn bench_pair(
+    g: &mut BenchmarkGroup<'_, CpuTime>,
+    group: &str,
+    name: &str,
+    (prev, cur): (&Station, &Station),
+    walls_only: bool,
+    search: NeighbourSearch,
+) {
+    let target: Vec<Point> = points(prev, walls_only)
+        .iter()
+        .map(|q| prev.truth * q)
+        .collect();
+    let source = points(cur, walls_only);
+    let params = PointToPointParams {
+        search,
+        ..Default::default()
+    };
+    match register_points_to_points(&source, &target, &cur.planned, &params) {
+        Ok(r) => {
+            let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
+            eprintln!(
+                "{group}/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
+                source.len(),
+                target.len(),
+                r.iterations
+            );
+        }
+        Err(e) => eprintln!("{group}/{name}: {e}"),
+    }
+    g.bench_function(name, |b| {
+        b.iter(|| register_points_to_points(black_box(&source), &target, &cur.planned, &params))
+    });
+}
+
 fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
     let mut g = c.benchmark_group("scan_to_scan");
     g.sample_size(10)
@@ -278,33 +315,14 @@ fn bench_scan_to_scan(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project
             ("all_kdt_icp", NeighbourSearch::KdTree, false),
             ("gb_kdt_icp", NeighbourSearch::KdTree, true),
         ] {
-            let target: Vec<Point> = points(prev, walls_only)
-                .iter()
-                .map(|q| prev.truth * q)
-                .collect();
-            let source = points(cur, walls_only);
-            let params = PointToPointParams {
+            bench_pair(
+                &mut g,
+                "scan_to_scan",
+                &format!("{pair}/{method}"),
+                (prev, cur),
+                walls_only,
                 search,
-                ..Default::default()
-            };
-            let name = format!("{pair}/{method}");
-            match register_points_to_points(&source, &target, &cur.planned, &params) {
-                Ok(r) => {
-                    let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
-                    eprintln!(
-                        "scan_to_scan/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
-                        source.len(),
-                        target.len(),
-                        r.iterations
-                    );
-                }
-                Err(e) => eprintln!("scan_to_scan/{name}: {e}"),
-            }
-            g.bench_function(&name, |b| {
-                b.iter(|| {
-                    register_points_to_points(black_box(&source), &target, &cur.planned, &params)
-                })
-            });
+            );
         }
     }
     g.finish();
@@ -381,33 +399,15 @@ fn bench_scan_to_scan_clutter(c: &mut Criterion<CpuTime>, seed: &Project, demo: 
             100.0 * building as f64 / all.max(1) as f64
         );
         for (method, walls_only) in [("all_kdt_icp", false), ("gb_kdt_icp", true)] {
-            let target: Vec<Point> = points(&prev, walls_only)
-                .iter()
-                .map(|q| prev.truth * q)
-                .collect();
-            let source = points(&cur, walls_only);
-            let params = PointToPointParams {
-                search: NeighbourSearch::KdTree,
-                ..Default::default()
-            };
             let name = format!("{pair}_{scene}/{method}");
-            match register_points_to_points(&source, &target, &cur.planned, &params) {
-                Ok(r) => {
-                    let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
-                    eprintln!(
-                        "scan_to_scan_clutter/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
-                        source.len(),
-                        target.len(),
-                        r.iterations
-                    );
-                }
-                Err(e) => eprintln!("scan_to_scan_clutter/{name}: {e}"),
-            }
-            g.bench_function(&name, |b| {
-                b.iter(|| {
-                    register_points_to_points(black_box(&source), &target, &cur.planned, &params)
-                })
-            });
+            bench_pair(
+                &mut g,
+                "scan_to_scan_clutter",
+                &name,
+                (&prev, &cur),
+                walls_only,
+                NeighbourSearch::KdTree,
+            );
         }
     }
     g.finish();
