@@ -10,11 +10,7 @@
 //! fault-free run no wall is flagged off-plan that could carry over.
 //! A station the fused estimate gives up on (LOST) counts as an infinite error.
 //!
-//! Runs per station: 100 (the minimum) at every seed-site station and
-//! at four demo-floor stations that span the conditions — S1 (open site,
-//! condition 1), S4 (shell going up, 2), S10 (closed room, walls only, 3) and
-//! `final` (corridor, 2) — and 30 at the other eight demo-floor stations, whose
-//! scenes lie between those (a demo-floor step costs ~10× a seed-site one).
+//! Runs per station: 100 (the minimum) at every station of both sites.
 
 use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
 use plansight::sequence::Project;
@@ -27,8 +23,6 @@ fn project(name: &str) -> Project {
 /// median sits within about ±13 % of the true median and the 95th percentile
 /// within about ±25 % (order-statistic bounds, 95 % confidence).
 const RUNS: u64 = 100;
-/// Runs at the other demo-floor stations: the median to about ±25 %.
-const FEW_RUNS: u64 = 30;
 
 /// Per-station errors over the runs.
 struct StationErrors {
@@ -69,9 +63,13 @@ fn monte_carlo(
     out
 }
 
-/// Checks the targets at every station and prints the table.
-fn check_site(name: &str, runs: impl Fn(&str) -> u64) {
-    let p = project(name);
+/// Checks the targets at every station and prints the table; with
+/// `resolution_deg`, on a lidar of that angular step instead of the site's.
+fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>) {
+    let mut p = project(name);
+    if let Some(d) = resolution_deg {
+        p.lidar.angular_resolution_deg = d;
+    }
     let t0 = std::time::Instant::now();
     let stats: Vec<StationErrors> = (0..p.tasks.len())
         .map(|k| {
@@ -86,6 +84,7 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64) {
         .collect();
     eprintln!("{name}: {:.1} s", t0.elapsed().as_secs_f64());
     let mut failures = Vec::new();
+    let name = format!("{name} ({}° lidar)", p.lidar.angular_resolution_deg);
     eprintln!("{name}: station | condition | runs | median mm | p95 mm | median heading deg");
     for s in &stats {
         let (median, p95, heading) = (
@@ -122,18 +121,19 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64) {
 
 #[test]
 fn seed_site_fused_is_within_millimetres_at_every_station() {
-    check_site("seed-site", |_| RUNS);
+    check_site("seed-site", |_| RUNS, None);
 }
 
+/// On the paper's 0.17° lidar (the setting) ...
 #[test]
 fn demo_floor_fused_is_within_millimetres_at_every_station() {
-    check_site("demo-floor", |id| {
-        if ["S1", "S4", "S10", "final"].contains(&id) {
-            RUNS
-        } else {
-            FEW_RUNS
-        }
-    });
+    check_site("demo-floor", |_| RUNS, Some(0.17));
+}
+
+/// ... and on the demo floor's own 0.1° lidar.
+#[test]
+fn demo_floor_fused_is_within_millimetres_on_its_own_lidar() {
+    check_site("demo-floor", |_| RUNS, None);
 }
 
 /// A wall built 30 mm off the drawing (moved across its long side) either
