@@ -82,7 +82,16 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
 
 #[test]
 fn demo_floor_gb_model_is_near_the_cramer_rao_bound() {
-    let p = project("demo-floor");
+    // On the paper's 0.17° lidar (the setting) and the site's own 0.1° one.
+    for resolution_deg in [0.17, 0.1] {
+        let mut p = project("demo-floor");
+        p.lidar.angular_resolution_deg = resolution_deg;
+        eprintln!("demo floor, {resolution_deg}° lidar:");
+        check_near_the_bound(&p);
+    }
+}
+
+fn check_near_the_bound(p: &Project) {
     let mut failures = Vec::new();
     let mut checked = 0;
     for k in 0..p.tasks.len() {
@@ -96,7 +105,7 @@ fn demo_floor_gb_model_is_near_the_cramer_rao_bound() {
             Some(b) if (0..3).all(|i| b[(i, i)].sqrt() < 0.01) => {}
             _ => continue,
         }
-        let s = monte_carlo(&p, k, 100).expect("walls in view give a bound");
+        let s = monte_carlo(p, k, 100).expect("walls in view give a bound");
         checked += 1;
         let ratio: Vec<f64> = (0..3).map(|i| s.rmse[i] / s.bound[i]).collect();
         eprintln!(
