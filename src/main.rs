@@ -160,6 +160,13 @@ enum Command {
         /// once from --seed; 0 = the drawing's structures only.
         #[arg(long, value_name = "N", default_value_t = 0)]
         clutter: usize,
+        /// Simulated true poses lie up to this far off the plan, mm (default:
+        /// half the tolerance; the paper's experiment: 30).
+        #[arg(long, value_name = "MM")]
+        offset_mm: Option<f64>,
+        /// ... and up to this heading error, degrees (default: half the tolerance).
+        #[arg(long, value_name = "DEG")]
+        heading_deg: Option<f64>,
     },
     /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
     Simulate {
@@ -380,8 +387,18 @@ fn run(opts: Opts) -> Result<Outcome> {
             json,
             quiet,
             clutter,
+            offset_mm,
+            heading_deg,
         } => {
-            eval(tasks, runs, seed, out, json, quiet, clutter)?;
+            eval(
+                tasks,
+                runs,
+                seed,
+                out,
+                (json, quiet),
+                clutter,
+                (offset_mm, heading_deg),
+            )?;
             Ok(Outcome::Ok)
         }
         Command::Simulate {
@@ -572,13 +589,18 @@ fn eval(
     runs: usize,
     seed: u64,
     out: Option<PathBuf>,
-    json: bool,
-    quiet: bool,
+    (json, quiet): (bool, bool),
     clutter: usize,
+    (offset_mm, heading_deg): (Option<f64>, Option<f64>),
 ) -> Result<()> {
     use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
     if runs == 0 {
         anyhow::bail!("--runs must be at least 1");
+    }
+    if !(offset_mm.is_none_or(|v| v.is_finite() && v >= 0.0)
+        && heading_deg.is_none_or(|v| v.is_finite() && v >= 0.0))
+    {
+        anyhow::bail!("--offset-mm and --heading-deg must be non-negative numbers");
     }
     if clutter > MAX_CLUTTER {
         anyhow::bail!(
@@ -614,9 +636,12 @@ fn eval(
             .unwrap_or(indicatif::ProgressStyle::default_bar()),
     );
     let n = project.tasks.len().max(1);
+    let defaults = EvalParams::new(&project, runs, seed);
     let params = EvalParams {
         clutter,
-        ..EvalParams::new(&project, runs, seed)
+        max_offset_m: offset_mm.map_or(defaults.max_offset_m, |mm| mm / 1000.0),
+        max_heading_rad: heading_deg.map_or(defaults.max_heading_rad, f64::to_radians),
+        ..defaults
     };
     let report = evaluate(&project, &params, |done| {
         bar.set_position(done as u64);

@@ -230,3 +230,45 @@ fn eval_with_an_unknown_task_file_exits_2_naming_it() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--runs must be at least 1"));
 }
+
+#[test]
+fn eval_draws_true_poses_as_far_off_as_asked_and_refuses_negative_offsets() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = plansight(
+        &[
+            "eval",
+            "--runs",
+            "1",
+            "--offset-mm",
+            "30",
+            "--heading-deg",
+            "1",
+            "--json",
+            "--out",
+            "ev",
+        ],
+        dir.path(),
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["max_offset_mm"].as_f64(), Some(30.0), "{v}");
+    assert!(
+        (v["max_heading_deg"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{v}"
+    );
+
+    for bad in ["--offset-mm=-1", "--heading-deg=NaN"] {
+        let out = plansight(&["eval", "--runs", "1", "--quiet", bad], dir.path());
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("must be non-negative numbers"),
+            "{bad:?}: {err}"
+        );
+    }
+}
