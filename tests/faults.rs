@@ -7,7 +7,9 @@
 
 use plansight::geom::{Point, Pose, pose};
 use plansight::lidar::{Scan, SimParams};
-use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
+use plansight::pipeline::{
+    ClutterParams, Runner, ScanSource, SimFaults, StationRecord, site_clutter,
+};
 use plansight::plan::{ImportOptions, SitePlan, Units};
 use plansight::report::{RunReport, Summary, summary_table, write_html};
 use plansight::sequence::Project;
@@ -286,6 +288,26 @@ fn an_unplanned_pallet_in_view_is_noted_and_ignored() {
             // (The note holds no character HTML escapes.)
             let cell = format!("<span class=\"note\">note: {note}</span>");
             assert!(html.contains(&cell), "{html}");
+        }
+    }
+}
+
+#[test]
+fn site_clutter_in_front_of_the_walls_does_not_degrade_a_right_pose() {
+    // 40 pallets, stacks, containers and a machine plus a hoarding around the
+    // site (as `eval --clutter 40`): the returns they stop short are things in
+    // the way, not evidence against the pose.
+    let p = demo();
+    for seed in 1..=2 {
+        let clutter = site_clutter(&p, &ClutterParams::new(40, seed));
+        let f = SimFaults {
+            obstacles: clutter.obstacles(),
+            ..Default::default()
+        };
+        let recs = run_to(&p, faulty(f), seed, p.tasks.len() - 1);
+        for r in &recs {
+            assert_sound(r);
+            assert_eq!(r.verdict, Verdict::Pass, "{}: {}", r.task, said(r));
         }
     }
 }

@@ -44,6 +44,20 @@ const MIN_EXPLAINED_FRACTION: f64 = 0.5;
 const GOOD_EXPLAINED_FRACTION: f64 = 0.9;
 /// ... judged from this many returns where the drawing has a surface.
 const MIN_RETURNS_FOR_FIT: usize = 50;
+/// Returns in front of a drawn surface may be unplanned objects in the way (a
+/// site is cluttered: pallets, stacks, a hoarding); returns beyond one went
+/// through where the drawing has a standing surface, which no clutter does.
+/// Among the returns that land on a drawn surface or beyond it (beyond walls
+/// found not built excepted), fault-free and cluttered stations land on it
+/// ≥ 99 %; another station's scan in the demo floor's look-alike room 94 %.
+/// Below this fraction the estimate is DEGRADED even if clutter explains
+/// the rest ...
+const GOOD_LANDED_FRACTION: f64 = 0.97;
+/// ... and refused (with the all-returns fraction under its limit) below this.
+const MIN_LANDED_FRACTION: f64 = 0.9;
+/// More than this fraction of the returns stopped short: too little of the
+/// drawing is seen to vouch for the estimate (DEGRADED).
+const MAX_SHORT_FRACTION: f64 = 0.5;
 
 /// What [`check_scan`] found.
 #[derive(Debug, Default)]
@@ -56,8 +70,12 @@ pub(super) struct ScanCheck {
     pub notes: Vec<String>,
     /// Returns of beams toward a drawn surface ...
     pub returned: usize,
-    /// ... and those that land on it.
+    /// ... those that land on it ...
     pub explained: usize,
+    /// ... those in front of it (something in the way) ...
+    pub short: usize,
+    /// ... and those beyond it, not counting walls found not built.
+    pub beyond: usize,
 }
 
 impl ScanCheck {
@@ -65,17 +83,33 @@ impl ScanCheck {
         self.explained as f64 / self.returned.max(1) as f64
     }
 
+    /// Of the returns on or beyond the drawn surfaces, those on them.
+    fn landed_fraction(&self) -> f64 {
+        self.explained as f64 / (self.explained + self.beyond).max(1) as f64
+    }
+
+    fn short_fraction(&self) -> f64 {
+        self.short as f64 / self.returned.max(1) as f64
+    }
+
     /// Why the scan fits the drawing at the estimate only in part (a
     /// concern: DEGRADED), if it does; `None` also when [`Self::misfit`] applies.
     pub fn poor_fit(&self) -> Option<String> {
-        let f = self.explained_fraction();
-        (self.returned >= MIN_RETURNS_FOR_FIT
-            && (MIN_EXPLAINED_FRACTION..GOOD_EXPLAINED_FRACTION).contains(&f))
-        .then(|| {
+        if self.returned < MIN_RETURNS_FOR_FIT || self.misfit().is_some() {
+            return None;
+        }
+        let (f, landed) = (self.explained_fraction(), self.landed_fraction());
+        let short = self.short_fraction();
+        // Clutter in front of the walls alone does not degrade: beyond-returns do.
+        let poor = landed < GOOD_LANDED_FRACTION
+            || (f < GOOD_EXPLAINED_FRACTION && short > MAX_SHORT_FRACTION);
+        poor.then(|| {
             format!(
-                "the scan fits the drawing only in part at the estimate: {:.0} % of the {} returns toward drawn surfaces land on them (a look-alike place, another station's scan, or much unplanned clutter?)",
+                "the scan fits the drawing only in part at the estimate: {:.0} % of the {} returns toward drawn surfaces land on them, {:.0} % stop short (something in the way) and {:.0} % go beyond (a look-alike place, another station's scan, or much unplanned clutter?)",
                 100.0 * f,
-                self.returned
+                self.returned,
+                100.0 * short,
+                100.0 * self.beyond as f64 / self.returned.max(1) as f64
             )
         })
     }
@@ -83,7 +117,10 @@ impl ScanCheck {
     /// Why the estimate cannot be where the scan was taken, if it cannot.
     pub fn misfit(&self) -> Option<String> {
         let f = self.explained_fraction();
-        (self.returned >= MIN_RETURNS_FOR_FIT && f < MIN_EXPLAINED_FRACTION).then(|| {
+        (self.returned >= MIN_RETURNS_FOR_FIT
+            && f < MIN_EXPLAINED_FRACTION
+            && self.landed_fraction() < MIN_LANDED_FRACTION)
+            .then(|| {
             format!(
                 "the scan does not fit the drawing at the estimate: only {:.0} % of the {} returns toward drawn surfaces land on them (wrong place, a kidnapped robot, or another station's scan?)",
                 100.0 * f,
@@ -119,7 +156,9 @@ pub(super) fn check_scan(
     let mut empty: Vec<(usize, Option<usize>)> = Vec::new();
     let mut predicted = 0usize;
     let mut unexplained: Vec<(usize, Point)> = Vec::new();
-    let (mut out_returned, mut out_explained) = (0, 0);
+    let (mut out_returned, mut out_explained, mut out_short) = (0, 0, 0);
+    // Beams that returned beyond the drawn surface, with the wall they went through.
+    let mut beyond_returns: Vec<Option<usize>> = Vec::new();
     for i in 0..scan.len() {
         let r = scan.ranges[i];
         let a = heading + scan.angles[i];
@@ -143,7 +182,14 @@ pub(super) fn check_scan(
         out_explained += usize::from(seen);
         let beyond = !r.is_finite() || r > h.range + gate;
         if r.is_finite() && r < h.range - gate {
+            out_short += 1;
             unexplained.push((i, pose * scan.point(i).unwrap_or(Point::origin())));
+        }
+        if r.is_finite() && r > h.range + gate {
+            beyond_returns.push(match h.target {
+                Target::Wall(w) => Some(w),
+                _ => None,
+            });
         }
         match h.target {
             Target::Wall(w) => {
@@ -175,6 +221,7 @@ pub(super) fn check_scan(
     let mut out = ScanCheck {
         returned: out_returned,
         explained: out_explained,
+        short: out_short,
         ..Default::default()
     };
     let mut gone: Vec<usize> = Vec::new();
@@ -204,6 +251,10 @@ pub(super) fn check_scan(
         }
     }
     // Empty beams, not counting those through a wall that is not there.
+    out.beyond = beyond_returns
+        .iter()
+        .filter(|w| w.is_none_or(|w| !gone.contains(&w)))
+        .count();
     let through_gone: usize = gone.iter().map(|w| walls[w].predicted).sum();
     let n_empty = empty
         .iter()
