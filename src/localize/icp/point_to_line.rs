@@ -241,13 +241,14 @@ struct ScanPoint {
 /// Registers scan points (robot frame, scan order, NaN-free) to the grid's segments.
 /// Scan order matters: neighbours give the local scan-line direction for the normal check.
 ///
-/// Iteratively reweighted Gauss–Newton in passes: each pass associates every
-/// point with its nearest acceptable face at the current pose (gate, Huber and
-/// ML weights from the residuals there), then runs Gauss–Newton to convergence
-/// on that association from its moment matrix (no per-point work per step).
-/// Passes repeat until one moves the scan by less than a tenth of σ and the
-/// robust gate has settled: the fixed point of re-associating at every step,
-/// with typically two or three grid lookups per point instead of one per step.
+/// Iteratively reweighted Gauss–Newton in passes: each pass associates the
+/// points with their nearest acceptable face at the current pose (gate, Huber
+/// and ML weights from the residuals there), then runs Gauss–Newton to
+/// convergence on that association from its moment matrix (no per-point work
+/// per step). Passes repeat until one moves the scan by less than half a σ and
+/// the robust gate has settled: the fixed point of re-associating at every step.
+/// The first passes use ~200 points spread over the scan; the last ones every
+/// point (typically one full pass), so the answer is the full scan's.
 pub fn register_points_to_lines(
     points: &[Point],
     grid: &SegmentGrid,
