@@ -72,26 +72,9 @@ struct Station {
     wall_beams: Vec<bool>,
 }
 
+/// A station of the bare site (see [`station_in`]).
 fn station(p: &Project, id: &str, seed: u64) -> Station {
-    let k = p.task_index(id).expect("station exists");
-    let scene = p.scene_at(k);
-    let caster = SceneCaster::new(&scene);
-    let planned = p.tasks[k].planned;
-    let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), seed);
-    let scan = simulate_scan(&caster, &truth, &p.lidar, &SimParams::default(), seed).scan;
-    let wall_beams = caster
-        .cast_scan(&planned, &p.lidar)
-        .iter()
-        .map(|h| h.is_some_and(|h| matches!(h.target, Target::Wall(_))))
-        .collect();
-    Station {
-        model: WallModel::new(&scene, true, &[], 0.3),
-        scene,
-        planned,
-        truth,
-        scan,
-        wall_beams,
-    }
+    station_in(p, id, seed, None)
 }
 
 fn wall_params(p: &Project) -> PointToLineParams {
