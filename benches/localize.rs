@@ -12,7 +12,7 @@
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
 //!   `gb-kdt-icp`). On these simulated sites nearly every return is a building
-//!   point (1,749 of 1,776 at seed i; 2,733 of 3,412 at demo S8), so the Gb
+//!   point (1,749 of 1,776 at seed i; 2,071 of 3,412 at demo S8, labelled as the pipeline labels them), so the Gb
 //!   subset saves little per iteration and the iteration counts decide — the
 //!   paper's ×2 came from a scene with much clutter (see the printed counts);
 //! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
