@@ -36,11 +36,12 @@ const MAX_CLUSTER_NOTES: usize = 3;
 /// most returns land nowhere near the drawing; at the right one, even with a
 /// wall not built and a pallet in view, well over half do.
 const MIN_EXPLAINED_FRACTION: f64 = 0.5;
-/// Below this fraction the estimate stands but cannot verify the placement
-/// (DEGRADED): fault-free simulated stations explain ≥ 99.9 % of these
-/// returns, stations with a wall not built, a pallet in view or 30 % dropouts
-/// ≥ 98 %, while a scan from the mirror-image room of the demo floor matched
-/// at the wrong room still explains 79 %.
+/// Below this fraction of all returns landing on the drawn surfaces, with over
+/// [`MAX_SHORT_FRACTION`] of them stopped short, the estimate stands but cannot
+/// verify the placement (DEGRADED): too much of the view is blocked. (Fault-free
+/// simulated stations land ≥ 99.9 %, stations with a wall not built, a pallet
+/// in view or 30 % dropouts ≥ 98 %; the mirror-image room of the demo floor,
+/// matched at the wrong room, 79 %, which [`GOOD_LANDED_FRACTION`] catches.)
 const GOOD_EXPLAINED_FRACTION: f64 = 0.9;
 /// ... judged from this many returns where the drawing has a surface.
 const MIN_RETURNS_FOR_FIT: usize = 50;
