@@ -46,13 +46,13 @@ use plansight::landmarks::{ExtractParams, extract_reflectors, nominal_diameter};
 use plansight::lidar::{Scan, SimParams, draw_true_pose, simulate_scan};
 use plansight::localize::fusion::{CHI2_3DOF_999, Fusion, PoseEstimate, fuse_information};
 use plansight::localize::icp::{
-    NeighbourSearch, PointToLineParams, PointToPointParams, WallModel, locate_on_walls,
-    register_points_to_points,
+    LabelTolerance, NeighbourSearch, PointToLineParams, PointToPointParams, WallModel,
+    locate_on_walls, register_points_to_points,
 };
 use plansight::localize::{LocalizeParams, locate_with_reflectors};
 use plansight::pipeline::{ClutterParams, SiteClutter, site_clutter};
 use plansight::sequence::{Project, Scene};
-use plansight::visibility::{SceneCaster, Target};
+use plansight::visibility::SceneCaster;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -331,16 +331,15 @@ fn station_in(p: &Project, id: &str, seed: u64, clutter: Option<&SiteClutter>) -
         seed,
     )
     .scan;
-    let wall_beams = SceneCaster::new(&scene)
-        .cast_scan(&planned, &p.lidar)
-        .iter()
-        .zip(&scan.ranges)
-        .map(|(h, r)| {
-            h.is_some_and(|h| matches!(h.target, Target::Wall(_)) && (h.range - r).abs() < 0.15)
-        })
-        .collect();
+    let model = WallModel::new(&scene, true, &[], 0.3);
+    let wall_beams = model.building_mask(
+        &scan,
+        &planned,
+        p.lidar.intensity_threshold,
+        &LabelTolerance::PLAN,
+    );
     Station {
-        model: WallModel::new(&scene, true, &[], 0.3),
+        model,
         scene,
         planned,
         truth,

@@ -161,3 +161,62 @@ fn seed_site_wall_stations_localize_within_millimetres() {
         );
     }
 }
+
+/// The Gb points (`WallModel::building_mask`) labelled from a plan up to
+/// 30 mm / 1° off the truth are the returns the truth says hit a built wall:
+/// at every demo-floor station, at least 99 % of those are found and under
+/// 1 % of the labels are wrong. (A ray cast at the plan with a 0.15 m range
+/// check found only about 75 % at S6 and S8.)
+#[test]
+fn building_points_labelled_from_the_plan_are_the_wall_returns() {
+    use plansight::localize::icp::LabelTolerance;
+    use plansight::visibility::Target;
+    let p = project("demo-floor");
+    for k in 0..p.tasks.len() {
+        let scene = p.scene_at(k);
+        let caster = SceneCaster::new(&scene);
+        let model = WallModel::new(&scene, true, &[], 0.3);
+        let planned = p.tasks[k].planned;
+        for seed in 0..3 {
+            let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), 77 * k as u64 + seed);
+            let scan = simulate_scan(&caster, &truth, &p.lidar, &SimParams::default(), seed).scan;
+            let on_wall: Vec<bool> = caster
+                .cast_scan(&truth, &p.lidar)
+                .iter()
+                .enumerate()
+                .map(|(i, h)| {
+                    scan.point(i).is_some()
+                        && h.is_some_and(|h| matches!(h.target, Target::Wall(_)))
+                })
+                .collect();
+            let mask = model.building_mask(
+                &scan,
+                &planned,
+                p.lidar.intensity_threshold,
+                &LabelTolerance::PLAN,
+            );
+            let walls = on_wall.iter().filter(|&&w| w).count();
+            let found = (0..scan.len()).filter(|&i| mask[i] && on_wall[i]).count();
+            let wrong = (0..scan.len()).filter(|&i| mask[i] && !on_wall[i]).count();
+            let labelled = found + wrong;
+            if walls == 0 {
+                assert_eq!(
+                    labelled, 0,
+                    "{}: nothing built, yet {labelled} labelled",
+                    p.tasks[k].id
+                );
+                continue;
+            }
+            assert!(
+                found as f64 >= 0.99 * walls as f64,
+                "{} seed {seed}: {found} of {walls} wall returns labelled",
+                p.tasks[k].id
+            );
+            assert!(
+                (wrong as f64) < 0.01 * labelled as f64,
+                "{} seed {seed}: {wrong} of {labelled} labels are not wall returns",
+                p.tasks[k].id
+            );
+        }
+    }
+}

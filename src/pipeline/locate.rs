@@ -9,7 +9,6 @@ use crate::lidar::Scan;
 use crate::localize::fusion::{Malobal, PoseEstimate};
 use crate::sequence::Project;
 use crate::verify::{Correction, Verdict, verify_placement};
-use crate::visibility::SceneCaster;
 use nalgebra::Matrix3;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -229,10 +228,8 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
                 return Err(LocateError::NoPreviousTask(task.id.clone()));
             }
             let scene = project.scene_at(k - 1);
-            let caster = SceneCaster::new(&scene);
             let fix = localize_station(
                 &scene,
-                &caster,
                 &project.tasks[k - 1].planned,
                 lidar,
                 prev_scan,
@@ -245,11 +242,9 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
     };
 
     let scene = project.scene_at(k);
-    let caster = SceneCaster::new(&scene);
     let prior = req.prior.unwrap_or(task.planned);
     let fix = localize_station(
         &scene,
-        &caster,
         &prior,
         lidar,
         req.scan,

@@ -295,7 +295,6 @@ impl<'a> Runner<'a> {
 
         let fix = localize_station(
             &scene,
-            &caster,
             &task.planned,
             lidar,
             &scan,

@@ -13,14 +13,14 @@ use crate::landmarks::{Detection, ExtractParams, extract_reflectors, nominal_dia
 use crate::lidar::{LidarModel, Scan};
 use crate::localize::fusion::{Fusion, Malobal, PoseEstimate, fuse_information, pose_difference};
 use crate::localize::icp::{
-    ModelOwner, NeighbourSearch, PointToLineParams, PointToPointParams, Registration, WallModel,
-    register_points_to_lines, register_points_to_points,
+    LabelTolerance, ModelOwner, NeighbourSearch, PointToLineParams, PointToPointParams,
+    Registration, WallModel, register_points_to_lines, register_points_to_points,
 };
 use crate::localize::{
     FixStatus, LocalizeParams, ReflectorFix, WeakReason, locate_with_reflectors,
 };
 use crate::sequence::Scene;
-use crate::visibility::{SceneCaster, Target};
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// The reflector–wall consistency gate: chi-square, 3 dof, 99.99 %. Reflector
@@ -100,28 +100,21 @@ pub struct StationFix {
     pub previous: PreviousStation,
 }
 
-/// Labels each beam: does the prediction at `prior` expect a built wall there?
-/// A beam counts when the cast hits a wall within 0.15 m of the measured range.
-fn building_mask(scan: &Scan, caster: &SceneCaster, prior: &Pose, lidar: &LidarModel) -> Vec<bool> {
-    let heading = prior.rotation.angle();
-    let origin = Point::from(prior.translation.vector);
-    (0..scan.len())
-        .map(|i| {
-            let r = scan.ranges[i];
-            if !r.is_finite() {
-                return false;
-            }
-            let a = heading + scan.angles[i];
-            match caster.cast_ray(
-                &origin,
-                &crate::geom::Vec2::new(a.cos(), a.sin()),
-                lidar.max_range_m,
-            ) {
-                Some(h) => matches!(h.target, Target::Wall(_)) && (h.range - r).abs() < 0.15,
-                None => false,
-            }
-        })
-        .collect()
+/// The gate of gb-model's lookup grid, metres: as far as a scan point may
+/// start from its face.
+const GB_MODEL_GATE_M: f64 = 0.3;
+
+/// The label tolerance around a reflector fix: three standard deviations of
+/// its position and heading, plus the range noise, and never under 2 cm / 0.1°
+/// (a fix's covariance is optimistic when only a few reflectors fit).
+fn fix_label_tolerance(fix: &PoseEstimate, lidar: &LidarModel) -> LabelTolerance {
+    let c = &fix.covariance;
+    let pos = (c[(0, 0)] + c[(1, 1)]).max(0.0).sqrt();
+    let head = c[(2, 2)].max(0.0).sqrt();
+    LabelTolerance {
+        base_m: (3.0 * pos + 3.0 * lidar.range_sigma_m).max(0.02),
+        per_metre: (3.0 * head).max(0.1f64.to_radians()),
+    }
 }
 
 fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
@@ -151,6 +144,10 @@ fn reflector_estimate(fix: &ReflectorFix) -> Option<PoseEstimate> {
     })
 }
 
+/// A wall registration and the model it ran on (borrowed when it is the
+/// caller's model of the whole scene).
+type ModelFit<'m> = (Registration, Cow<'m, WallModel>);
+
 /// Registers to the walls, leaving out walls whose points sit consistently off
 /// the drawing (built off-plan), up to three of them.
 ///
@@ -163,26 +160,38 @@ fn reflector_estimate(fix: &ReflectorFix) -> Option<PoseEstimate> {
 /// (e.g. two walls that alone fix the same direction), the walls cannot be
 /// told apart and all of those suspects are left out, so the direction must
 /// come from the reflectors or the result is weak.
-fn gb_model_robust(
+///
+/// `base`, when given, is the model of all of `scene` (built by the caller
+/// with `params.use_fixed` and [`GB_MODEL_GATE_M`]); it saves the first build.
+fn gb_model_robust<'m>(
     scene: &Scene,
+    base: Option<&'m WallModel>,
     points: &[Point],
     prior: &Pose,
     lidar: &LidarModel,
     params: &StationParams,
-) -> (Result<(Registration, WallModel), String>, Vec<Excluded>) {
+) -> (Result<ModelFit<'m>, String>, Vec<Excluded>) {
     // (wall id, points, mean residual) and a registration with its model.
     type Suspect = (String, usize, f64);
-    type Fit = (Registration, WallModel);
     const MAX_EXCLUDED: usize = 3;
     // Walls tried by leaving them out, besides the suspects (each costs a model
     // build and a registration, only at stations where some wall is off).
     const MAX_CANDIDATES: usize = 8;
     let p2l = PointToLineParams {
         sigma_m: lidar.range_sigma_m.max(1e-4),
+        initial_gate_m: GB_MODEL_GATE_M,
         ..Default::default()
     };
-    let register = |excluded: &[String]| -> Result<(Registration, WallModel), String> {
-        let model = WallModel::new(scene, params.use_fixed, excluded, p2l.initial_gate_m);
+    let register = |excluded: &[String]| -> Result<ModelFit<'m>, String> {
+        let model = match base {
+            Some(m) if excluded.is_empty() => Cow::Borrowed(m),
+            _ => Cow::Owned(WallModel::new(
+                scene,
+                params.use_fixed,
+                excluded,
+                GB_MODEL_GATE_M,
+            )),
+        };
         if model.is_empty() {
             return Err("no standing wall or fixed structure to match".into());
         }
@@ -234,8 +243,8 @@ fn gb_model_robust(
                 candidates.push((id.to_string(), o.points, o.mean));
             }
         }
-        let mut clean: Vec<(Suspect, Fit)> = Vec::new();
-        let mut fallback: Option<(Suspect, Fit, f64)> = None;
+        let mut clean: Vec<(Suspect, ModelFit)> = Vec::new();
+        let mut fallback: Option<(Suspect, ModelFit, f64)> = None;
         for s in &candidates {
             let mut trial = ids.clone();
             trial.push(s.0.clone());
@@ -306,7 +315,6 @@ fn gb_model_robust(
 #[allow(clippy::too_many_arguments)]
 pub fn localize_station(
     scene: &Scene,
-    caster: &SceneCaster,
     planned: &Pose,
     lidar: &LidarModel,
     scan: &Scan,
@@ -317,11 +325,6 @@ pub fn localize_station(
     let mut methods = Vec::new();
     let mut concerns = Vec::new();
     let all_points: Vec<Point> = scan.points().into_iter().map(|(_, p)| p).collect();
-    let mask = building_mask(scan, caster, planned, lidar);
-    let building: Vec<Point> = (0..scan.len())
-        .filter(|&i| mask[i])
-        .filter_map(|i| scan.point(i))
-        .collect();
 
     // Arti-Ref-M: reflector extraction, association, trilateration.
     let diameter = nominal_diameter(&scene.reflectors).unwrap_or(0.06);
@@ -396,6 +399,30 @@ pub fn localize_station(
     } else {
         reflector_estimate(&fix)
     };
+
+    // The drawing's model of this scene state, built once: it labels the Gb
+    // points here and is gb-model's first target.
+    let (model, t_model) = timed(|| WallModel::new(scene, params.use_fixed, &[], GB_MODEL_GATE_M));
+    // Gb points, labelled at the best pose there is: the reflector fix (as in
+    // the paper's Algorithm 1, which starts from it), else the plan.
+    let mask = match &refl_est {
+        Some(e) => model.building_mask(
+            scan,
+            &e.pose,
+            lidar.intensity_threshold,
+            &fix_label_tolerance(e, lidar),
+        ),
+        None => model.building_mask(
+            scan,
+            planned,
+            lidar.intensity_threshold,
+            &LabelTolerance::PLAN,
+        ),
+    };
+    let building: Vec<Point> = (0..scan.len())
+        .filter(|&i| mask[i])
+        .filter_map(|i| scan.point(i))
+        .collect();
 
     // The paper's scan-to-scan family, from the previous station.
     let prior = refl_est.as_ref().map_or(*planned, |e| e.pose);
@@ -494,7 +521,9 @@ pub fn localize_station(
     // gb-model: point-to-line against the drawing, from the reflector fix or the plan.
     let wall_points = crate::localize::icp::building_points(scan, lidar.intensity_threshold);
     let ((gb, walls_excluded), t_gb) =
-        timed(|| gb_model_robust(scene, &wall_points, &prior, lidar, params));
+        timed(|| gb_model_robust(scene, Some(&model), &wall_points, &prior, lidar, params));
+    // gb-model's time includes its grid, built above for the labels too.
+    let t_gb = t_gb + t_model;
     let mut m = method("gb-model", "ok", t_gb);
     let mut walls_used = Vec::new();
     let wall_est = match &gb {
@@ -791,7 +820,7 @@ fn resolve_conflict(
     }
     // 2. The reflector fix as a prior for the walls: does a wall pull the match?
     if let Some(rp) = fix.pose {
-        let (res, excluded) = gb_model_robust(scene, wall_points, &rp, lidar, params);
+        let (res, excluded) = gb_model_robust(scene, None, wall_points, &rp, lidar, params);
         if let Ok((reg, _)) = res
             && !excluded.is_empty()
         {
@@ -825,7 +854,7 @@ fn resolve_conflict(
     if let (Some(rp), Some(r), FixStatus::Ok | FixStatus::Weak(WeakReason::TwoReflectors)) =
         (fix.pose, reflector_estimate(fix), &fix.status)
     {
-        let model = WallModel::new(scene, params.use_fixed, &[], 0.3);
+        let model = WallModel::new(scene, params.use_fixed, &[], GB_MODEL_GATE_M);
         let mut off =
             super::as_built::wall_deviations(&model, wall_points, &rp, params.wall_outlier_m);
         off.retain(|d| d.flagged);
@@ -838,7 +867,8 @@ fn resolve_conflict(
             // left, they would match those walls' ends and pull the pose.
             let off_ids: Vec<&str> = off.iter().map(|d| d.wall.as_str()).collect();
             let points_left = points_away_from(&model, wall_points, &rp, &off_ids);
-            let walls_left = match gb_model_robust(&rest, &points_left, &rp, lidar, params).0 {
+            let walls_left = match gb_model_robust(&rest, None, &points_left, &rp, lidar, params).0
+            {
                 Ok((reg, _)) => Some(PoseEstimate {
                     pose: reg.pose,
                     covariance: reg.covariance,

@@ -103,6 +103,67 @@ impl WallModel {
     pub fn grid(&self) -> &SegmentGrid {
         &self.grid
     }
+
+    /// Labels each beam of `scan`: is its return a generated-building point
+    /// (the paper's Gb points)? It is when, placed at `prior`, it lies within
+    /// `tolerance` of a built wall's face (nearer to it than to any fixed
+    /// structure in the model) and is not bright enough to be a reflector.
+    ///
+    /// Distance to the drawn faces rather than a ray cast at `prior`: a cast
+    /// from a prior 1° off hits a far or oblique wall at a range 0.15 m or more
+    /// from the measured one, which dropped a quarter of the wall returns on
+    /// the demo floor, the far ones that fix the heading first.
+    pub fn building_mask(
+        &self,
+        scan: &Scan,
+        prior: &Pose,
+        intensity_threshold: f64,
+        tolerance: &LabelTolerance,
+    ) -> Vec<bool> {
+        (0..scan.len())
+            .map(|i| {
+                let bright = scan.intensities[i] >= intensity_threshold;
+                let (Some(q), false) = (scan.point(i), bright) else {
+                    return false;
+                };
+                let tol = tolerance.at_range(scan.ranges[i]);
+                self.grid.nearest(&(prior * q)).is_some_and(|(k, d)| {
+                    d <= tol
+                        && matches!(
+                            self.owner(self.grid.segments()[k].owner),
+                            ModelOwner::Wall(..)
+                        )
+                })
+            })
+            .collect()
+    }
+}
+
+/// How far off a drawn face a return may lie and still be labelled as on it:
+/// `base_m + range × per_metre`, the prior's position and heading
+/// uncertainty (a heading error moves a return by its range times the angle).
+/// Never more than the model's gate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LabelTolerance {
+    /// At zero range, metres: the prior's position uncertainty plus the noise.
+    pub base_m: f64,
+    /// Growth with range, metres per metre: the prior's heading uncertainty.
+    pub per_metre: f64,
+}
+
+impl LabelTolerance {
+    /// Around a planned station, when no reflector fix is there to label
+    /// from: the robot parks within a few centimetres and a degree or so of
+    /// its station (the simulator draws up to 30 mm / 1°).
+    pub const PLAN: LabelTolerance = LabelTolerance {
+        base_m: 0.08,
+        per_metre: 0.026, // tan 1.5°
+    };
+
+    /// The tolerance at `range_m`.
+    pub fn at_range(&self, range_m: f64) -> f64 {
+        self.base_m + range_m * self.per_metre
+    }
 }
 
 /// Shoelace area: positive for counter-clockwise outlines.
