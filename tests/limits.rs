@@ -195,7 +195,7 @@ fn ten_thousand_tasks_load_summarise_and_predict_in_bounded_time() {
     let summary = quickly(Duration::from_secs(10), || project.summary());
     assert_eq!(summary.tasks.len(), 10_000);
     assert!(summary.never_built.is_empty());
-    assert_eq!(summary.tasks[9_999].standing.len(), 2_000);
+    assert_eq!(summary.tasks[9_999].standing, 2_000);
 
     // Prediction for every 100th task (the full `plansight predict` run over
     // all 10,000 is measured by hand: see README).

@@ -131,7 +131,10 @@ fn shipped_shape_loads_and_scene_grows_after_each_task() {
     assert_eq!(p.scene_at(2).walls.len(), 3);
     assert_eq!(p.scene_at(2).reflectors.len(), 3);
     let summary = p.summary();
-    assert_eq!(summary.tasks[2].standing.len(), 3);
+    assert_eq!(summary.tasks[2].standing, 3);
+    for (k, row) in summary.tasks.iter().enumerate() {
+        assert_eq!(row.standing, p.standing_at(k).len(), "task {k}");
+    }
     assert!(summary.render_table().contains("S1"));
 }
 

@@ -14,8 +14,10 @@ pub struct TaskRow {
     pub station: Option<String>,
     /// Planned pose, metres and radians, drawing frame.
     pub planned: PoseXYT,
-    /// Ids of the walls standing while the robot localizes here.
-    pub standing: Vec<String>,
+    /// How many walls stand while the robot localizes here: those the earlier
+    /// tasks build (a count, not the ids: listed per task, 10,000 tasks over
+    /// 2,000 walls made 20 million strings; the ids follow from `build`).
+    pub standing: usize,
     /// Ids of the walls built at this task (after localizing).
     pub build: Vec<String>,
 }
@@ -83,12 +85,16 @@ impl Project {
             tasks: self
                 .tasks
                 .iter()
-                .enumerate()
-                .map(|(k, t)| TaskRow {
+                .scan(0, |built_before, t| {
+                    let standing = *built_before;
+                    *built_before += t.build.len();
+                    Some((standing, t))
+                })
+                .map(|(standing, t)| TaskRow {
                     task: t.id.clone(),
                     station: t.station.clone(),
                     planned: PoseXYT::from(&t.planned),
-                    standing: ids(&self.standing_at(k)),
+                    standing,
                     build: ids(&t.build),
                 })
                 .collect(),
@@ -121,7 +127,7 @@ impl SequenceSummary {
                 t.planned.x,
                 t.planned.y,
                 t.planned.theta.to_degrees(),
-                t.standing.len(),
+                t.standing,
                 if t.build.is_empty() {
                     "-".to_string()
                 } else {
