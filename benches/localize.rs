@@ -11,25 +11,22 @@
 //!   (target 0.5 ms);
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
-//!   `gb-kdt-icp`). On these simulated sites nearly every return is a building
-//!   point (1,749 of 1,776 at seed i; 2,071 of 3,412 at demo S8, labelled as the pipeline labels them), so the Gb
-//!   subset saves little per iteration and the iteration counts decide — the
-//!   paper's ×2 came from a scene with much clutter (see the printed counts);
+//!   `gb-kdt-icp`). On these simulated sites most returns are building points
+//!   (1,764 of 1,776 at seed i; 2,773 of 3,412 at demo S8), so the Gb subset
+//!   saves little per iteration and the iteration counts decide;
 //! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
 //!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
 //!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
 //!   160 at S7→S8): seed g→i, demo S5→S6 (the shell nearly closed) and S7→S8
-//!   (closed shell, corridor). Building points are labelled as the pipeline
-//!   labels them (the cast at the planned pose hits a wall within 0.15 m of the
-//!   return). The printed lines give the point counts, the building fraction
-//!   and the errors. Per iteration gb-kdt-icp costs its share of the points,
-//!   but it often needs more iterations (the 50-iteration cap at S7→S8), so the
-//!   paper's ×2 is reached only below ≈ 40 % building points: measured all/gb =
-//!   1.57 (seed g→i bare, 98.5 % building: fewer iterations, not fewer points),
-//!   1.65 (seed, 82.6 %), 1.23 / 1.47 / 1.90 (S7→S8 bare 60.7 % / 40 items
-//!   49.1 % / 160 items 39.1 %), 0.84 (S5→S6 bare, 69.4 %) and 4.0 at S5→S6
-//!   with 40 items (40.0 %) where gb-kdt-icp lands 135 mm off (README "Accuracy
-//!   and speed" has the table);
+//!   (closed shell, corridor). Building points are labelled from the plan as
+//!   the pipeline labels them without a reflector fix
+//!   (`WallModel::building_mask`, `LabelTolerance::PLAN`). The printed lines
+//!   give the point counts, the building fraction and the errors. Measured
+//!   2026-12-17, all/gb: 1.4–1.7 (seed bare, 99.3 % building: 26 against 45
+//!   iterations), 0.63 (S5→S6 bare, 90.6 %: 50 against 41), 0.96–1.10 (S7→S8
+//!   bare, 81.3 %), 0.93–0.98 (S7→S8, 40 items, 68.6 %), 1.8–1.9 (S7→S8, 160
+//!   items, 52.9 %) and 5.5 at S5→S6 with 40 items (52.0 %) where gb-kdt-icp
+//!   stops 116 mm off (README "Accuracy and speed" has the table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
