@@ -351,24 +351,33 @@ fn bench_scan_to_scan_clutter(c: &mut Criterion<CpuTime>, seed: &Project, demo: 
         .sampling_mode(SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(2));
-    // (pair, project, previous, current, clutter items: 0 = the bare site).
+    // (pair, project, previous, current, clutter items: 0 = the bare site,
+    // room: a hoarding this far outside the site, metres).
     let cases = [
-        ("seed_g_i", seed, "g", "i", 0),
-        ("seed_g_i", seed, "g", "i", 40),
-        ("demo_S5_S6", demo, "S5", "S6", 0),
-        ("demo_S5_S6", demo, "S5", "S6", 40),
-        ("demo_S7_S8", demo, "S7", "S8", 0),
-        ("demo_S7_S8", demo, "S7", "S8", 40),
-        ("demo_S7_S8", demo, "S7", "S8", 160),
+        ("seed_e_g", seed, "e", "g", 0, Some(2.0)),
+        ("seed_g_i", seed, "g", "i", 0, None),
+        ("seed_g_i", seed, "g", "i", 0, Some(2.0)),
+        ("seed_i_k", seed, "i", "k", 0, Some(2.0)),
+        ("seed_g_i", seed, "g", "i", 40, None),
+        ("demo_S5_S6", demo, "S5", "S6", 0, None),
+        ("demo_S5_S6", demo, "S5", "S6", 40, None),
+        ("demo_S7_S8", demo, "S7", "S8", 0, None),
+        ("demo_S7_S8", demo, "S7", "S8", 40, None),
+        ("demo_S7_S8", demo, "S7", "S8", 160, None),
     ];
-    for (pair, p, a, b, items) in cases {
-        let clutter = site_clutter(p, &ClutterParams::new(items, 1));
-        let scene = if items == 0 {
-            "bare".to_string()
-        } else {
-            format!("clutter{items}")
+    for (pair, p, a, b, items, room) in cases {
+        let mut layout = ClutterParams::new(items, 1);
+        if let Some(m) = room {
+            layout.fence = true;
+            layout.fence_margin_m = m;
+        }
+        let clutter = site_clutter(p, &layout);
+        let scene = match (items, room) {
+            (0, None) => "bare".to_string(),
+            (0, Some(m)) => format!("room{m}"),
+            (n, _) => format!("clutter{n}"),
         };
-        let clutter = (items > 0).then_some(&clutter);
+        let clutter = (items > 0 || room.is_some()).then_some(&clutter);
         let (prev, cur) = (station_in(p, a, 7, clutter), station_in(p, b, 8, clutter));
         let (all, building) = (points(&cur, false).len(), points(&cur, true).len());
         eprintln!(

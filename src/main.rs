@@ -160,6 +160,11 @@ enum Command {
         /// once from --seed; 0 = the drawing's structures only.
         #[arg(long, value_name = "N", default_value_t = 0)]
         clutter: usize,
+        /// Stand the site in a room: a hoarding M metres outside the site's
+        /// bounds (with --clutter the default is 3). The paper's tabletop site
+        /// stood in a lab whose walls fill most of each scan.
+        #[arg(long, value_name = "M")]
+        room: Option<f64>,
         /// Simulated true poses lie up to this far off the plan, mm (default:
         /// half the tolerance; the paper's experiment: 30).
         #[arg(long, value_name = "MM")]
@@ -387,6 +392,7 @@ fn run(opts: Opts) -> Result<Outcome> {
             json,
             quiet,
             clutter,
+            room,
             offset_mm,
             heading_deg,
         } => {
@@ -396,7 +402,7 @@ fn run(opts: Opts) -> Result<Outcome> {
                 seed,
                 out,
                 (json, quiet),
-                clutter,
+                (clutter, room),
                 (offset_mm, heading_deg),
             )?;
             Ok(Outcome::Ok)
@@ -580,6 +586,9 @@ fn locate(
     )
 }
 
+/// Largest `--room`, metres: beyond the lidar's range a room adds nothing.
+const MAX_ROOM_M: f64 = 100.0;
+
 /// Largest `--clutter`: placement tries each item hundreds of times.
 const MAX_CLUTTER: usize = 1000;
 
@@ -590,7 +599,7 @@ fn eval(
     seed: u64,
     out: Option<PathBuf>,
     (json, quiet): (bool, bool),
-    clutter: usize,
+    (clutter, room): (usize, Option<f64>),
     (offset_mm, heading_deg): (Option<f64>, Option<f64>),
 ) -> Result<()> {
     use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
@@ -601,6 +610,9 @@ fn eval(
         && heading_deg.is_none_or(|v| v.is_finite() && v >= 0.0))
     {
         anyhow::bail!("--offset-mm and --heading-deg must be non-negative numbers");
+    }
+    if room.is_some_and(|m| !(m.is_finite() && (0.0..=MAX_ROOM_M).contains(&m))) {
+        anyhow::bail!("--room must be a distance from 0 to {MAX_ROOM_M} m");
     }
     if clutter > MAX_CLUTTER {
         anyhow::bail!(
@@ -639,6 +651,7 @@ fn eval(
     let defaults = EvalParams::new(&project, runs, seed);
     let params = EvalParams {
         clutter,
+        room_m: room,
         max_offset_m: offset_mm.map_or(defaults.max_offset_m, |mm| mm / 1000.0),
         max_heading_rad: heading_deg.map_or(defaults.max_heading_rad, f64::to_radians),
         ..defaults

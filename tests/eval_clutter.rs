@@ -54,6 +54,7 @@ fn eval_with_clutter_states_it_and_lowers_the_building_fraction() {
     assert_eq!(c["items_requested"], 40);
     assert_eq!(c["fence"], true);
     assert_eq!(c["seed"], 1);
+    assert!(c["fence_size_m"][0].as_f64().unwrap() > 6.0, "{c}"); // 3 m outside the site
     let placed = c["items_placed"].as_u64().unwrap();
     assert!((20..=40).contains(&placed), "{c}");
     let by_kind: u64 = c["kinds"]
@@ -102,4 +103,44 @@ fn eval_refuses_an_absurd_clutter_count() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--clutter 100000"), "{err}");
+}
+
+/// `--room M`: the paper's tabletop site in its lab. The room is stated with
+/// its size (the site's bounds, 2.30 m × 2.03 m, plus M on every side), and
+/// at the first stations, where few plates stand, its walls are most of the
+/// scan: the setting in which the paper timed Gb-Kdt-ICP against All-Kdt-ICP.
+#[test]
+fn eval_in_a_room_states_it_and_the_building_points_are_a_minority_early_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let room = eval_json(&["--out", "room", "--room", "2"], dir.path());
+    let c = &room["clutter"];
+    assert_eq!(c["fence"], true);
+    assert_eq!(c["items_requested"], 0);
+    let size: Vec<f64> = c["fence_size_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (size[0] - 6.30).abs() < 0.02 && (size[1] - 6.03).abs() < 0.02,
+        "{size:?}"
+    );
+    let f = fractions(&room);
+    let bare = fractions(&eval_json(&["--out", "bare"], dir.path()));
+    for ((task, r), (_, b)) in f.iter().zip(&bare) {
+        assert!(r <= &(b + 1e-9), "{task}: {r:.3} > {b:.3}");
+    }
+    // c and e: one and two plates stand; the lab's walls fill the rest.
+    assert!(f[1].1 < 0.3 && f[2].1 < 0.5, "{f:?}");
+    for bad in ["-1", "nan", "1000"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_plansight"))
+            .args(["eval", "--runs", "1", "--quiet", &format!("--room={bad}")])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "--room {bad}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--room"), "{err}");
+    }
 }

@@ -61,6 +61,11 @@ pub struct EvalParams {
     /// Site clutter items (with a hoarding around the site); 0 = none. The
     /// layout is drawn once from `seed` and stands in every run.
     pub clutter: usize,
+    /// A room (hoarding) this far outside the site's bounds, metres, with or
+    /// without clutter: the hall the paper's 1.7 m × 1.1 m tabletop site stood
+    /// in, whose walls fill most of a real scan. `None`: a hoarding at 3 m
+    /// when there is clutter, else none.
+    pub room_m: Option<f64>,
 }
 
 impl EvalParams {
@@ -73,6 +78,7 @@ impl EvalParams {
             max_offset_m: project.tolerance.position_mm / 2000.0,
             max_heading_rad: (project.tolerance.heading_deg / 2.0).to_radians(),
             clutter: 0,
+            room_m: None,
         }
     }
 }
@@ -121,6 +127,8 @@ pub struct EvalClutter {
     pub kinds: BTreeMap<String, usize>,
     /// Whether a hoarding stands around the site.
     pub fence: bool,
+    /// Its width and depth, metres.
+    pub fence_size_m: Option<[f64; 2]>,
     /// The layout's seed.
     pub seed: u64,
 }
@@ -136,6 +144,18 @@ impl From<&SiteClutter> for EvalClutter {
             items_placed: c.items.len(),
             kinds,
             fence: c.fence.is_some(),
+            fence_size_m: c.fence.as_ref().map(|f| {
+                let span = |a: fn(&crate::geom::Point) -> f64| {
+                    let (lo, hi) = f
+                        .iter()
+                        .map(a)
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                            (l.min(v), h.max(v))
+                        });
+                    hi - lo
+                };
+                [span(|p| p.x), span(|p| p.y)]
+            }),
             seed: c.seed,
         }
     }
@@ -237,7 +257,12 @@ pub fn evaluate(
     let mut conditions = vec![0u8; n_tasks];
     // Per task: returns and building points, summed over the runs.
     let mut points = vec![(0usize, 0usize); n_tasks];
-    let clutter = site_clutter(project, &ClutterParams::new(params.clutter, params.seed));
+    let mut layout = ClutterParams::new(params.clutter, params.seed);
+    if let Some(m) = params.room_m {
+        layout.fence = true;
+        layout.fence_margin_m = m;
+    }
+    let clutter = site_clutter(project, &layout);
     // Sequential on purpose: the times are part of the result, and runs in
     // parallel would compete for the cores they are timed on.
     for r in 0..params.runs {

@@ -155,10 +155,9 @@ pub fn render_table(report: &EvalReport) -> String {
             } else {
                 kinds.join(", ")
             },
-            if c.fence {
-                ", a hoarding around the site"
-            } else {
-                ""
+            match c.fence_size_m {
+                Some([w, d]) => format!(", a {w:.1} m × {d:.1} m hoarding (room) around the site"),
+                None => String::new(),
             }
         );
     }
