@@ -85,26 +85,36 @@ pub enum PointIcpError {
     BadInput(&'static str),
 }
 
+const ONE: std::num::NonZeroUsize = std::num::NonZeroUsize::MIN;
+
 enum Search<'a> {
     Brute(&'a [Point]),
     Tree(ImmutableKdTree<f64, 2>, &'a [Point]),
 }
 
 impl Search<'_> {
-    fn nearest(&self, p: &Point) -> (usize, f64) {
+    /// The nearest target point within `sqrt(max_d2)` of `p`: its index and
+    /// squared distance. The tree search is bounded by the gate: a point with
+    /// no partner near (structure the other scan never saw) is given up early
+    /// instead of searched for across the whole cloud.
+    fn nearest_within(&self, p: &Point, max_d2: f64) -> Option<(usize, f64)> {
         match self {
             Search::Brute(t) => t
                 .iter()
                 .enumerate()
                 .map(|(i, q)| (i, (q - p).norm_squared()))
-                .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a }),
-            Search::Tree(tree, _) => {
-                let n = tree
-                    .query(&[p.x, p.y])
-                    .nearest_one::<SquaredEuclidean<f64>>()
-                    .execute();
-                (n.item as usize, n.distance)
-            }
+                .fold(None, |a: Option<(usize, f64)>, b| match a {
+                    Some(a) if a.1 <= b.1 => Some(a),
+                    _ => Some(b),
+                })
+                .filter(|n| n.1 <= max_d2),
+            Search::Tree(tree, _) => tree
+                .query(&[p.x, p.y])
+                .nearest_n::<SquaredEuclidean<f64>>(ONE)
+                .within(max_d2)
+                .execute()
+                .first()
+                .map(|n| (n.item as usize, n.distance)),
         }
     }
 
@@ -158,8 +168,7 @@ pub fn register_points_to_points(
         d2s.clear();
         for s in source {
             let w = cur * s;
-            let (i, d2) = search.nearest(&w);
-            if d2 <= max_d2 {
+            if let Some((i, d2)) = search.nearest_within(&w, max_d2) {
                 pairs.push((*s, search.point(i)));
                 paired.push(i);
                 d2s.push(d2);
