@@ -114,6 +114,58 @@ fn demo_floor_runs_end_to_end() {
         lost, 0,
         "fault-free stations within half the tolerance never FAIL or get LOST"
     );
+    // Where the reflectors used differ from those predicted at the planned
+    // pose, the record says why: a note names each one, or it is excluded.
+    let ids = |v: &serde_json::Value| -> Vec<String> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap().to_string())
+            .collect()
+    };
+    let mut differences = 0;
+    for s in st {
+        let (predicted, used) = (ids(&s["reflectors_predicted"]), ids(&s["reflectors_used"]));
+        let notes: Vec<&str> = s["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap())
+            .collect();
+        let excluded: Vec<&str> = s["reflectors_excluded"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["id"].as_str().unwrap())
+            .collect();
+        let noted = |id: &str| {
+            notes
+                .iter()
+                .any(|n| n.contains(&format!("reflector {id} ")))
+        };
+        for id in used.iter().filter(|id| !predicted.contains(id)) {
+            differences += 1;
+            assert!(
+                noted(id),
+                "{}: {id} used, not predicted, no note: {notes:?}",
+                s["task"]
+            );
+        }
+        for id in predicted.iter().filter(|id| !used.contains(id)) {
+            differences += 1;
+            assert!(
+                noted(id) || excluded.contains(&id.as_str()),
+                "{}: {id} predicted, not used, not explained: {notes:?} {excluded:?}",
+                s["task"]
+            );
+        }
+    }
+    // (At the shipped seed, S3 uses R4, which the plan's pose sees with too
+    // few beams, and S11 and final lose their one reflector.)
+    assert!(
+        differences > 0,
+        "the check above must have something to check"
+    );
 }
 
 #[test]

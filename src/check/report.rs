@@ -139,7 +139,7 @@ fn reflector_losses(project: &Project, stations: &[StationModel]) -> Vec<Reflect
                 let v = stations[k].prediction.reflectors.get(i)?;
                 Some(match &v.state {
                     ReflectorState::Occluded { by: Some(b) } => {
-                        format!("occluded by {} {}", kind_name(b.kind), b.id)
+                        format!("occluded by {} {}", b.kind.name(), b.id)
                     }
                     ReflectorState::Occluded { by: None } => "too few beams".to_string(),
                     other => other.name().to_string(),
@@ -153,14 +153,6 @@ fn reflector_losses(project: &Project, stations: &[StationModel]) -> Vec<Reflect
             }
         })
         .collect()
-}
-
-fn kind_name(k: crate::visibility::TargetKind) -> &'static str {
-    match k {
-        crate::visibility::TargetKind::Reflector => "reflector",
-        crate::visibility::TargetKind::Wall => "wall",
-        crate::visibility::TargetKind::Fixed => "fixed",
-    }
 }
 
 impl CheckReport {

@@ -390,6 +390,18 @@ impl<'a> Runner<'a> {
             }
         }
 
+        let notes = if estimate_kept.is_some() {
+            let mut notes = check.notes.clone();
+            notes.extend(prediction_differences(
+                &prediction,
+                &fix.reflectors_used,
+                &reflectors_excluded,
+                lidar.min_reflector_hits,
+            ));
+            notes
+        } else {
+            Vec::new()
+        };
         let mut methods = fix.methods.clone();
         if let (Some(m), Some(fused)) = (&misfit, methods.iter_mut().find(|m| m.method == "fused"))
         {
@@ -425,11 +437,7 @@ impl<'a> Runner<'a> {
             walls_used: fix.walls_used.clone(),
             walls_excluded,
             as_built,
-            notes: if estimate_kept.is_some() {
-                check.notes
-            } else {
-                Vec::new()
-            },
+            notes,
             scan_source,
             truth: truth.map(|t| {
                 let e = estimate.as_ref().map(|p| station::error_to(&t, p));
@@ -447,4 +455,53 @@ impl<'a> Runner<'a> {
         self.previous = Some(previous);
         Ok(record)
     }
+}
+
+/// Where the reflectors used differ from the prediction at the planned pose
+/// (the table's "used/predicted"): one used that the prediction had hidden,
+/// or one predicted that was neither used nor reported missing. Both happen
+/// at the edge of visibility, a few beams either way at a pose off the plan.
+fn prediction_differences(
+    prediction: &crate::visibility::Prediction,
+    used: &[String],
+    excluded: &[Excluded],
+    min_hits: usize,
+) -> Vec<String> {
+    use crate::visibility::ReflectorState;
+    let mut notes = Vec::new();
+    for r in &prediction.reflectors {
+        let is_used = used.contains(&r.id);
+        let visible = matches!(r.state, ReflectorState::Visible);
+        if is_used && !visible {
+            let why = match &r.state {
+                ReflectorState::Occluded { by: Some(b) } => {
+                    format!(
+                        "hidden by {} {} ({} beams hit it first)",
+                        b.kind.name(),
+                        b.id,
+                        r.hits
+                    )
+                }
+                ReflectorState::Occluded { by: None } => {
+                    format!(
+                        "too few beams on it ({} of the {min_hits} a detection needs)",
+                        r.hits
+                    )
+                }
+                ReflectorState::OutOfRange => "out of range".into(),
+                ReflectorState::OutsideFov => "outside the field of view".into(),
+                ReflectorState::Visible => unreachable!(),
+            };
+            notes.push(format!(
+                "reflector {} used, though the prediction at the planned pose had it {why}: at the edge of visibility",
+                r.id
+            ));
+        } else if visible && !is_used && !excluded.iter().any(|e| e.id == r.id) {
+            notes.push(format!(
+                "reflector {} predicted visible at the planned pose ({} beams) but not detected: at the edge of visibility",
+                r.id, r.hits
+            ));
+        }
+    }
+    notes
 }

@@ -38,6 +38,17 @@ pub enum TargetKind {
     Fixed,
 }
 
+impl TargetKind {
+    /// As written in reports: `reflector`, `wall` or `fixed`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            TargetKind::Reflector => "reflector",
+            TargetKind::Wall => "wall",
+            TargetKind::Fixed => "fixed",
+        }
+    }
+}
+
 impl Target {
     /// The kind, without the index.
     pub fn kind(&self) -> TargetKind {
