@@ -94,27 +94,35 @@ enum Search<'a> {
 
 impl Search<'_> {
     /// The nearest target point within `sqrt(max_d2)` of `p`: its index and
-    /// squared distance. The tree search is bounded by the gate: a point with
-    /// no partner near (structure the other scan never saw) is given up early
-    /// instead of searched for across the whole cloud.
-    fn nearest_within(&self, p: &Point, max_d2: f64) -> Option<(usize, f64)> {
+    /// squared distance. With `bounded` the tree search stops at the gate: a
+    /// point with no partner near (structure the other scan never saw) is
+    /// given up early instead of searched for across the whole cloud. Without
+    /// it, the unbounded search (no result allocation) is the cheaper one for
+    /// a point that has a partner near. Both give the same answer.
+    fn nearest_within(&self, p: &Point, max_d2: f64, bounded: bool) -> Option<(usize, f64)> {
         match self {
-            Search::Brute(t) => t
-                .iter()
-                .enumerate()
-                .map(|(i, q)| (i, (q - p).norm_squared()))
-                .fold(None, |a: Option<(usize, f64)>, b| match a {
-                    Some(a) if a.1 <= b.1 => Some(a),
-                    _ => Some(b),
-                })
-                .filter(|n| n.1 <= max_d2),
-            Search::Tree(tree, _) => tree
+            Search::Brute(t) => {
+                let (i, d2) = t
+                    .iter()
+                    .enumerate()
+                    .map(|(i, q)| (i, (q - p).norm_squared()))
+                    .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+                (d2 <= max_d2).then_some((i, d2))
+            }
+            Search::Tree(tree, _) if bounded => tree
                 .query(&[p.x, p.y])
                 .nearest_n::<SquaredEuclidean<f64>>(ONE)
                 .within(max_d2)
                 .execute()
                 .first()
                 .map(|n| (n.item as usize, n.distance)),
+            Search::Tree(tree, _) => {
+                let n = tree
+                    .query(&[p.x, p.y])
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute();
+                (n.distance <= max_d2).then_some((n.item as usize, n.distance))
+            }
         }
     }
 
@@ -159,6 +167,7 @@ pub fn register_points_to_points(
     let mut pairs: Vec<(Point, Point)> = Vec::with_capacity(source.len());
     let mut paired: Vec<usize> = Vec::with_capacity(source.len());
     let mut d2s: Vec<f64> = Vec::with_capacity(source.len());
+    let mut unpaired = vec![true; source.len()];
     let mut iterations = 0;
     let mut converged = false;
     loop {
@@ -166,9 +175,13 @@ pub fn register_points_to_points(
         pairs.clear();
         paired.clear();
         d2s.clear();
-        for s in source {
+        for (k, s) in source.iter().enumerate() {
             let w = cur * s;
-            if let Some((i, d2)) = search.nearest_within(&w, max_d2) {
+            // A point unpaired last time (or at the start, from a prior that
+            // may be far off) is searched within the gate only.
+            let found = search.nearest_within(&w, max_d2, unpaired[k]);
+            unpaired[k] = found.is_none();
+            if let Some((i, d2)) = found {
                 pairs.push((*s, search.point(i)));
                 paired.push(i);
                 d2s.push(d2);
