@@ -2,13 +2,14 @@
 //! to reach"), single thread:
 //! - `gb_model/*`: model-aided Gb-ICP (`locate_on_walls`) with a prebuilt
 //!   `WallModel`: seed-site stations g, i, k (0.17°: 2,117 beams) and demo-floor
-//!   stations (0.1°: 3,600 beams). Measured 2026-12-14 (load ≈ 1.5, test and
-//!   release profiles): seed 0.17–0.24 ms, demo S4 0.18–0.23, S8 0.33–0.39,
-//!   final 0.38–0.46 ms (issue target 0.3 ms on 2,118 beams);
-//! - `reflectors/seed_b`: reflector extraction + trilateration;
+//!   stations (0.1°: 3,600 beams). Measured 2026-12-14 (Xeon VM, load ≈ 1.5,
+//!   test and release profiles) and 2026-12-17 (AMD EPYC VM, test profile):
+//!   seed 0.14–0.24 ms, demo S4 0.17–0.23, S8 0.27–0.39, final 0.30–0.46 ms
+//!   (issue target 0.3 ms on 2,118 beams);
+//! - `reflectors/seed_b`: reflector extraction + trilateration (0.03 ms);
 //! - `full/*`: extraction + trilateration + gb-model + information fusion
-//!   (seed e, g; demo-floor S8, condition 2): 0.18, 0.18–0.23, 0.42–0.50 ms
-//!   (target 0.5 ms);
+//!   (seed e, g; demo-floor S8, condition 2): 0.13–0.18, 0.15–0.23,
+//!   0.33–0.50 ms (target 0.5 ms);
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
 //!   `gb-kdt-icp`). On these simulated sites most returns are building points
@@ -21,12 +22,14 @@
 //!   (closed shell, corridor). Building points are labelled from the plan as
 //!   the pipeline labels them without a reflector fix
 //!   (`WallModel::building_mask`, `LabelTolerance::PLAN`). The printed lines
-//!   give the point counts, the building fraction and the errors. Measured
-//!   2026-12-17, all/gb: 1.4–1.7 (seed bare, 99.3 % building: 26 against 45
-//!   iterations), 0.63 (S5→S6 bare, 90.6 %: 50 against 41), 0.96–1.10 (S7→S8
-//!   bare, 81.3 %), 0.93–0.98 (S7→S8, 40 items, 68.6 %), 1.8–1.9 (S7→S8, 160
-//!   items, 52.9 %) and 5.5 at S5→S6 with 40 items (52.0 %) where gb-kdt-icp
-//!   stops 116 mm off (README "Accuracy and speed" has the table);
+//!   give the point counts, the building fraction and the errors. The seed
+//!   pairs e→g, g→i, i→k also run in a room (`--room 2`: the paper's lab).
+//!   Measured 2026-12-17 (lowest median of 2–3 runs), all/gb: room 2.5
+//!   (e→g), 1.85 (g→i), 0.86 (i→k); bare seed g→i 1.7 (99.3 % building: 26
+//!   against 45 iterations); S5→S6 bare 0.96 (90.6 %: 50 against 41); S7→S8
+//!   bare 1.1 (81.3 %), 40 items 1.0 (68.6 %), 160 items 1.75 (52.9 %); 6.6 at
+//!   S5→S6 with 40 items (52.0 %) where gb-kdt-icp stops 116 mm off (README
+//!   "Accuracy and speed" has the table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
