@@ -5,7 +5,7 @@ use super::accuracy::{Accuracy, Verdict, Weakest};
 use super::station::StationModel;
 use crate::sequence::Project;
 use crate::verify::Tolerance;
-use crate::visibility::{ReflectorState, WorkingCondition};
+use crate::visibility::{ReflectorState, ReflectorVisibility, WorkingCondition};
 use serde::Serialize;
 use std::fmt::Write;
 
@@ -69,74 +69,78 @@ pub struct CheckReport {
 }
 
 /// Predicts every station of `project` (see the module docs of `check`).
+/// One station's scene and prediction at a time: a sequence of thousands of
+/// tasks over thousands of walls would not fit all at once.
 pub fn check_project(project: &Project) -> CheckReport {
-    let stations: Vec<StationModel> = (0..project.tasks.len())
-        .map(|k| StationModel::new(project, k))
-        .collect();
-    check_stations(project, &stations)
-}
-
-/// The report from already predicted stations.
-pub(crate) fn check_stations(project: &Project, stations: &[StationModel]) -> CheckReport {
-    let sigma = project.lidar.range_sigma_m;
-    let tasks = stations
-        .iter()
-        .map(|s| {
-            let task = &project.tasks[s.task];
-            let fused = s.fused();
-            let reflectors = s.reflectors();
-            let reflector_dop = match (&reflectors.covariance, sigma > 0.0) {
-                (Some(c), true) => Some((c[(0, 0)] + c[(1, 1)]).sqrt() / sigma),
-                _ => None,
-            };
-            let u = fused.tolerance_use(&project.tolerance);
-            StationCheck {
-                task: task.id.clone(),
-                station: task.station.clone(),
-                condition: s.prediction.condition,
-                reflectors_visible: s
-                    .prediction
-                    .reflectors
-                    .iter()
-                    .filter(|r| r.state == ReflectorState::Visible)
-                    .map(|r| r.id.clone())
-                    .collect(),
-                walls_visible: s.prediction.walls_visible,
-                sigma_x_mm: fused.sigma_x_mm,
-                sigma_y_mm: fused.sigma_y_mm,
-                sigma_theta_deg: fused.sigma_theta_deg,
-                weakest: fused.weakest,
-                reflector_dop,
-                tolerance_use: u.is_finite().then_some(u),
-                verdict: fused.verdict(&project.tolerance),
-                walls: s.walls(),
-                reflectors,
-            }
-        })
-        .collect();
+    let n = project.tasks.len();
+    let mut tasks = Vec::with_capacity(n);
+    let mut seen = Vec::with_capacity(n);
+    for k in 0..n {
+        let s = StationModel::new(project, k);
+        tasks.push(station_check(project, &s));
+        seen.push((s.task, s.prediction.reflectors));
+    }
     CheckReport {
         tolerance: project.tolerance.clone(),
         tasks,
-        reflectors_lost: reflector_losses(project, stations),
+        reflectors_lost: reflector_losses(project, &seen),
     }
 }
 
-fn reflector_losses(project: &Project, stations: &[StationModel]) -> Vec<ReflectorLoss> {
+/// The check of one predicted station.
+fn station_check(project: &Project, s: &StationModel) -> StationCheck {
+    let sigma = project.lidar.range_sigma_m;
+    let task = &project.tasks[s.task];
+    let fused = s.fused();
+    let reflectors = s.reflectors();
+    let reflector_dop = match (&reflectors.covariance, sigma > 0.0) {
+        (Some(c), true) => Some((c[(0, 0)] + c[(1, 1)]).sqrt() / sigma),
+        _ => None,
+    };
+    let u = fused.tolerance_use(&project.tolerance);
+    StationCheck {
+        task: task.id.clone(),
+        station: task.station.clone(),
+        condition: s.prediction.condition,
+        reflectors_visible: s
+            .prediction
+            .reflectors
+            .iter()
+            .filter(|r| r.state == ReflectorState::Visible)
+            .map(|r| r.id.clone())
+            .collect(),
+        walls_visible: s.prediction.walls_visible,
+        sigma_x_mm: fused.sigma_x_mm,
+        sigma_y_mm: fused.sigma_y_mm,
+        sigma_theta_deg: fused.sigma_theta_deg,
+        weakest: fused.weakest,
+        reflector_dop,
+        tolerance_use: u.is_finite().then_some(u),
+        verdict: fused.verdict(&project.tolerance),
+        walls: s.walls(),
+        reflectors,
+    }
+}
+
+/// Where each reflector is first lost along the sequence, from each station's
+/// (task index, predicted reflector visibility).
+fn reflector_losses(
+    project: &Project,
+    stations: &[(usize, Vec<ReflectorVisibility>)],
+) -> Vec<ReflectorLoss> {
     project
         .plan
         .reflectors
         .iter()
         .enumerate()
         .map(|(i, r)| {
-            let visible = |s: &StationModel| {
-                s.prediction
-                    .reflectors
-                    .get(i)
+            let visible = |s: &(usize, Vec<ReflectorVisibility>)| {
+                s.1.get(i)
                     .is_some_and(|v| v.state == ReflectorState::Visible)
             };
             let lost = stations.iter().position(|s| !visible(s));
             let reason = lost.and_then(|k| {
-                let v = stations[k].prediction.reflectors.get(i)?;
+                let v = stations[k].1.get(i)?;
                 Some(match &v.state {
                     ReflectorState::Occluded { by: Some(b) } => {
                         format!("occluded by {} {}", b.kind.name(), b.id)
@@ -147,7 +151,7 @@ fn reflector_losses(project: &Project, stations: &[StationModel]) -> Vec<Reflect
             });
             ReflectorLoss {
                 id: r.id.clone(),
-                first_task: lost.map(|k| project.tasks[stations[k].task].id.clone()),
+                first_task: lost.map(|k| project.tasks[stations[k].0].id.clone()),
                 reason,
                 seen_again: lost.is_some_and(|k| stations[k + 1..].iter().any(visible)),
             }
