@@ -149,12 +149,48 @@ impl Aabb {
     pub fn size(&self) -> Vec2 {
         self.max - self.min
     }
+
+    /// True when the two boxes share a point (never for an empty one).
+    pub fn intersects(&self, o: &Aabb) -> bool {
+        !self.is_empty()
+            && !o.is_empty()
+            && self.min.x <= o.max.x
+            && o.min.x <= self.max.x
+            && self.min.y <= o.max.y
+            && o.min.y <= self.max.y
+    }
+
+    /// The part the two boxes share (empty when they do not meet).
+    pub fn intersection(&self, o: &Aabb) -> Aabb {
+        let b = Aabb {
+            min: Point::new(self.min.x.max(o.min.x), self.min.y.max(o.min.y)),
+            max: Point::new(self.max.x.min(o.max.x), self.max.y.min(o.max.y)),
+        };
+        if b.is_empty() { Aabb::empty() } else { b }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn boxes_intersect_where_they_overlap_and_not_when_empty() {
+        let b = |x0: f64, y0: f64, x1: f64, y1: f64| Aabb {
+            min: Point::new(x0, y0),
+            max: Point::new(x1, y1),
+        };
+        let (a, c) = (b(0.0, 0.0, 2.0, 2.0), b(1.0, 1.5, 3.0, 4.0));
+        assert!(a.intersects(&c) && c.intersects(&a));
+        assert_eq!(a.intersection(&c), b(1.0, 1.5, 2.0, 2.0));
+        let far = b(5.0, 5.0, 6.0, 6.0);
+        assert!(!a.intersects(&far));
+        assert!(a.intersection(&far).is_empty());
+        assert!(!a.intersects(&Aabb::empty()) && !Aabb::empty().intersects(&a));
+        // Touching edges share a point.
+        assert!(a.intersects(&b(2.0, 0.0, 3.0, 1.0)));
+    }
 
     #[test]
     fn wrap_angle_maps_into_half_open_interval() {

@@ -483,3 +483,67 @@ fn run_takes_scans_from_a_ros2_bag_with_a_stations_csv() {
     );
     assert!(r["source"].as_str().unwrap().starts_with("given"));
 }
+
+/// A big run's pictures are linked from report.html, not put in it: with no
+/// inline budget every panel shows its station's SVG file, lazily loaded, and
+/// the page holds no picture of its own. Within the budget they are inline.
+#[test]
+fn report_html_links_the_pictures_when_they_are_too_big_to_inline() {
+    use plansight::report::{RunReport, Summary, write_html_with};
+    let p = Project::load(root().join("tasks/seed-site.toml")).unwrap();
+    let stations = run_all(&p, ScanSource::simulated(0.002, 0.001));
+    let report = RunReport {
+        plansight: "test".into(),
+        task_file: "seed-site.toml".into(),
+        plan: "seed-site.dxf".into(),
+        seed: 3,
+        source: "simulator".into(),
+        tolerance: [10.0, 0.5],
+        summary: Summary::of(&stations),
+        stations,
+    };
+    let scans = vec![None; report.stations.len()];
+    for (budget, linked) in [(0, true), (usize::MAX, false)] {
+        let dir = tempfile::tempdir().unwrap();
+        let written = write_html_with(dir.path(), &p, &report, &scans, budget).unwrap();
+        assert_eq!(written.len(), report.stations.len() + 1);
+        let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+        let svgs = html.matches("<svg").count();
+        let imgs = html.matches("<img src=\"station").count();
+        if linked {
+            assert_eq!((svgs, imgs), (0, 6), "linked");
+            assert!(html.contains("are linked files beside this page"));
+            for r in &report.stations {
+                let name = format!("station{:02}-{}.svg", r.index + 1, r.task);
+                assert!(
+                    html.contains(&format!("<img src=\"{name}\" loading=\"lazy\"")),
+                    "{name}"
+                );
+                assert!(dir.path().join(&name).is_file(), "{name}");
+            }
+        } else {
+            assert_eq!((svgs, imgs), (6, 0), "inline");
+        }
+    }
+}
+
+/// On a site larger than the lidar's reach, a station's picture shows the
+/// drawing within reach only, and says so; a site within reach is shown whole.
+#[test]
+fn station_pictures_of_a_site_beyond_the_lidars_reach_are_cropped_to_it() {
+    use plansight::report::station_svg;
+    let p = Project::load(root().join("tasks/seed-site.toml")).unwrap();
+    let records = run_all(&p, ScanSource::simulated(0.002, 0.001));
+    let walls = |svg: &str| svg.matches("<title>wall ").count();
+    let whole = station_svg(&p, &records[0], None);
+    assert_eq!(walls(&whole), p.plan.walls.len());
+    assert!(!whole.contains("within the lidar's"));
+    // A 0.2 m lidar on the 2.3 m site: station b's picture holds only the
+    // plates within 0.2 m of it.
+    let mut short = p.clone();
+    short.lidar.max_range_m = 0.2;
+    let near = station_svg(&short, &records[0], None);
+    let shown = walls(&near);
+    assert!(shown < p.plan.walls.len(), "{shown} walls shown");
+    assert!(near.contains("within the lidar's 0.2 m range"), "caption");
+}

@@ -14,13 +14,31 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// Station pictures larger than this in total are linked from the page
+/// rather than put in it, bytes.
+pub const INLINE_PICTURES_MAX_BYTES: usize = 16 << 20;
+
 /// Writes `report.html` and one `stationNN-<id>.svg` per station into `dir`;
 /// returns the paths written. `scans[k]` is station k's scan, when known.
+/// The pictures are in the page up to [`INLINE_PICTURES_MAX_BYTES`] in
+/// total, linked beyond.
 pub fn write_html(
     dir: &Path,
     project: &Project,
     report: &RunReport,
     scans: &[Option<Scan>],
+) -> std::io::Result<Vec<PathBuf>> {
+    write_html_with(dir, project, report, scans, INLINE_PICTURES_MAX_BYTES)
+}
+
+/// [`write_html`] with the pictures in the page up to `inline_max_bytes` in
+/// total (0: always linked).
+pub fn write_html_with(
+    dir: &Path,
+    project: &Project,
+    report: &RunReport,
+    scans: &[Option<Scan>],
+    inline_max_bytes: usize,
 ) -> std::io::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     let mut h = String::new();
@@ -119,12 +137,44 @@ pub fn write_html(
         );
     }
     h.push_str("</table>\n");
+    // The pictures go in the page while they are small in total: a single
+    // file to mail. A big site's pictures (hundreds of stations over
+    // thousands of walls: 300 kB each) are linked instead and load as they
+    // scroll into view; a 300 MB page would not open.
+    let mut pictures: Vec<(String, Option<String>)> = Vec::with_capacity(report.stations.len());
+    let mut inline_bytes = 0usize;
     for r in &report.stations {
         let svg = station_svg(project, r, scans.get(r.index).and_then(|s| s.as_ref()));
         let name = format!("station{:02}-{}.svg", r.index + 1, sanitize(&r.task));
         let path = dir.join(&name);
         std::fs::write(&path, &svg)?;
         written.push(path);
+        inline_bytes = inline_bytes.saturating_add(svg.len());
+        if inline_bytes > inline_max_bytes {
+            // Over budget: every picture is linked, none is kept.
+            pictures.iter_mut().for_each(|p| p.1 = None);
+            pictures.push((name, None));
+        } else {
+            pictures.push((name, Some(svg)));
+        }
+    }
+    let inline = inline_bytes <= inline_max_bytes;
+    if !inline {
+        let _ = writeln!(
+            h,
+            "<p class=\"note\">The {} station pictures ({:.0} MB) are linked files beside this page, not part of it.</p>",
+            pictures.len(),
+            inline_bytes as f64 / 1e6
+        );
+    }
+    for (r, (name, svg)) in report.stations.iter().zip(&mut pictures) {
+        let picture = match svg.take() {
+            Some(svg) if inline => svg,
+            _ => format!(
+                "<a href=\"{0}\"><img src=\"{0}\" loading=\"lazy\" width=\"900\" alt=\"station picture {0}\"></a>",
+                esc(name)
+            ),
+        };
         let _ = write!(
             h,
             "<section class=\"panel\" id=\"task-{}\"><h2>Task {} — <span class=\"{}\">{}</span></h2>\n{}\n",
@@ -132,7 +182,7 @@ pub fn write_html(
             esc(&r.task),
             r.verdict.name(),
             r.verdict.name(),
-            svg
+            picture
         );
         h.push_str("<table><tr><th class=\"l\">method</th><th class=\"l\">status</th><th>x [m]</th><th>y [m]</th><th>θ [°]</th><th>time [ms]</th><th>error to truth [mm]</th></tr>\n");
         for m in &r.methods {

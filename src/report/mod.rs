@@ -4,7 +4,7 @@
 mod html;
 mod svg;
 
-pub use html::write_html;
+pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
 pub use svg::station_svg;
 
 use crate::pipeline::StationRecord;

@@ -111,14 +111,43 @@ fn pose_arrow(view: &View, p: &Pose, colour: &str, size_m: f64, label: &str) -> 
         )
 }
 
+/// The part of the drawing a station's picture shows: all of it, or on a site
+/// larger than the lidar's reach, what lies within reach of the planned pose
+/// (and of the estimate). A picture of a big floor is otherwise mostly walls
+/// the robot cannot see, at 150 bytes each.
+fn picture_area(project: &Project, record: &StationRecord) -> Aabb {
+    let plan = &project.plan.extents;
+    let reach = project.lidar.max_range_m.max(0.1);
+    let mut around = Aabb::empty();
+    let planned = Point::new(record.planned.x, record.planned.y);
+    let mut add = |c: Point| {
+        around.extend(&Point::new(c.x - reach, c.y - reach));
+        around.extend(&Point::new(c.x + reach, c.y + reach));
+    };
+    add(planned);
+    if let Some(e) = record.estimate {
+        add(Point::new(e.x, e.y));
+    }
+    let size = plan.size();
+    if size.x <= 2.0 * reach && size.y <= 2.0 * reach {
+        return *plan;
+    }
+    let cut = plan.intersection(&around);
+    if cut.is_empty() { *plan } else { cut }
+}
+
 /// The picture of station `record` of `project`, with its scan when known.
 pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan>) -> String {
     let plan = &project.plan;
     let width = 900.0;
-    let view = View::new(&plan.extents, width);
-    let height = view.y(plan.extents.min.y) + view.pad + 40.0;
+    let area = picture_area(project, record);
+    let view = View::new(&area, width);
+    let height = view.y(area.min.y) + view.pad + 40.0;
     let k = record.index;
-    let standing = project.standing_at(k);
+    let mut standing = vec![false; plan.walls.len()];
+    for i in project.standing_at(k) {
+        standing[i] = true;
+    }
     let building = &project.tasks[k].build;
     let mut doc = Document::new()
         .set("viewBox", (0, 0, width, height))
@@ -132,7 +161,11 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
                 .set("height", "100%")
                 .set("fill", "white"),
         );
-    for f in &plan.fixed {
+    for f in plan
+        .fixed
+        .iter()
+        .filter(|f| f.geometry.aabb().intersects(&area))
+    {
         doc = doc.add(geometry(
             &view,
             &f.geometry,
@@ -141,7 +174,10 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
         ));
     }
     for (i, w) in plan.walls.iter().enumerate() {
-        let (colour, state) = if standing.contains(&i) {
+        if !w.geometry.aabb().intersects(&area) {
+            continue;
+        }
+        let (colour, state) = if standing[i] {
             (BUILT, "built")
         } else if building.contains(&i) {
             (BUILDING, "built at this task")
@@ -160,8 +196,12 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
         }
         doc = doc.add(g);
     }
-    let size_m = 0.06 * plan.extents.size().x.max(plan.extents.size().y);
-    for r in &plan.reflectors {
+    let size_m = 0.06 * area.size().x.max(area.size().y);
+    for r in plan
+        .reflectors
+        .iter()
+        .filter(|r| area.contains(&r.center, r.diameter))
+    {
         let seen = record.reflectors_used.contains(&r.id);
         let predicted = record.reflectors_predicted.contains(&r.id);
         let state = if seen {
@@ -236,12 +276,20 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
         .unwrap_or_default();
     doc = doc.add(
         Text::new(format!(
-            "task {}  station {}  condition {}  {}{}",
+            "task {}  station {}  condition {}  {}{}{}",
             record.task,
             record.station.as_deref().unwrap_or("-"),
             record.condition,
             record.verdict.name(),
-            err
+            err,
+            if area == plan.extents {
+                String::new()
+            } else {
+                format!(
+                    "  (the drawing within the lidar's {} m range)",
+                    project.lidar.max_range_m
+                )
+            }
         ))
         .set("x", view.pad)
         .set("y", height - 15.0)
