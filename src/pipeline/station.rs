@@ -312,7 +312,6 @@ fn gb_model_robust<'m>(
 
 /// Localizes at one station with every method. `scene` is the localization
 /// scene (drawing walls standing at this task, minus those flagged off-plan).
-#[allow(clippy::too_many_arguments)]
 pub fn localize_station(
     scene: &Scene,
     planned: &Pose,
