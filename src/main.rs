@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use plansight::plan::{self, ImportOptions, Units};
 use plansight::sequence::Project;
-use plansight::visibility::{self, PredictionReport, SceneCaster, TaskPrediction};
+use plansight::visibility::{self, PredictionReport, PredictionTable, SceneCaster, TaskPrediction};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -517,31 +517,32 @@ fn predict(tasks: &std::path::Path, only: Option<&str>, json: bool) -> Result<Ou
         Some(id) => vec![task_index(&project, tasks, id)?],
         None => (0..project.tasks.len()).collect(),
     };
-    let mut report = PredictionReport {
-        tasks: Vec::with_capacity(indices.len()),
-    };
-    for k in indices {
+    let predict_task = |k: usize| {
         let task = &project.tasks[k];
         let scene = project.scene_at(k);
         let caster = SceneCaster::new(&scene);
         let p = visibility::predict(&scene, &caster, &task.planned, &project.lidar);
-        report.tasks.push(TaskPrediction::new(
-            &task.id,
-            task.station.as_deref(),
-            &task.planned,
-            &p,
-        ));
-    }
-    if json {
+        TaskPrediction::new(&task.id, task.station.as_deref(), &task.planned, &p)
+    };
+    let unlocalizable = if json {
+        let report = PredictionReport {
+            tasks: indices.into_iter().map(predict_task).collect(),
+        };
         print_json(&report)?;
+        report
+            .tasks
+            .iter()
+            .filter(|t| t.condition.number() == 0)
+            .count()
     } else {
-        print_text(&report.render_table())?;
-    }
-    let unlocalizable = report
-        .tasks
-        .iter()
-        .filter(|t| t.condition.number() == 0)
-        .count();
+        // Row by row: the table needs none of the tasks' surfaces afterwards.
+        let mut table = PredictionTable::default();
+        for k in indices {
+            table.push(&predict_task(k));
+        }
+        print_text(&table.render())?;
+        table.unlocalizable()
+    };
     if unlocalizable > 0 {
         eprintln!("plansight: {unlocalizable} station(s) in condition 0: nothing to localize on");
         return Ok(Outcome::CheckFailed);

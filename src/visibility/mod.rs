@@ -38,4 +38,6 @@ pub use predict::{
     Blocker, Interval, PredictParams, Prediction, ReflectorState, ReflectorVisibility,
     SurfaceVisibility, WorkingCondition, predict, predict_from_scan, predict_many, predict_with,
 };
-pub use report::{PredictionReport, ReflectorReport, SurfaceReport, TaskPrediction};
+pub use report::{
+    PredictionReport, PredictionTable, ReflectorReport, SurfaceReport, TaskPrediction,
+};

@@ -161,6 +161,50 @@ impl PredictionReport {
     /// reflectors, visible walls, total hits), then a loud line for every
     /// task that cannot be localized.
     pub fn render_table(&self) -> String {
+        let mut table = PredictionTable::default();
+        self.tasks.iter().for_each(|t| table.push(t));
+        table.render()
+    }
+}
+
+/// The table of [`PredictionReport::render_table`], built one task at a
+/// time: a long sequence need not keep every task's surfaces to print it
+/// (10,000 tasks over 2,000 walls hold about 1 GB of them).
+#[derive(Clone, Debug, Default)]
+pub struct PredictionTable {
+    rows: Vec<[String; 7]>,
+    lost: Vec<String>,
+}
+
+impl PredictionTable {
+    /// Adds `t`'s row.
+    pub fn push(&mut self, t: &TaskPrediction) {
+        let unlocalizable = t.condition == WorkingCondition::Unlocalizable;
+        self.rows.push([
+            t.task.clone(),
+            t.station.clone().unwrap_or_else(|| "-".into()),
+            format!(
+                "{}{}",
+                t.condition.label(),
+                if unlocalizable { " !!" } else { "" }
+            ),
+            t.visible(),
+            t.hidden(),
+            format!("{}/{}", t.walls_visible, t.walls.len()),
+            t.total_hits.to_string(),
+        ]);
+        if unlocalizable {
+            self.lost.push(t.task.clone());
+        }
+    }
+
+    /// Tasks that cannot be localized (condition 0), so far.
+    pub fn unlocalizable(&self) -> usize {
+        self.lost.len()
+    }
+
+    /// The table, columns aligned over every row.
+    pub fn render(&self) -> String {
         let header = [
             "task",
             "station",
@@ -170,28 +214,8 @@ impl PredictionReport {
             "walls visible",
             "hits",
         ];
-        let rows: Vec<[String; 7]> = self
-            .tasks
-            .iter()
-            .map(|t| {
-                let marker = if t.condition == WorkingCondition::Unlocalizable {
-                    " !!"
-                } else {
-                    ""
-                };
-                [
-                    t.task.clone(),
-                    t.station.clone().unwrap_or_else(|| "-".into()),
-                    format!("{}{marker}", t.condition.label()),
-                    t.visible(),
-                    t.hidden(),
-                    format!("{}/{}", t.walls_visible, t.walls.len()),
-                    t.total_hits.to_string(),
-                ]
-            })
-            .collect();
         let mut width: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
-        for r in &rows {
+        for r in &self.rows {
             for (w, c) in width.iter_mut().zip(r) {
                 *w = (*w).max(c.chars().count());
             }
@@ -205,20 +229,14 @@ impl PredictionReport {
             s.join("  ").trim_end().to_string() + "\n"
         };
         let mut out = line(header.to_vec());
-        for r in &rows {
+        for r in &self.rows {
             out += &line(r.iter().map(String::as_str).collect());
         }
-        let lost: Vec<&str> = self
-            .tasks
-            .iter()
-            .filter(|t| t.condition == WorkingCondition::Unlocalizable)
-            .map(|t| t.task.as_str())
-            .collect();
-        if !lost.is_empty() {
+        if !self.lost.is_empty() {
             out += &format!(
                 "!! UNLOCALIZABLE at {} task(s): {} (no visible reflector and no visible built wall)\n",
-                lost.len(),
-                lost.join(", ")
+                self.lost.len(),
+                self.lost.join(", ")
             );
         }
         out
