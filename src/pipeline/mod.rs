@@ -471,36 +471,32 @@ fn prediction_differences(
     let mut notes = Vec::new();
     for r in &prediction.reflectors {
         let is_used = used.contains(&r.id);
-        let visible = matches!(r.state, ReflectorState::Visible);
-        if is_used && !visible {
-            let why = match &r.state {
-                ReflectorState::Occluded { by: Some(b) } => {
-                    format!(
-                        "hidden by {} {} ({} beams hit it first)",
-                        b.kind.name(),
-                        b.id,
-                        r.hits
-                    )
-                }
-                ReflectorState::Occluded { by: None } => {
-                    format!(
-                        "too few beams on it ({} of the {min_hits} a detection needs)",
-                        r.hits
-                    )
-                }
-                ReflectorState::OutOfRange => "out of range".into(),
-                ReflectorState::OutsideFov => "outside the field of view".into(),
-                ReflectorState::Visible => unreachable!(),
-            };
-            notes.push(format!(
+        // Why the prediction had it hidden; `None`: it had it visible.
+        let hidden = match &r.state {
+            ReflectorState::Visible => None,
+            ReflectorState::Occluded { by: Some(b) } => Some(format!(
+                "hidden by {} {} (only {} beams reach it)",
+                b.kind.name(),
+                b.id,
+                r.hits
+            )),
+            ReflectorState::Occluded { by: None } => Some(format!(
+                "too few beams on it ({} of the {min_hits} a detection needs)",
+                r.hits
+            )),
+            ReflectorState::OutOfRange => Some("out of range".into()),
+            ReflectorState::OutsideFov => Some("outside the field of view".into()),
+        };
+        match hidden {
+            Some(why) if is_used => notes.push(format!(
                 "reflector {} used, though the prediction at the planned pose had it {why}: at the edge of visibility",
                 r.id
-            ));
-        } else if visible && !is_used && !excluded.iter().any(|e| e.id == r.id) {
-            notes.push(format!(
+            )),
+            None if !is_used && !excluded.iter().any(|e| e.id == r.id) => notes.push(format!(
                 "reflector {} predicted visible at the planned pose ({} beams) but not detected: at the edge of visibility",
                 r.id, r.hits
-            ));
+            )),
+            _ => {}
         }
     }
     notes
