@@ -145,16 +145,9 @@ impl From<&SiteClutter> for EvalClutter {
             kinds,
             fence: c.fence.is_some(),
             fence_size_m: c.fence.as_ref().map(|f| {
-                let span = |a: fn(&crate::geom::Point) -> f64| {
-                    let (lo, hi) = f
-                        .iter()
-                        .map(a)
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-                            (l.min(v), h.max(v))
-                        });
-                    hi - lo
-                };
-                [span(|p| p.x), span(|p| p.y)]
+                let mut b = crate::geom::Aabb::empty();
+                f.iter().for_each(|p| b.extend(p));
+                [b.size().x, b.size().y]
             }),
             seed: c.seed,
         }
