@@ -149,14 +149,14 @@ pub fn write_html_with(
         let path = dir.join(&name);
         std::fs::write(&path, &svg)?;
         written.push(path);
+        let was_inline = inline_bytes <= inline_max_bytes;
         inline_bytes = inline_bytes.saturating_add(svg.len());
-        if inline_bytes > inline_max_bytes {
+        let inline = inline_bytes <= inline_max_bytes;
+        if was_inline && !inline {
             // Over budget: every picture is linked, none is kept.
             pictures.iter_mut().for_each(|p| p.1 = None);
-            pictures.push((name, None));
-        } else {
-            pictures.push((name, Some(svg)));
         }
+        pictures.push((name, inline.then_some(svg)));
     }
     let inline = inline_bytes <= inline_max_bytes;
     if !inline {
