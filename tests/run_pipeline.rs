@@ -502,10 +502,9 @@ fn report_html_links_the_pictures_when_they_are_too_big_to_inline() {
         summary: Summary::of(&stations),
         stations,
     };
-    let scans = vec![None; report.stations.len()];
     for (budget, linked) in [(0, true), (usize::MAX, false)] {
         let dir = tempfile::tempdir().unwrap();
-        let written = write_html_with(dir.path(), &p, &report, &scans, budget).unwrap();
+        let written = write_html_with(dir.path(), &p, &report, &|_| None, budget).unwrap();
         assert_eq!(written.len(), report.stations.len() + 1);
         let html = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
         let svgs = html.matches("<svg").count();

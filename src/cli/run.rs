@@ -4,10 +4,12 @@
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use plansight::lidar::{
-    Scan, StationTiming, StopParams, read_timed_scans, scans_for_tasks, write_scan_csv,
+    StationTiming, StopParams, read_timed_scans, scans_for_tasks, write_scan_csv,
 };
 use plansight::pipeline::{RunHeader, RunLog, Runner, ScanSource, StationRecord, read_log};
-use plansight::report::{RunReport, Summary, summary_table, write_html};
+use plansight::report::{
+    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with,
+};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
 use std::io::IsTerminal;
@@ -108,7 +110,6 @@ pub fn run(a: RunArgs) -> Result<bool> {
     // Resume: replay the finished stations to rebuild the runner's state (walls
     // flagged off-plan, MALOBAL's memory, the previous scan), keep their records.
     let mut records: Vec<StationRecord> = Vec::new();
-    let mut scans: Vec<Option<Scan>> = Vec::new();
     let mut log = if a.resume && log_path.is_file() {
         let (old, done, complete) = read_log(&log_path)?;
         if old != header {
@@ -122,7 +123,6 @@ pub fn run(a: RunArgs) -> Result<bool> {
         }
         for (k, r) in done.into_iter().enumerate() {
             runner.step(k)?;
-            scans.push(runner.scan_at(k).ok().map(|s| s.0));
             records.push(r);
         }
         RunLog::reopen(&log_path, complete)?
@@ -143,7 +143,6 @@ pub fn run(a: RunArgs) -> Result<bool> {
         bar.set_message(project.tasks[k].id.clone());
         let r = runner.step(k)?;
         log.append(&r)?;
-        scans.push(runner.scan_at(k).ok().map(|s| s.0));
         records.push(r);
         bar.inc(1);
     }
@@ -162,8 +161,16 @@ pub fn run(a: RunArgs) -> Result<bool> {
     let json_path = out.join("report.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("writing {}", json_path.display()))?;
-    write_html(&out, &project, &report, &scans)
-        .with_context(|| format!("writing the HTML report in {}", out.display()))?;
+    // Each picture's scan is fetched again from the source (simulated ones
+    // are a function of the task and seed): a long run keeps none of them.
+    write_html_with(
+        &out,
+        &project,
+        &report,
+        &|k| runner.scan_at(k).ok().map(|s| s.0),
+        INLINE_PICTURES_MAX_BYTES,
+    )
+    .with_context(|| format!("writing the HTML report in {}", out.display()))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -28,16 +28,24 @@ pub fn write_html(
     report: &RunReport,
     scans: &[Option<Scan>],
 ) -> std::io::Result<Vec<PathBuf>> {
-    write_html_with(dir, project, report, scans, INLINE_PICTURES_MAX_BYTES)
+    write_html_with(
+        dir,
+        project,
+        report,
+        &|k| scans.get(k).cloned().flatten(),
+        INLINE_PICTURES_MAX_BYTES,
+    )
 }
 
-/// [`write_html`] with the pictures in the page up to `inline_max_bytes` in
-/// total (0: always linked).
+/// [`write_html`] with each station's scan fetched when its picture is drawn
+/// (`scan_of(k)`, e.g. read again from the scan source, so a long run need
+/// not keep them all), and the pictures in the page up to `inline_max_bytes`
+/// in total (0: always linked).
 pub fn write_html_with(
     dir: &Path,
     project: &Project,
     report: &RunReport,
-    scans: &[Option<Scan>],
+    scan_of: &dyn Fn(usize) -> Option<Scan>,
     inline_max_bytes: usize,
 ) -> std::io::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
@@ -144,7 +152,7 @@ pub fn write_html_with(
     let mut pictures: Vec<(String, Option<String>)> = Vec::with_capacity(report.stations.len());
     let mut inline_bytes = 0usize;
     for r in &report.stations {
-        let svg = station_svg(project, r, scans.get(r.index).and_then(|s| s.as_ref()));
+        let svg = station_svg(project, r, scan_of(r.index).as_ref());
         let name = format!("station{:02}-{}.svg", r.index + 1, sanitize(&r.task));
         let path = dir.join(&name);
         std::fs::write(&path, &svg)?;
