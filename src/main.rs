@@ -260,6 +260,10 @@ enum Command {
         /// Iteration limit [default: the method's].
         #[arg(long)]
         max_iter: Option<usize>,
+        /// Point-to-point methods: no Anderson acceleration, the paper's
+        /// iteration as written (more iterations, the same answer).
+        #[arg(long)]
+        no_accelerate: bool,
         /// Print one JSON object (x, y, theta, iterations, median_ms, ...).
         #[arg(long)]
         json: bool,
@@ -466,6 +470,7 @@ fn run(opts: Opts) -> Result<Outcome> {
             repeat,
             max_corr,
             max_iter,
+            no_accelerate,
             json,
         } => {
             let report = plansight::localize::icp::register_cloud_files(
@@ -478,6 +483,7 @@ fn run(opts: Opts) -> Result<Outcome> {
                     repeat,
                     max_correspondence_m: max_corr,
                     max_iterations: max_iter,
+                    accelerate: !no_accelerate,
                 },
             )?;
             if json {

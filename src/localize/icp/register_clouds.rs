@@ -93,6 +93,9 @@ pub struct CloudRegistration {
     pub max_correspondence_m: Option<f64>,
     /// Iteration limit; `None`: the method's default.
     pub max_iterations: Option<usize>,
+    /// Point-to-point methods: Anderson acceleration (the default; `false`
+    /// runs the paper's iteration as written).
+    pub accelerate: bool,
 }
 
 /// The estimate and its timing.
@@ -109,8 +112,10 @@ pub struct CloudRegistrationReport {
     /// Iterations of the last run (for gb-model: Gauss–Newton steps, each O(1)
     /// on a pass's moment matrix; see `passes`).
     pub iterations: usize,
-    /// For gb-model, the association passes (the per-point work): coarse ones on
-    /// ~200 points, then full ones; for point-to-point ICP, equal to `iterations`.
+    /// The association passes (the per-point work). For gb-model: coarse
+    /// ones on ~200 points, then full ones; for point-to-point ICP, the
+    /// nearest-neighbour passes (one per iteration, one per accelerated jump
+    /// taken back, and the final pairing).
     pub passes: usize,
     /// True when the step fell below the tolerances.
     pub converged: bool,
@@ -249,6 +254,7 @@ pub fn register_cloud_files(
                     .max_correspondence_m
                     .unwrap_or(defaults.max_pair_distance_m),
                 max_iterations: req.max_iterations.unwrap_or(defaults.max_iterations),
+                accelerate: req.accelerate,
                 search: if method == CloudMethod::AllIcp {
                     NeighbourSearch::BruteForce
                 } else {
@@ -263,7 +269,7 @@ pub fn register_cloud_files(
             let r = out?;
             (
                 r.pose,
-                (r.iterations, r.iterations),
+                (r.iterations, r.searches),
                 r.converged,
                 0.0,
                 target.len(),
