@@ -257,7 +257,20 @@ fn bench_pair(
         .iter()
         .map(|q| prev.truth * q)
         .collect();
-    let source = points(cur, walls_only);
+    // gb-kdt-icp's source, as the pipeline picks it: the building points on
+    // walls that stood at the previous station too.
+    let source = if walls_only {
+        let stood: Vec<String> = prev.scene.walls.iter().map(|w| w.id.clone()).collect();
+        let old = cur
+            .model
+            .on_walls_among(&stood, &cur.scan, &cur.planned, &cur.wall_beams);
+        (0..cur.scan.len())
+            .filter(|&i| old[i])
+            .filter_map(|i| cur.scan.point(i))
+            .collect()
+    } else {
+        points(cur, false)
+    };
     let params = PointToPointParams {
         search,
         ..Default::default()

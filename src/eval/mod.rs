@@ -114,6 +114,10 @@ pub struct EvalRow {
     /// Median wall-clock time of the method, ms, over the runs in which it ran
     /// (the scan-to-scan methods do not run at the first station).
     pub median_time_ms: Option<f64>,
+    /// Median iterations of an iterative method (the ICPs), over the runs in
+    /// which it gave a pose.
+    #[serde(default)]
+    pub median_iterations: Option<f64>,
 }
 
 /// The site clutter of an evaluation.
@@ -167,6 +171,10 @@ pub struct EvalStation {
     pub building_points_mean: f64,
     /// Building points over returns, all runs together (0 without returns).
     pub building_fraction: f64,
+    /// Mean building points per scan on walls already standing at the
+    /// previous station: what gb-kdt-icp matched (0 at the first station).
+    #[serde(default)]
+    pub matched_building_points_mean: f64,
 }
 
 /// The whole evaluation.
@@ -234,6 +242,7 @@ pub fn write_eval(dir: &Path, report: &EvalReport) -> std::io::Result<Vec<PathBu
 struct Samples {
     errors: Vec<[f64; 2]>,
     times_ms: Vec<f64>,
+    iterations: Vec<f64>,
 }
 
 /// Runs the experiment. `progress` is called after every station of every run
@@ -249,7 +258,7 @@ pub fn evaluate(
         .collect();
     let mut conditions = vec![0u8; n_tasks];
     // Per task: returns and building points, summed over the runs.
-    let mut points = vec![(0usize, 0usize); n_tasks];
+    let mut points = vec![(0usize, 0usize, 0usize); n_tasks];
     let mut layout = ClutterParams::new(params.clutter, params.seed);
     if let Some(m) = params.room_m {
         layout.fence = true;
@@ -269,6 +278,7 @@ pub fn evaluate(
             if let Some(prev) = runner.previous() {
                 points[k].0 += prev.all_points.len();
                 points[k].1 += prev.building_points.len();
+                points[k].2 += prev.matched_building_points;
             }
             collect(&record, by_method);
             progress(r * n_tasks + k + 1);
@@ -295,6 +305,7 @@ pub fn evaluate(
                 heading_median_deg: head.map(|s| s.median),
                 heading_p95_deg: head.map(|s| s.p95),
                 median_time_ms: Stats::of(s.times_ms.iter().copied()).map(|s| s.median),
+                median_iterations: Stats::of(s.iterations.iter().copied()).map(|s| s.median),
             });
         }
     }
@@ -313,10 +324,11 @@ pub fn evaluate(
             .tasks
             .iter()
             .zip(&points)
-            .map(|(t, &(all, building))| EvalStation {
+            .map(|(t, &(all, building, matched))| EvalStation {
                 task: t.id.clone(),
                 returns_mean: all as f64 / params.runs.max(1) as f64,
                 building_points_mean: building as f64 / params.runs.max(1) as f64,
+                matched_building_points_mean: matched as f64 / params.runs.max(1) as f64,
                 building_fraction: if all > 0 {
                     building as f64 / all as f64
                 } else {
@@ -341,6 +353,9 @@ fn collect(record: &StationRecord, by_method: &mut [Samples]) {
         // and no pose; it is not a time sample.
         if m.pose.is_some() || m.time_ms > 0.0 {
             s.times_ms.push(m.time_ms);
+        }
+        if let (Some(_), Some(it)) = (m.pose.as_ref(), m.iterations) {
+            s.iterations.push(it as f64);
         }
     }
 }

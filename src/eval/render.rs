@@ -4,7 +4,7 @@ use super::{EvalReport, EvalRow};
 use std::fmt::Write;
 
 /// The CSV columns, the same names as [`EvalRow`]'s JSON fields.
-const COLUMNS: [&str; 13] = [
+const COLUMNS: [&str; 14] = [
     "task",
     "station",
     "condition",
@@ -18,6 +18,7 @@ const COLUMNS: [&str; 13] = [
     "heading_median_deg",
     "heading_p95_deg",
     "median_time_ms",
+    "median_iterations",
 ];
 
 /// The CSV header line (without the newline).
@@ -58,6 +59,7 @@ pub fn render_csv(report: &EvalReport) -> String {
             num(r.heading_median_deg),
             num(r.heading_p95_deg),
             num(r.median_time_ms),
+            num(r.median_iterations),
         ];
         s += &cells.join(",");
         s.push('\n');
@@ -81,7 +83,7 @@ fn line(s: &mut String, r: &EvalRow, first: bool) {
     };
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>8}",
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5}",
         task,
         station,
         cond,
@@ -94,6 +96,7 @@ fn line(s: &mut String, r: &EvalRow, first: bool) {
         cell(r.heading_median_deg, 3),
         cell(r.heading_p95_deg, 3),
         cell(r.median_time_ms, 3),
+        cell(r.median_iterations, 0),
     );
 }
 
@@ -102,12 +105,12 @@ pub fn render_table(report: &EvalReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>23}  {:>20}  {:>8}",
-        "", "", "", "", "", "position error, mm", "heading error, °", "time"
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>23}  {:>20}  {:>15}",
+        "", "", "", "", "", "position error, mm", "heading error, °", "median"
     );
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>8}",
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5}",
         "task",
         "station",
         "cond",
@@ -119,7 +122,8 @@ pub fn render_table(report: &EvalReport) -> String {
         "mean",
         "median",
         "p95",
-        "median ms"
+        "time, ms",
+        "iter"
     );
     for task in &report.tasks {
         let mut first = true;
@@ -164,17 +168,19 @@ pub fn render_table(report: &EvalReport) -> String {
     if !report.stations.is_empty() {
         let _ = writeln!(
             s,
-            "Building points per scan (returns the prediction labels as built walls: \
-             what gb-kdt-icp matches; all-kdt-icp matches every return), mean over the runs:"
+            "Building points per scan (returns the prediction labels as built walls; \
+             gb-kdt-icp matches those on walls that stood at the previous station too, \
+             all-kdt-icp every return), mean over the runs:"
         );
         for st in &report.stations {
             let _ = writeln!(
                 s,
-                "  {:<6} {:>7.0} of {:>5.0} returns  {:>5.1} %",
+                "  {:<6} {:>7.0} of {:>5.0} returns  {:>5.1} %   {:>5.0} on walls standing before",
                 st.task,
                 st.building_points_mean,
                 st.returns_mean,
-                100.0 * st.building_fraction
+                100.0 * st.building_fraction,
+                st.matched_building_points_mean
             );
         }
     }

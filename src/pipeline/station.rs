@@ -74,6 +74,12 @@ pub struct PreviousStation {
     pub all_points: Vec<Point>,
     /// Its building points (labelled as built walls by the prediction), robot frame.
     pub building_points: Vec<Point>,
+    /// The ids of the walls standing at it: the next station's `gb-kdt-icp`
+    /// matches its Gb points on these walls ([`WallModel::on_walls_among`]).
+    pub walls: Vec<String>,
+    /// Of its building points, how many lay on walls standing at the station
+    /// before it: what its `gb-kdt-icp` matched (0 at the first station).
+    pub matched_building_points: usize,
 }
 
 /// The fused outcome at a station.
@@ -404,20 +410,16 @@ pub fn localize_station(
     let (model, t_model) = timed(|| WallModel::new(scene, params.use_fixed, &[], GB_MODEL_GATE_M));
     // Gb points, labelled at the best pose there is: the reflector fix (as in
     // the paper's Algorithm 1, which starts from it), else the plan.
-    let mask = match &refl_est {
-        Some(e) => model.building_mask(
-            scan,
-            &e.pose,
-            lidar.intensity_threshold,
-            &fix_label_tolerance(e, lidar),
-        ),
-        None => model.building_mask(
-            scan,
-            planned,
-            lidar.intensity_threshold,
-            &LabelTolerance::PLAN,
-        ),
+    let (label_pose, label_tolerance) = match &refl_est {
+        Some(e) => (&e.pose, fix_label_tolerance(e, lidar)),
+        None => (planned, LabelTolerance::PLAN),
     };
+    let mask = model.building_mask(
+        scan,
+        label_pose,
+        lidar.intensity_threshold,
+        &label_tolerance,
+    );
     let building: Vec<Point> = (0..scan.len())
         .filter(|&i| mask[i])
         .filter_map(|i| scan.point(i))
@@ -437,6 +439,18 @@ pub fn localize_station(
             },
         )
     };
+    // gb-kdt-icp's source: the Gb points on walls the previous station saw
+    // standing too (a wall built since has no partner in its scan).
+    let (matched_building, t_overlap) = timed(|| match previous {
+        Some(prev) => {
+            let old = model.on_walls_among(&prev.walls, scan, label_pose, &mask);
+            (0..scan.len())
+                .filter(|&i| old[i])
+                .filter_map(|i| scan.point(i))
+                .collect()
+        }
+        None => Vec::new(),
+    });
     let mut gb_kdt: Option<(Pose, f64)> = None;
     let mut t_gb_kdt = 0.0;
     let mut runs: Vec<(&str, NeighbourSearch, bool)> =
@@ -451,11 +465,13 @@ pub fn localize_station(
             continue;
         };
         let (src, tgt) = if gb {
-            (&building, &prev.building_points)
+            (&matched_building, &prev.building_points)
         } else {
             (&all_points, &prev.all_points)
         };
         let (r, t) = timed(|| p2p(search, src, tgt, &prev.pose));
+        // Its time includes picking its points out.
+        let t = if gb { t + t_overlap } else { t };
         if gb {
             t_gb_kdt = t;
         }
@@ -641,6 +657,8 @@ pub fn localize_station(
             pose: prev_pose,
             all_points,
             building_points: building,
+            walls: scene.walls.iter().map(|w| w.id.clone()).collect(),
+            matched_building_points: matched_building.len(),
         },
     }
 }

@@ -137,6 +137,40 @@ impl WallModel {
             })
             .collect()
     }
+
+    /// Of the beams `labels` marks as building points (labelled with this
+    /// model at `prior`), those whose nearest face belongs to one of `walls`
+    /// (ids): e.g. the walls that already stood at the previous station.
+    ///
+    /// What two adjacent stations can both have seen: a return off a wall
+    /// built since has no partner in the previous scan, and point-to-point ICP
+    /// pairs it with the nearest old wall anyway. On the seed site that
+    /// dragged `gb-kdt-icp` 180 mm off at station e (the paper: Gb-Kdt-ICP
+    /// "reduces the likelihoods of mismatches").
+    pub fn on_walls_among(
+        &self,
+        walls: &[String],
+        scan: &Scan,
+        prior: &Pose,
+        labels: &[bool],
+    ) -> Vec<bool> {
+        let among: std::collections::HashSet<&str> = walls.iter().map(String::as_str).collect();
+        let stood: Vec<bool> = self
+            .owners
+            .iter()
+            .map(|o| matches!(o, ModelOwner::Wall(..)) && among.contains(o.id()))
+            .collect();
+        (0..scan.len())
+            .map(|i| {
+                if !labels.get(i).copied().unwrap_or(false) {
+                    return false;
+                }
+                scan.point(i)
+                    .and_then(|q| self.grid.nearest(&(prior * q)))
+                    .is_some_and(|(k, _)| stood[self.grid.segments()[k].owner])
+            })
+            .collect()
+    }
 }
 
 /// How far off a drawn face a return may lie and still be labelled as on it:
