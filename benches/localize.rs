@@ -279,10 +279,12 @@ fn bench_pair(
         Ok(r) => {
             let (e, h) = error_mm_mdeg(&r.pose, &cur.truth);
             eprintln!(
-                "{group}/{name}: {} → {} points, {} iterations, error {e:.2} mm {h:.1} mdeg",
+                "{group}/{name}: {} → {} points, {} pairs, {} iterations ({} passes), error {e:.2} mm {h:.1} mdeg",
                 source.len(),
                 target.len(),
-                r.iterations
+                r.pairs,
+                r.iterations,
+                r.searches
             );
         }
         Err(e) => eprintln!("{group}/{name}: {e}"),
