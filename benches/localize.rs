@@ -12,9 +12,9 @@
 //!   0.33–0.50 ms (target 0.5 ms);
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
-//!   `gb-kdt-icp`). On these simulated sites most returns are building points
-//!   (1,764 of 1,776 at seed i; 2,773 of 3,412 at demo S8), so the Gb subset
-//!   saves little per iteration and the iteration counts decide;
+//!   `gb-kdt-icp`; Anderson-accelerated, the default). gb-kdt-icp matches the
+//!   building points on walls that stood at the previous station too
+//!   (`WallModel::on_walls_among`, as the pipeline picks them);
 //! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
 //!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
 //!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
@@ -22,13 +22,13 @@
 //!   (closed shell, corridor). Building points are labelled from the plan as
 //!   the pipeline labels them without a reflector fix
 //!   (`WallModel::building_mask`, `LabelTolerance::PLAN`). The printed lines
-//!   give the point counts, the building fraction and the errors. The seed
-//!   pairs e→g, g→i, i→k also run in a room (`--room 2`: the paper's lab).
-//!   Measured 2026-12-17 (lowest median of 2–3 runs), all/gb: room 2.5
-//!   (e→g), 1.85 (g→i), 0.86 (i→k); bare seed g→i 1.7 (99.3 % building: 26
-//!   against 45 iterations); S5→S6 bare 0.96 (90.6 %: 50 against 41); S7→S8
-//!   bare 1.1 (81.3 %), 40 items 1.0 (68.6 %), 160 items 1.75 (52.9 %); 6.6 at
-//!   S5→S6 with 40 items (52.0 %) where gb-kdt-icp stops 116 mm off (README
+//!   give the point counts, pairs, iterations and nearest-neighbour passes,
+//!   and the errors. The seed pairs e→g, g→i, i→k also run in a room
+//!   (`--room 2`: the paper's lab). Measured 2026-12-17 (session 5, one run:
+//!   ±30–50 % host noise), all/gb: room 3.1 (e→g), 1.4 (g→i), 0.73 (i→k:
+//!   Gb 50 iterations from the 30 mm / 1° prior); bare seed g→i 1.3, with 40
+//!   items 2.1; S5→S6 bare 2.4, 40 items 2.7 (gb-kdt-icp 106 mm off); S7→S8
+//!   bare 1.8, 40 items 0.7–1.5 over two runs, 160 items 2.1 (README
 //!   "Accuracy and speed" has the table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!

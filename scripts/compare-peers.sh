@@ -107,6 +107,10 @@ for case, key, tkey, mine, peers in [
     for line in failed:
         print(line)
     if p.get("passes", p["iterations"]) != p["iterations"]:
-        print(f"{'':<14} (plansight {p['method']}: {p['iterations']} Gauss-Newton steps, each O(1) on "
-              f"a moment matrix, over {p['passes']} association passes, the per-point work)")
+        if p["method"] == "gb-model":
+            print(f"{'':<14} (plansight {p['method']}: {p['iterations']} Gauss-Newton steps, each O(1) on "
+                  f"a moment matrix, over {p['passes']} association passes, the per-point work)")
+        else:
+            print(f"{'':<14} (plansight {p['method']}: {p['iterations']} closed-form steps, Anderson-accelerated, "
+                  f"over {p['passes']} nearest-neighbour passes: one per step, one per jump taken back, the last pairing)")
 PYEOF
