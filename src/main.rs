@@ -261,7 +261,7 @@ enum Command {
         #[arg(long)]
         max_iter: Option<usize>,
         /// Point-to-point methods: no Anderson acceleration, the paper's
-        /// iteration as written (more iterations, the same answer).
+        /// iteration as written (more iterations, an answer as near the truth).
         #[arg(long)]
         no_accelerate: bool,
         /// Print one JSON object (x, y, theta, iterations, median_ms, ...).

@@ -137,7 +137,38 @@ fn every_method_recovers_the_pose_against_segments_or_a_cloud() {
             (v["theta"].as_f64().unwrap() - truth.2).abs() < 1e-3,
             "{method}: {v}"
         );
+        // Every iteration pairs once, and the last pairing is one more pass.
+        assert!(
+            v["passes"].as_u64().unwrap() > v["iterations"].as_u64().unwrap(),
+            "{method}: {v}"
+        );
     }
+
+    // The paper's iteration as written: as near the truth, never fewer
+    // iterations than the accelerated one.
+    let run = |extra: &[&str]| {
+        let out = plansight()
+            .args(["icp", src.to_str().unwrap(), tgt.to_str().unwrap()])
+            .args(["--init", init, "--method", "all-kdt-icp", "--json"])
+            .args(extra)
+            .output()
+            .unwrap();
+        json(&out)
+    };
+    let (fast, plain) = (run(&[]), run(&["--no-accelerate"]));
+    for v in [&fast, &plain] {
+        assert!((v["x"].as_f64().unwrap() - truth.0).abs() < 3e-3, "{v}");
+        assert!((v["theta"].as_f64().unwrap() - truth.2).abs() < 1e-3, "{v}");
+    }
+    assert_eq!(
+        plain["passes"].as_u64(),
+        plain["iterations"].as_u64().map(|i| i + 1),
+        "no jumps to take back: {plain}"
+    );
+    assert!(
+        plain["iterations"].as_u64() >= fast["iterations"].as_u64(),
+        "{plain} against {fast}"
+    );
 
     // Text output names the method and the timing.
     let out = plansight()
