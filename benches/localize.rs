@@ -62,14 +62,14 @@ fn project(name: &str) -> Project {
 }
 
 /// One station: its scene, model, a simulated scan from a true pose near the plan,
-/// and which beams the prediction at the planned pose labels as built walls.
+/// and the face of each beam the prediction at the planned pose labels as a built wall.
 struct Station {
     scene: Scene,
     model: WallModel,
     planned: Pose,
     truth: Pose,
     scan: Scan,
-    wall_beams: Vec<bool>,
+    wall_faces: Vec<Option<usize>>,
 }
 
 /// A station of the bare site (see [`station_in`]).
@@ -237,7 +237,7 @@ fn bench_reflectors_and_fusion(c: &mut Criterion<CpuTime>, seed: &Project, demo:
 /// Robot-frame points of the scan; only the predicted wall beams when `walls_only`.
 fn points(s: &Station, walls_only: bool) -> Vec<Point> {
     (0..s.scan.len())
-        .filter(|&i| !walls_only || s.wall_beams[i])
+        .filter(|&i| !walls_only || s.wall_faces[i].is_some())
         .filter_map(|i| s.scan.point(i))
         .collect()
 }
@@ -261,9 +261,7 @@ fn bench_pair(
     // walls that stood at the previous station too.
     let source = if walls_only {
         let stood: Vec<String> = prev.scene.walls.iter().map(|w| w.id.clone()).collect();
-        let old = cur
-            .model
-            .on_walls_among(&stood, &cur.scan, &cur.planned, &cur.wall_beams);
+        let old = cur.model.on_walls_among(&stood, &cur.wall_faces);
         (0..cur.scan.len())
             .filter(|&i| old[i])
             .filter_map(|i| cur.scan.point(i))
@@ -347,7 +345,7 @@ fn station_in(p: &Project, id: &str, seed: u64, clutter: Option<&SiteClutter>) -
     )
     .scan;
     let model = WallModel::new(&scene, true, &[], 0.3);
-    let wall_beams = model.building_mask(
+    let wall_faces = model.building_faces(
         &scan,
         &planned,
         p.lidar.intensity_threshold,
@@ -359,7 +357,7 @@ fn station_in(p: &Project, id: &str, seed: u64, clutter: Option<&SiteClutter>) -
         planned,
         truth,
         scan,
-        wall_beams,
+        wall_faces,
     }
 }
 

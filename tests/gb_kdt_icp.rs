@@ -49,8 +49,9 @@ fn gb_points_on_walls_built_since_the_previous_station_are_left_out() {
         for (label_pose, tol, allowed) in
             [(truth, at_truth, 0.0), (planned, LabelTolerance::PLAN, 4.0)]
         {
-            let labels = m1.building_mask(&scan, &label_pose, p.lidar.intensity_threshold, &tol);
-            let kept = m1.on_walls_among(&stood_ids, &scan, &label_pose, &labels);
+            let faces = m1.building_faces(&scan, &label_pose, p.lidar.intensity_threshold, &tol);
+            let labels: Vec<bool> = faces.iter().map(Option::is_some).collect();
+            let kept = m1.on_walls_among(&stood_ids, &faces);
             // The known answer: the wall each labelled return truly lies on
             // (its nearest face at the true pose), and whether it stood before.
             let (mut wrong, mut kept_n, mut labelled) = (0usize, 0usize, 0usize);

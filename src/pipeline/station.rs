@@ -414,14 +414,14 @@ pub fn localize_station(
         Some(e) => (&e.pose, fix_label_tolerance(e, lidar)),
         None => (planned, LabelTolerance::PLAN),
     };
-    let mask = model.building_mask(
+    let faces = model.building_faces(
         scan,
         label_pose,
         lidar.intensity_threshold,
         &label_tolerance,
     );
     let building: Vec<Point> = (0..scan.len())
-        .filter(|&i| mask[i])
+        .filter(|&i| faces[i].is_some())
         .filter_map(|i| scan.point(i))
         .collect();
 
@@ -443,7 +443,7 @@ pub fn localize_station(
     // standing too (a wall built since has no partner in its scan).
     let (matched_building, t_overlap) = timed(|| match previous {
         Some(prev) => {
-            let old = model.on_walls_among(&prev.walls, scan, label_pose, &mask);
+            let old = model.on_walls_among(&prev.walls, &faces);
             (0..scan.len())
                 .filter(|&i| old[i])
                 .filter_map(|i| scan.point(i))

@@ -120,26 +120,40 @@ impl WallModel {
         intensity_threshold: f64,
         tolerance: &LabelTolerance,
     ) -> Vec<bool> {
+        self.building_faces(scan, prior, intensity_threshold, tolerance)
+            .iter()
+            .map(Option::is_some)
+            .collect()
+    }
+
+    /// [`building_mask`](Self::building_mask) with the face each building
+    /// point lies on: its index in [`grid`](Self::grid)`().segments()`.
+    pub fn building_faces(
+        &self,
+        scan: &Scan,
+        prior: &Pose,
+        intensity_threshold: f64,
+        tolerance: &LabelTolerance,
+    ) -> Vec<Option<usize>> {
         (0..scan.len())
             .map(|i| {
-                let bright = scan.intensities[i] >= intensity_threshold;
-                let (Some(q), false) = (scan.point(i), bright) else {
-                    return false;
-                };
+                if scan.intensities[i] >= intensity_threshold {
+                    return None;
+                }
+                let q = scan.point(i)?;
                 let tol = tolerance.at_range(scan.ranges[i]);
-                self.grid.nearest(&(prior * q)).is_some_and(|(k, d)| {
-                    d <= tol
-                        && matches!(
-                            self.owner(self.grid.segments()[k].owner),
-                            ModelOwner::Wall(..)
-                        )
-                })
+                let (k, d) = self.grid.nearest(&(prior * q))?;
+                let on_wall = matches!(
+                    self.owner(self.grid.segments()[k].owner),
+                    ModelOwner::Wall(..)
+                );
+                (d <= tol && on_wall).then_some(k)
             })
             .collect()
     }
 
-    /// Of the beams `labels` marks as building points (labelled with this
-    /// model at `prior`), those whose nearest face belongs to one of `walls`
+    /// Of the building points `faces` names (from
+    /// [`building_faces`](Self::building_faces)), those on one of `walls`
     /// (ids): e.g. the walls that already stood at the previous station.
     ///
     /// What two adjacent stations can both have seen: a return off a wall
@@ -147,28 +161,16 @@ impl WallModel {
     /// pairs it with the nearest old wall anyway. On the seed site that
     /// dragged `gb-kdt-icp` 180 mm off at station e (the paper: Gb-Kdt-ICP
     /// "reduces the likelihoods of mismatches").
-    pub fn on_walls_among(
-        &self,
-        walls: &[String],
-        scan: &Scan,
-        prior: &Pose,
-        labels: &[bool],
-    ) -> Vec<bool> {
+    pub fn on_walls_among(&self, walls: &[String], faces: &[Option<usize>]) -> Vec<bool> {
         let among: std::collections::HashSet<&str> = walls.iter().map(String::as_str).collect();
         let stood: Vec<bool> = self
             .owners
             .iter()
             .map(|o| matches!(o, ModelOwner::Wall(..)) && among.contains(o.id()))
             .collect();
-        (0..scan.len())
-            .map(|i| {
-                if !labels.get(i).copied().unwrap_or(false) {
-                    return false;
-                }
-                scan.point(i)
-                    .and_then(|q| self.grid.nearest(&(prior * q)))
-                    .is_some_and(|(k, _)| stood[self.grid.segments()[k].owner])
-            })
+        faces
+            .iter()
+            .map(|f| f.is_some_and(|k| stood[self.grid.segments()[k].owner]))
             .collect()
     }
 }
