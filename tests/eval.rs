@@ -120,6 +120,16 @@ fn eval_on_the_seed_site_reports_every_station_and_method() {
                     assert!(0.0 <= med && med <= p95, "{s} {m} {q}: {med} > {p95}");
                 }
             }
+            // The ICPs count their iterations and passes wherever they gave a
+            // pose; point-to-point pairs once per iteration and once more at
+            // the end (plus one per accelerated jump taken back).
+            let (it, passes) = (r["median_iterations"].as_f64(), r["median_passes"].as_f64());
+            let icp = matches!(m, "all-icp" | "all-kdt-icp" | "gb-kdt-icp" | "gb-model");
+            assert_eq!(it.is_some(), icp && with_pose > 0, "{s} {m}: {r}");
+            assert_eq!(passes.is_some(), it.is_some(), "{s} {m}: {r}");
+            if let (Some(it), Some(passes), false) = (it, passes, m == "gb-model") {
+                assert!(passes >= it + 1.0, "{s} {m}: {r}");
+            }
         }
         // fused: the wall / reflector estimates are millimetre-accurate here
         // (README: < 3 mm from the truth); 5 mm = half the tolerance.

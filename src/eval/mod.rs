@@ -118,6 +118,9 @@ pub struct EvalRow {
     /// which it gave a pose.
     #[serde(default)]
     pub median_iterations: Option<f64>,
+    /// Median passes over the points (see `MethodResult::passes`).
+    #[serde(default)]
+    pub median_passes: Option<f64>,
 }
 
 /// The site clutter of an evaluation.
@@ -243,6 +246,7 @@ struct Samples {
     errors: Vec<[f64; 2]>,
     times_ms: Vec<f64>,
     iterations: Vec<f64>,
+    passes: Vec<f64>,
 }
 
 /// Runs the experiment. `progress` is called after every station of every run
@@ -306,6 +310,7 @@ pub fn evaluate(
                 heading_p95_deg: head.map(|s| s.p95),
                 median_time_ms: Stats::of(s.times_ms.iter().copied()).map(|s| s.median),
                 median_iterations: Stats::of(s.iterations.iter().copied()).map(|s| s.median),
+                median_passes: Stats::of(s.passes.iter().copied()).map(|s| s.median),
             });
         }
     }
@@ -356,6 +361,9 @@ fn collect(record: &StationRecord, by_method: &mut [Samples]) {
         }
         if let (Some(_), Some(it)) = (m.pose.as_ref(), m.iterations) {
             s.iterations.push(it as f64);
+        }
+        if let (Some(_), Some(p)) = (m.pose.as_ref(), m.passes) {
+            s.passes.push(p as f64);
         }
     }
 }

@@ -4,7 +4,7 @@ use super::{EvalReport, EvalRow};
 use std::fmt::Write;
 
 /// The CSV columns, the same names as [`EvalRow`]'s JSON fields.
-const COLUMNS: [&str; 14] = [
+const COLUMNS: [&str; 15] = [
     "task",
     "station",
     "condition",
@@ -19,6 +19,7 @@ const COLUMNS: [&str; 14] = [
     "heading_p95_deg",
     "median_time_ms",
     "median_iterations",
+    "median_passes",
 ];
 
 /// The CSV header line (without the newline).
@@ -60,6 +61,7 @@ pub fn render_csv(report: &EvalReport) -> String {
             num(r.heading_p95_deg),
             num(r.median_time_ms),
             num(r.median_iterations),
+            num(r.median_passes),
         ];
         s += &cells.join(",");
         s.push('\n');
@@ -83,7 +85,7 @@ fn line(s: &mut String, r: &EvalRow, first: bool) {
     };
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5}",
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5} {:>6}",
         task,
         station,
         cond,
@@ -97,6 +99,7 @@ fn line(s: &mut String, r: &EvalRow, first: bool) {
         cell(r.heading_p95_deg, 3),
         cell(r.median_time_ms, 3),
         cell(r.median_iterations, 0),
+        cell(r.median_passes, 0),
     );
 }
 
@@ -105,12 +108,12 @@ pub fn render_table(report: &EvalReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>23}  {:>20}  {:>15}",
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>23}  {:>20}  {:>22}",
         "", "", "", "", "", "position error, mm", "heading error, °", "median"
     );
     let _ = writeln!(
         s,
-        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5}",
+        "{:<6} {:<7} {:>4}  {:<11} {:>7}  {:>7} {:>7} {:>7}  {:>6} {:>6} {:>6}  {:>9} {:>5} {:>6}",
         "task",
         "station",
         "cond",
@@ -123,7 +126,8 @@ pub fn render_table(report: &EvalReport) -> String {
         "median",
         "p95",
         "time, ms",
-        "iter"
+        "iter",
+        "passes"
     );
     for task in &report.tasks {
         let mut first = true;

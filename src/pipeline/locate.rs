@@ -265,6 +265,7 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
             pose: None,
             covariance: None,
             iterations: None,
+            passes: None,
             residual_m: None,
             used: None,
             time_ms: 0.0,

@@ -19,6 +19,11 @@ pub struct MethodResult {
     pub covariance: Option<[[f64; 3]; 3]>,
     /// Iterations, for iterative methods.
     pub iterations: Option<usize>,
+    /// Passes over the points (the per-point work), for the ICPs: for
+    /// point-to-point one per iteration, one per accelerated jump taken back
+    /// and the final pairing; for gb-model its association passes.
+    #[serde(default)]
+    pub passes: Option<usize>,
     /// RMS residual (walls, reflectors) or mean pair distance (scan-to-scan), metres.
     pub residual_m: Option<f64>,
     /// Points or reflectors used.

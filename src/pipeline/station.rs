@@ -136,6 +136,7 @@ fn method(name: &str, status: impl Into<String>, time_ms: f64) -> MethodResult {
         pose: None,
         covariance: None,
         iterations: None,
+        passes: None,
         residual_m: None,
         used: None,
         time_ms,
@@ -481,6 +482,7 @@ pub fn localize_station(
                 m.pose = Some(PoseXYT::from(&r.pose));
                 m.covariance = Some(rows(&r.covariance));
                 m.iterations = Some(r.iterations);
+                m.passes = Some(r.searches);
                 m.residual_m = Some(r.mean_pair_distance);
                 m.used = Some(r.pairs);
                 if r.degenerate > 0 {
@@ -546,6 +548,7 @@ pub fn localize_station(
             m.pose = Some(PoseXYT::from(&reg.pose));
             m.covariance = Some(rows(&reg.covariance));
             m.iterations = Some(reg.iterations);
+            m.passes = Some(reg.associations);
             m.residual_m = Some(reg.rms_residual);
             m.used = Some(reg.inliers);
             walls_used = reg
