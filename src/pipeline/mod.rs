@@ -26,7 +26,6 @@ pub use station::{ExtraMethods, PreviousStation, StationFix, StationParams, loca
 use crate::geom::{Point, Pose, PoseXYT, pose};
 use crate::lidar::{Scan, ScanFileError, SimParams, draw_true_pose, read_scan_csv, simulate_scan};
 use crate::localize::fusion::Malobal;
-use crate::localize::icp::WallModel;
 use crate::plan::{Fixed, Geometry, Reflector, Source};
 use crate::sequence::{Project, Scene};
 use crate::verify::verify_placement;
@@ -338,12 +337,13 @@ impl<'a> Runner<'a> {
             &project.tolerance,
         );
 
-        // As-built check of the walls in view, at the final estimate.
+        // As-built check of the walls in view, at the final estimate, on the
+        // station's model (a return off a fixed structure beside a wall then
+        // counts for neither).
         let as_built = match &estimate_kept {
             Some(e) => {
-                let model = WallModel::new(&scene, false, &[], 0.3);
                 let pts = crate::localize::icp::building_points(&scan, lidar.intensity_threshold);
-                wall_deviations(&model, &pts, &e.pose, self.params.as_built_tolerance_m)
+                wall_deviations(&fix.model, &pts, &e.pose, self.params.as_built_tolerance_m)
             }
             None => Vec::new(),
         };

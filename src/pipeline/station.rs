@@ -104,6 +104,10 @@ pub struct StationFix {
     pub reflector_matches: Vec<(String, Point)>,
     /// This station's points, for the next station's scan-to-scan methods.
     pub previous: PreviousStation,
+    /// The drawing's model of the scene it localized in (its walls, and its
+    /// fixed structures when matched): for checks at the final pose, so that
+    /// a station builds its lookup grid once.
+    pub model: WallModel,
 }
 
 /// The gate of gb-model's lookup grid, metres: as far as a scan point may
@@ -663,6 +667,7 @@ pub fn localize_station(
             walls: scene.walls.iter().map(|w| w.id.clone()).collect(),
             matched_building_points: matched_building.len(),
         },
+        model,
     }
 }
 
