@@ -220,3 +220,84 @@ fn building_points_labelled_from_the_plan_are_the_wall_returns() {
         }
     }
 }
+
+/// A model kept to a region (`WallModel::within`, what the pipeline builds
+/// around a station: the lidar's reach) holds exactly the structures that
+/// meet it, and localizes as the whole site's model does when the region
+/// covers the lidar's reach.
+#[test]
+fn a_model_kept_to_the_lidars_reach_localizes_as_the_whole_sites() {
+    use plansight::geom::{Aabb, Point};
+    let p = project("demo-floor");
+    let k = p.tasks.len() - 1;
+    let scene = p.scene_at(k);
+    let planned = p.tasks[k].planned;
+    let boxed = |r: f64| {
+        let c = Point::from(planned.translation.vector);
+        let mut b = Aabb::empty();
+        b.extend(&Point::new(c.x - r, c.y - r));
+        b.extend(&Point::new(c.x + r, c.y + r));
+        b
+    };
+    let whole = WallModel::new(&scene, true, &[], 0.3);
+    // A 3 m box: some walls in, some out, by their bounding boxes.
+    let near = boxed(3.0);
+    let small = WallModel::within(&scene, true, &[], 0.3, Some(&near));
+    let ids = |m: &WallModel| {
+        let mut v: Vec<String> = m
+            .grid()
+            .segments()
+            .iter()
+            .map(|s| m.owner(s.owner).id().to_string())
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let mut expected: Vec<String> = scene
+        .walls
+        .iter()
+        .filter(|w| near.intersects(&w.geometry.aabb()))
+        .map(|w| w.id.clone())
+        .chain(
+            scene
+                .fixed
+                .iter()
+                .filter(|f| near.intersects(&f.geometry.aabb()))
+                .map(|f| f.id.clone()),
+        )
+        .collect();
+    expected.sort();
+    expected.dedup();
+    assert_eq!(ids(&small), expected);
+    assert!(
+        !expected.is_empty() && expected.len() < ids(&whole).len(),
+        "the 3 m box should keep some structures and drop others: {expected:?}"
+    );
+
+    // The reach of a 6 m lidar (as the pipeline sizes it: range + 2 m): the
+    // same registration as on the whole site, from fewer structures.
+    let mut lidar = p.lidar.clone();
+    lidar.max_range_m = 6.0;
+    let reach = WallModel::within(
+        &scene,
+        true,
+        &[],
+        0.3,
+        Some(&boxed(lidar.max_range_m + 2.0)),
+    );
+    assert!(ids(&reach).len() < ids(&whole).len(), "{:?}", ids(&reach));
+    let caster = SceneCaster::new(&scene);
+    let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), 5);
+    let scan = simulate_scan(&caster, &truth, &lidar, &SimParams::default(), 5).scan;
+    let params = PointToLineParams {
+        sigma_m: p.lidar.range_sigma_m,
+        ..Default::default()
+    };
+    let run = |m: &WallModel| {
+        locate_on_walls(m, &scan, &planned, lidar.intensity_threshold, &params).unwrap()
+    };
+    let (a, b) = (run(&whole), run(&reach));
+    assert!((a.pose.translation.vector - b.pose.translation.vector).norm() < 1e-9);
+    assert!(wrap_angle(a.pose.rotation.angle() - b.pose.rotation.angle()).abs() < 1e-12);
+}

@@ -114,6 +114,21 @@ pub struct StationFix {
 /// start from its face.
 const GB_MODEL_GATE_M: f64 = 0.3;
 
+/// How far off its station a robot may stand and still be matched, metres:
+/// the station's model covers the lidar's range around the station plus this.
+const OFF_STATION_M: f64 = 2.0;
+
+/// The box a lidar at `station` can see into (its range, plus the margin
+/// the robot may stand off the station).
+fn lidar_reach(station: &Pose, lidar: &LidarModel) -> crate::geom::Aabb {
+    let c = Point::from(station.translation.vector);
+    let r = lidar.max_range_m + OFF_STATION_M;
+    let mut b = crate::geom::Aabb::empty();
+    b.extend(&Point::new(c.x - r, c.y - r));
+    b.extend(&Point::new(c.x + r, c.y + r));
+    b
+}
+
 /// The label tolerance around a reflector fix: three standard deviations of
 /// its position and heading, plus the range noise, and never under 2 cm / 0.1°
 /// (a fix's covariance is optimistic when only a few reflectors fit).
@@ -412,7 +427,15 @@ pub fn localize_station(
 
     // The drawing's model of this scene state, built once: it labels the Gb
     // points here and is gb-model's first target.
-    let (model, t_model) = timed(|| WallModel::new(scene, params.use_fixed, &[], GB_MODEL_GATE_M));
+    // Around the station, and around the reflector fix where it puts the
+    // robot elsewhere (a prior far off, `locate --prior`).
+    let (model, t_model) = timed(|| {
+        let mut reach = lidar_reach(planned, lidar);
+        if let Some(e) = &refl_est {
+            reach.merge(&lidar_reach(&e.pose, lidar));
+        }
+        WallModel::within(scene, params.use_fixed, &[], GB_MODEL_GATE_M, Some(&reach))
+    });
     // Gb points, labelled at the best pose there is: the reflector fix (as in
     // the paper's Algorithm 1, which starts from it), else the plan.
     let (label_pose, label_tolerance) = match &refl_est {

@@ -41,6 +41,21 @@ impl WallModel {
     /// when `include_fixed` (they are in the drawing too), leaving out the walls
     /// whose ids are in `exclude` (e.g. flagged as built off-plan).
     pub fn new(scene: &Scene, include_fixed: bool, exclude: &[String], gate_m: f64) -> WallModel {
+        Self::within(scene, include_fixed, exclude, gate_m, None)
+    }
+
+    /// [`new`](Self::new), keeping only the structures whose bounding box
+    /// meets `region` (when given): e.g. what a lidar can reach from a
+    /// station. On a site far larger than the lidar's reach the lookup grid
+    /// then covers the reach, not the site.
+    pub fn within(
+        scene: &Scene,
+        include_fixed: bool,
+        exclude: &[String],
+        gate_m: f64,
+        region: Option<&crate::geom::Aabb>,
+    ) -> WallModel {
+        let inside = |g: &crate::plan::Geometry| region.is_none_or(|r| r.intersects(&g.aabb()));
         let mut owners = Vec::new();
         let mut segs: Vec<ModelSegment> = Vec::new();
         let mut add = |owner: ModelOwner, g: &crate::plan::Geometry| {
@@ -73,13 +88,15 @@ impl WallModel {
             }
         };
         for (i, w) in scene.walls.iter().enumerate() {
-            if !exclude.iter().any(|e| e == &w.id) {
+            if !exclude.iter().any(|e| e == &w.id) && inside(&w.geometry) {
                 add(ModelOwner::Wall(i, w.id.clone()), &w.geometry);
             }
         }
         if include_fixed {
             for (i, f) in scene.fixed.iter().enumerate() {
-                add(ModelOwner::Fixed(i, f.id.clone()), &f.geometry);
+                if inside(&f.geometry) {
+                    add(ModelOwner::Fixed(i, f.id.clone()), &f.geometry);
+                }
             }
         }
         drop_shared_faces(&mut segs);
