@@ -6,7 +6,7 @@ use plansight::lidar::{SimParams, draw_true_pose, simulate_scan};
 use plansight::localize::icp::{LabelTolerance, WallModel};
 use plansight::pipeline::{ExtraMethods, Runner, ScanSource};
 use plansight::sequence::Project;
-use plansight::visibility::SceneCaster;
+use plansight::visibility::{SceneCaster, Target};
 
 fn project(name: &str) -> Project {
     Project::load(format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
@@ -30,30 +30,30 @@ fn gb_points_on_walls_built_since_the_previous_station_are_left_out() {
         let stood_ids: Vec<String> = before.walls.iter().map(|w| w.id.clone()).collect();
         let planned = p.tasks[k1].planned;
         let truth = draw_true_pose(&planned, 0.03, 1f64.to_radians(), 7 + k1 as u64);
-        let scan = simulate_scan(
+        let sim = simulate_scan(
             &SceneCaster::new(&now),
             &truth,
             &p.lidar,
             &SimParams::default(),
             7,
-        )
-        .scan;
-        // Labelled at the truth (every return judged by the wall it lies
-        // on), and at the plan (up to 30 mm / 1° off it: a return near the
-        // joint of an old and a new wall may lie nearer the wrong one there).
-        // Allowed misjudged, per cent.
+        );
+        let scan = &sim.scan;
+        // Labelled at the truth, and at the plan (up to 30 mm / 1° off it: a
+        // return near the joint of an old and a new wall may lie nearer the
+        // wrong one there). At the truth only the range noise (σ 10 mm) can
+        // put a return nearer another wall's face. Allowed misjudged, per cent.
         let at_truth = LabelTolerance {
             base_m: 0.035,
             per_metre: 0.0,
         };
         for (label_pose, tol, allowed) in
-            [(truth, at_truth, 0.0), (planned, LabelTolerance::PLAN, 4.0)]
+            [(truth, at_truth, 1.0), (planned, LabelTolerance::PLAN, 4.0)]
         {
-            let faces = m1.building_faces(&scan, &label_pose, p.lidar.intensity_threshold, &tol);
+            let faces = m1.building_faces(scan, &label_pose, p.lidar.intensity_threshold, &tol);
             let labels: Vec<bool> = faces.iter().map(Option::is_some).collect();
             let kept = m1.on_walls_among(&stood_ids, &faces);
-            // The known answer: the wall each labelled return truly lies on
-            // (its nearest face at the true pose), and whether it stood before.
+            // The known answer, from the simulator: the wall each labelled
+            // return truly came from, and whether it stood before.
             let (mut wrong, mut kept_n, mut labelled) = (0usize, 0usize, 0usize);
             for i in 0..scan.len() {
                 if !labels[i] {
@@ -61,10 +61,10 @@ fn gb_points_on_walls_built_since_the_previous_station_are_left_out() {
                     continue;
                 }
                 labelled += 1;
-                let q = truth * scan.point(i).unwrap();
-                let (seg, _) = m1.grid().nearest(&q).unwrap();
-                let id = m1.owner(m1.grid().segments()[seg].owner).id();
-                let stood = before.walls.iter().any(|w| w.id == id);
+                let stood = match sim.truth[i] {
+                    Some(Target::Wall(w)) => before.walls.iter().any(|b| b.id == now.walls[w].id),
+                    _ => false,
+                };
                 wrong += usize::from(kept[i] != stood);
                 kept_n += usize::from(kept[i]);
             }
