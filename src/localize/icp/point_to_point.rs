@@ -209,7 +209,7 @@ pub fn register_points_to_points(
             }
         }
         if let Some((plain, e_plain)) = fallback.take()
-            && gated_error(&d2s, source.len(), max_d2) > e_plain
+            && gated_error(d2s.iter().copied(), source.len(), max_d2) > e_plain
         {
             // The jump did worse than the plain step would have: take that.
             [x, y, th] = plain;
@@ -249,11 +249,8 @@ pub fn register_points_to_points(
                 // The plain step's error, on this iteration's pairs and gate:
                 // the fresh pairs at the plain step could only do better.
                 let plain = pose(x, y, th);
-                let d2: Vec<f64> = pairs
-                    .iter()
-                    .map(|(s, q)| (plain * s - q).norm_squared())
-                    .collect();
-                fallback = Some(([x, y, th], gated_error(&d2, source.len(), max_d2)));
+                let d2 = pairs.iter().map(|(s, q)| (plain * s - q).norm_squared());
+                fallback = Some(([x, y, th], gated_error(d2, source.len(), max_d2)));
                 [x, y, th] = [next[0], next[1], wrap_angle(next[2])];
             }
         }
@@ -280,9 +277,9 @@ pub fn register_points_to_points(
 /// The truncated quadratic error that the gated pairing minimizes: the mean
 /// over all `n` source points of the squared pair distance, capped at the
 /// gate (an unpaired point counts as at the gate).
-fn gated_error(d2: &[f64], n: usize, max_d2: f64) -> f64 {
-    let paired: f64 = d2.iter().map(|d| d.min(max_d2)).sum();
-    (paired + n.saturating_sub(d2.len()) as f64 * max_d2) / n.max(1) as f64
+fn gated_error(d2: impl Iterator<Item = f64>, n: usize, max_d2: f64) -> f64 {
+    let (sum, paired) = d2.fold((0.0, 0usize), |(s, k), d| (s + d.min(max_d2), k + 1));
+    (sum + n.saturating_sub(paired) as f64 * max_d2) / n.max(1) as f64
 }
 
 /// Anderson acceleration of the ICP step u ↦ G(u) on the state (x, y, r·θ),
