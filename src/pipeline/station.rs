@@ -631,6 +631,7 @@ pub fn localize_station(
             &fix,
             &detections,
             scene,
+            &model,
             &wall_points,
             lidar,
             params,
@@ -759,6 +760,7 @@ fn fuse_with_integrity(
     fix: &ReflectorFix,
     detections: &[Detection],
     scene: &Scene,
+    model: &WallModel,
     wall_points: &[Point],
     lidar: &LidarModel,
     params: &StationParams,
@@ -808,6 +810,7 @@ fn fuse_with_integrity(
                 fix,
                 detections,
                 scene,
+                model,
                 wall_points,
                 lidar,
                 params,
@@ -827,6 +830,7 @@ fn resolve_conflict(
     fix: &ReflectorFix,
     detections: &[Detection],
     scene: &Scene,
+    model: &WallModel,
     wall_points: &[Point],
     lidar: &LidarModel,
     params: &StationParams,
@@ -902,9 +906,8 @@ fn resolve_conflict(
     if let (Some(rp), Some(r), FixStatus::Ok | FixStatus::Weak(WeakReason::TwoReflectors)) =
         (fix.pose, reflector_estimate(fix), &fix.status)
     {
-        let model = WallModel::new(scene, params.use_fixed, &[], GB_MODEL_GATE_M);
         let mut off =
-            super::as_built::wall_deviations(&model, wall_points, &rp, params.wall_outlier_m);
+            super::as_built::wall_deviations(model, wall_points, &rp, params.wall_outlier_m);
         off.retain(|d| d.flagged);
         off.sort_by(|a, b| b.offset_m.abs().total_cmp(&a.offset_m.abs()));
         off.truncate(3);
@@ -914,7 +917,7 @@ fn resolve_conflict(
             // The off-plan walls' own points go with them: offered to the walls
             // left, they would match those walls' ends and pull the pose.
             let off_ids: Vec<&str> = off.iter().map(|d| d.wall.as_str()).collect();
-            let points_left = points_away_from(&model, wall_points, &rp, &off_ids);
+            let points_left = points_away_from(model, wall_points, &rp, &off_ids);
             let walls_left = match gb_model_robust(&rest, None, &points_left, &rp, lidar, params).0
             {
                 Ok((reg, _)) => Some(PoseEstimate {
