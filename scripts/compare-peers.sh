@@ -7,8 +7,9 @@
 # Builds plansight (release), makes the peers' clouds into a temp dir, times
 #   1. scan -> model: plansight icp SOURCE --segments segments.csv (gb-model),
 #      the peers against model.csv (the same walls sampled every 1 cm);
-#   2. scan -> scan:  plansight icp SOURCE TARGET (all-kdt-icp), the peers on
-#      the same two clouds;
+#   2. scan -> scan:  plansight icp SOURCE TARGET (all-kdt-icp), voxel-
+#      downsampled (its default) and on every point (--no-downsample, as the
+#      peers match), the peers on the same two clouds;
 # each --repeat 30 under taskset, the peers with --threads 1, and prints one
 # table: method, median ms, iterations, error against the truth, ratio of the
 # method's median to plansight's.
@@ -49,6 +50,8 @@ echo "== plansight icp, scan -> model (gb-model on segments.csv)" >&2
 echo "== plansight icp, scan -> scan (all-kdt-icp)" >&2
 "${PIN[@]}" "$BIN" icp source.csv target.csv --init "$(init scan_to_scan)" \
     --repeat "$REPEAT" --json >plansight-scan.json
+"${PIN[@]}" "$BIN" icp source.csv target.csv --init "$(init scan_to_scan)" --no-downsample \
+    --repeat "$REPEAT" --json >plansight-scan-every.json
 echo "== peers, scan -> model" >&2
 "${PIN[@]}" "$PY" "$PEERS_DIR/icp_peers.py" --source source.csv --target model.csv --init-from-truth \
     --truth truth.json --truth-key scan_to_model --repeats "$REPEAT" --threads 1 \
@@ -83,15 +86,23 @@ print(f"# clouds: {truth['generator']['n_source']} source points, "
       f"{truth['generator']['n_target']} target points, {truth['generator']['n_model']} model points")
 print(f"{'case':<14} {'method':<22} {'median ms':>10} {'iter':>5} {'err mm':>8} {'err mdeg':>9} {'× plansight':>12}")
 for case, key, tkey, mine, peers in [
-    ("scan->model", "scan_to_model", "T_world_source", "plansight-model.json", "peers-model.json"),
-    ("scan->scan", "scan_to_scan", "T_target_source", "plansight-scan.json", "peers-scan.json"),
+    ("scan->model", "scan_to_model", "T_world_source", ["plansight-model.json"], "peers-model.json"),
+    ("scan->scan", "scan_to_scan", "T_target_source",
+     ["plansight-scan.json", "plansight-scan-every.json"], "peers-scan.json"),
 ]:
     t = truth[key][tkey]
-    p = json.load(open(mine))
+    mine = [json.load(open(f)) for f in mine]
+    p = mine[0]
     base = p["median_ms"]
-    rows = [(f"plansight {p['method']}", p["median_ms"], p["iterations"],
-             math.hypot(p["x"] - t[0], p["y"] - t[1]) * 1e3,
-             math.degrees(wrap(p["theta"] - t[2])) * 1e3)]
+    rows = []
+    for q in mine:
+        kept = q.get("kept")
+        label = "  --no-downsample" if q is not p else f"plansight {q['method']}"
+        rows.append((label, q["median_ms"], q["iterations"],
+                     math.hypot(q["x"] - t[0], q["y"] - t[1]) * 1e3,
+                     math.degrees(wrap(q["theta"] - t[2])) * 1e3))
+        if kept:
+            print(f"# {label}: {kept[0]} source and {kept[1]} target points matched", file=sys.stderr)
     failed = []
     for r in json.load(open(peers))["results"]:
         if not r.get("available") or "error" in r:

@@ -264,6 +264,10 @@ enum Command {
         /// iteration as written (more iterations, an answer as near the truth).
         #[arg(long)]
         no_accelerate: bool,
+        /// Point-to-point methods: match every point, as the peers do (no
+        /// voxel downsampling: slower, no more accurate on 10 mm noise).
+        #[arg(long)]
+        no_downsample: bool,
         /// Print one JSON object (x, y, theta, iterations, median_ms, ...).
         #[arg(long)]
         json: bool,
@@ -471,6 +475,7 @@ fn run(opts: Opts) -> Result<Outcome> {
             max_corr,
             max_iter,
             no_accelerate,
+            no_downsample,
             json,
         } => {
             let report = plansight::localize::icp::register_cloud_files(
@@ -484,6 +489,7 @@ fn run(opts: Opts) -> Result<Outcome> {
                     max_correspondence_m: max_corr,
                     max_iterations: max_iter,
                     accelerate: !no_accelerate,
+                    downsample: !no_downsample,
                 },
             )?;
             if json {

@@ -139,20 +139,24 @@ fn eval_on_the_seed_site_reports_every_station_and_method() {
         assert!(f["heading_median_deg"].as_f64().unwrap() < 0.25, "{f}");
         assert!(f["median_time_ms"].as_f64().unwrap() >= 0.0);
     }
-    // Brute-force neighbours cost more than the k-d tree on the same points.
-    let t = |s: &str, m: &str| {
-        by_key[&(s.to_string(), m.to_string())]["median_time_ms"]
-            .as_f64()
-            .unwrap()
-    };
-    let slower = STATIONS[1..]
-        .iter()
-        .filter(|s| t(s, "all-icp") > t(s, "all-kdt-icp"))
-        .count();
-    assert!(
-        slower >= 4,
-        "all-icp slower than all-kdt-icp at {slower}/5 stations"
-    );
+    // Brute force and the k-d tree find the same neighbours, so all-icp and
+    // all-kdt-icp end at the same poses after the same iterations (their
+    // times are the benches' business).
+    let f =
+        |s: &str, m: &str, k: &str| by_key[&(s.to_string(), m.to_string())][k].as_f64().unwrap();
+    for s in &STATIONS[1..] {
+        for k in [
+            "position_median_mm",
+            "heading_median_deg",
+            "median_iterations",
+        ] {
+            let (brute, tree) = (f(s, "all-icp", k), f(s, "all-kdt-icp", k));
+            assert!(
+                (brute - tree).abs() < 1e-9,
+                "{s} {k}: {brute} against {tree}"
+            );
+        }
+    }
 
     // The CSV holds the same numbers as the JSON, row for row.
     let csv = std::fs::read_to_string(ev.join("eval.csv")).unwrap();

@@ -55,6 +55,10 @@ fn write(dir: &Path, name: &str, header: &str, rows: impl Iterator<Item = String
     p
 }
 
+fn v_u64(v: &serde_json::Value, key: &str) -> Option<u64> {
+    v[key].as_u64()
+}
+
 fn json(out: &std::process::Output) -> serde_json::Value {
     assert!(
         out.status.success(),
@@ -168,6 +172,28 @@ fn every_method_recovers_the_pose_against_segments_or_a_cloud() {
     assert!(
         plain["iterations"].as_u64() >= fast["iterations"].as_u64(),
         "{plain} against {fast}"
+    );
+
+    // Downsampled by default: the 2 mm target to its 2 cm voxels' centroids;
+    // with --no-downsample every point is matched. Both near the truth.
+    let every = run(&["--no-downsample"]);
+    let kept = |v: &serde_json::Value| (v["kept"][0].as_u64(), v["kept"][1].as_u64());
+    assert_eq!(
+        kept(&every),
+        (
+            v_u64(&every, "source_points"),
+            v_u64(&every, "target_items")
+        ),
+        "{every}"
+    );
+    let (_, t) = kept(&fast);
+    assert!(
+        t.unwrap() * 5 < v_u64(&fast, "target_items").unwrap(),
+        "{fast}"
+    );
+    assert!(
+        (every["x"].as_f64().unwrap() - truth.0).abs() < 3e-3,
+        "{every}"
     );
 
     // Text output names the method and the timing.

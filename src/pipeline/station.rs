@@ -463,7 +463,7 @@ pub fn localize_station(
             &prior,
             &PointToPointParams {
                 search,
-                ..Default::default()
+                ..PointToPointParams::for_range_noise(lidar.range_sigma_m)
             },
         )
     };

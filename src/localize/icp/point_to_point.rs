@@ -44,10 +44,39 @@ pub struct PointToPointParams {
     /// fraction of a millimetre of each other. `false` runs the iteration as
     /// the paper has it.
     pub accelerate: bool,
+    /// Source downsampling, metres (0 = every point): the first return in
+    /// each voxel of this size is kept (KISS-ICP's rule). A wall beside the
+    /// robot carries a point every 1.5 mm (0.17° at 0.5 m), a neighbour
+    /// search each: kept, it outweighs the whole room in both time and pull.
+    /// Points are kept as measured, so a wall's end stays where it was seen.
+    pub source_voxel_m: f64,
+    /// Target downsampling, metres (0 = every point): the centroid of each
+    /// voxel of this size. In a dense noisy target the nearest neighbour is
+    /// nearly any point of the noise band, so point-to-point ICP creeps (a
+    /// few per cent of the remaining error per iteration); a voxel's
+    /// centroid lies within σ/√m of the wall, and the pull is back.
+    pub target_voxel_m: f64,
 }
 
 impl Default for PointToPointParams {
+    /// The defaults, downsampled for the paper's lidar (10 mm range noise).
     fn default() -> Self {
+        PointToPointParams::for_range_noise(0.010)
+    }
+}
+
+impl PointToPointParams {
+    /// The defaults with the voxels set for a lidar of range noise `sigma_m`:
+    /// source ¾σ, target 2σ (σ = 0: no downsampling). Measured on the seed
+    /// site (40 seeded runs, 30 mm / 1° priors): ¾σ keeps gb-kdt-icp as
+    /// accurate as on every point (1σ costs it 0.25° at e, where one plate
+    /// is all it sees); a 2σ target averages the noise band down to a line.
+    pub fn for_range_noise(sigma_m: f64) -> Self {
+        let sigma = if sigma_m.is_finite() {
+            sigma_m.max(0.0)
+        } else {
+            0.0
+        };
         PointToPointParams {
             max_pair_distance_m: 0.3,
             min_pair_distance_m: 0.05,
@@ -56,6 +85,8 @@ impl Default for PointToPointParams {
             tol_rotation_rad: 1e-7,
             search: NeighbourSearch::KdTree,
             accelerate: true,
+            source_voxel_m: 0.75 * sigma,
+            target_voxel_m: 2.0 * sigma,
         }
     }
 }
@@ -78,6 +109,8 @@ pub struct PointRegistration {
     pub rms_pair_distance: f64,
     /// Pairs used in the last iteration.
     pub pairs: usize,
+    /// Source and target points matched, after downsampling.
+    pub kept: (usize, usize),
     /// Covariance of (x, y, θ) from the final pairs, each constraining the pose
     /// only across the target's local surface (its normal from neighbouring
     /// target points): a point-to-point Hessian would claim a straight wall
@@ -170,6 +203,19 @@ pub fn register_points_to_points(
     if !(x.is_finite() && y.is_finite() && th.is_finite()) {
         return Err(PointIcpError::BadInput("the prior pose is not finite"));
     }
+    let (source_kept, target_kept);
+    let source = if params.source_voxel_m > 0.0 {
+        source_kept = first_per_voxel(source, params.source_voxel_m);
+        &source_kept[..]
+    } else {
+        source
+    };
+    let target = if params.target_voxel_m > 0.0 {
+        target_kept = voxel_centroids(target, params.target_voxel_m);
+        &target_kept[..]
+    } else {
+        target
+    };
     let search = match params.search {
         NeighbourSearch::BruteForce => Search::Brute(target),
         NeighbourSearch::KdTree => {
@@ -269,9 +315,48 @@ pub fn register_points_to_points(
         mean_pair_distance: mean,
         rms_pair_distance: rms,
         pairs: pairs.len(),
+        kept: (source.len(), target.len()),
         covariance,
         degenerate,
     })
+}
+
+/// The voxel of side `size` holding `p`.
+fn voxel(p: &Point, size: f64) -> (i64, i64) {
+    // `as` saturates: a point beyond ±9e18 voxels shares the edge voxel.
+    ((p.x / size).floor() as i64, (p.y / size).floor() as i64)
+}
+
+/// The first point in each voxel of side `size`, in their order (points
+/// that are not finite are left out).
+pub fn first_per_voxel(points: &[Point], size: f64) -> Vec<Point> {
+    let mut seen = hashbrown::HashSet::with_capacity(points.len());
+    points
+        .iter()
+        .filter(|p| p.coords.iter().all(|v| v.is_finite()) && seen.insert(voxel(p, size)))
+        .copied()
+        .collect()
+}
+
+/// The centroid of the points in each voxel of side `size`, in the order the
+/// voxels are first met (a scan's centroids stay in scan order, which the
+/// surface normals of the covariance rely on; points that are not finite
+/// are left out).
+pub fn voxel_centroids(points: &[Point], size: f64) -> Vec<Point> {
+    let mut slot = hashbrown::HashMap::with_capacity(points.len());
+    let mut sums: Vec<(Vec2, f64)> = Vec::with_capacity(points.len());
+    for p in points
+        .iter()
+        .filter(|p| p.coords.iter().all(|v| v.is_finite()))
+    {
+        let k = *slot.entry(voxel(p, size)).or_insert_with(|| {
+            sums.push((Vec2::zeros(), 0.0));
+            sums.len() - 1
+        });
+        sums[k].0 += p.coords;
+        sums[k].1 += 1.0;
+    }
+    sums.into_iter().map(|(s, n)| Point::from(s / n)).collect()
 }
 
 /// The truncated quadratic error that the gated pairing minimizes: the mean
@@ -458,6 +543,15 @@ fn surface_covariance(
 mod tests {
     use super::*;
 
+    /// The paper's iteration on every point: what the exactness tests check.
+    fn every_point() -> PointToPointParams {
+        PointToPointParams {
+            source_voxel_m: 0.0,
+            target_voxel_m: 0.0,
+            ..Default::default()
+        }
+    }
+
     fn l_shape() -> Vec<Point> {
         let mut v = Vec::new();
         for i in 0..200 {
@@ -487,7 +581,7 @@ mod tests {
         for search in [NeighbourSearch::BruteForce, NeighbourSearch::KdTree] {
             let p = PointToPointParams {
                 search,
-                ..Default::default()
+                ..every_point()
             };
             let r = register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap();
             assert!(r.converged);
@@ -520,7 +614,7 @@ mod tests {
             &Pose::identity(),
             &PointToPointParams {
                 max_iterations: 200,
-                ..Default::default()
+                ..every_point()
             },
         )
         .unwrap();
@@ -654,7 +748,7 @@ mod tests {
             let p = PointToPointParams {
                 accelerate,
                 max_iterations: 200,
-                ..Default::default()
+                ..every_point()
             };
             register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap()
         };
@@ -695,5 +789,82 @@ mod tests {
             fast.searches,
             plain.searches
         );
+    }
+
+    #[test]
+    fn voxels_keep_the_first_point_and_the_centroid_in_scan_order() {
+        let pts = [
+            Point::new(0.001, 0.001),
+            Point::new(0.004, 0.002),
+            Point::new(0.012, 0.001),
+            Point::new(f64::NAN, 0.0),
+            Point::new(0.003, 0.009),
+            Point::new(-0.001, 0.0),
+        ];
+        // 1 cm voxels: (0,0) holds the first, second and fifth point.
+        assert_eq!(first_per_voxel(&pts, 0.01), vec![pts[0], pts[2], pts[5]]);
+        let c = voxel_centroids(&pts, 0.01);
+        assert_eq!(c.len(), 3);
+        let mean = (pts[0].coords + pts[1].coords + pts[4].coords) / 3.0;
+        assert!((c[0].coords - mean).norm() < 1e-15);
+        assert_eq!((c[1], c[2]), (pts[2], pts[5]));
+    }
+
+    #[test]
+    fn downsampled_clouds_register_as_near_the_truth_in_fewer_passes() {
+        // A room scanned every 2 mm with 10 mm of noise: a target so dense
+        // that a point's nearest neighbour is nearly any of the noise band,
+        // so that the iteration creeps.
+        let src = noisy_room(0.002, 0.0, 3);
+        let truth = pose(0.02, -0.015, 0.6f64.to_radians());
+        let tgt: Vec<Point> = noisy_room(0.002, 0.5, 4)
+            .iter()
+            .map(|q| truth * q)
+            .collect();
+        let run = |p: PointToPointParams| {
+            let p = PointToPointParams {
+                max_iterations: 200,
+                ..p
+            };
+            register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap()
+        };
+        let (all, down) = (run(every_point()), run(PointToPointParams::default()));
+        let off = |r: &PointRegistration| {
+            (
+                (r.pose.translation.vector - truth.translation.vector).norm(),
+                wrap_angle(r.pose.rotation.angle() - truth.rotation.angle()).abs(),
+            )
+        };
+        let ((ea, ha), (ed, hd)) = (off(&all), off(&down));
+        eprintln!(
+            "every point: {} pairs, {} passes, {:.2} mm {:.4}°; downsampled: {} pairs, {} passes, {:.2} mm {:.4}°",
+            all.pairs,
+            all.searches,
+            ea * 1e3,
+            ha.to_degrees(),
+            down.pairs,
+            down.searches,
+            ed * 1e3,
+            hd.to_degrees()
+        );
+        assert!(down.converged);
+        // Fewer points (the noise band spreads a wall's points over several
+        // voxels across it) and under half the passes.
+        assert!(
+            5 * down.pairs < 4 * all.pairs,
+            "{} of {} pairs",
+            down.pairs,
+            all.pairs
+        );
+        assert!(
+            2 * down.searches <= all.searches,
+            "{} against {} passes",
+            down.searches,
+            all.searches
+        );
+        // Both near the truth, as far as the sampling lets point-to-point
+        // ICP come (the acceleration test's bound): every point 1.1 mm,
+        // downsampled 2.4 mm here.
+        assert!(ea.max(ed) < 3e-3 && ha.max(hd) < 0.03f64.to_radians());
     }
 }

@@ -96,6 +96,9 @@ pub struct CloudRegistration {
     /// Point-to-point methods: Anderson acceleration (the default; `false`
     /// runs the paper's iteration as written).
     pub accelerate: bool,
+    /// Point-to-point methods: voxel downsampling of both clouds (the
+    /// default; `false` matches every point, as the peers do).
+    pub downsample: bool,
 }
 
 /// The estimate and its timing.
@@ -129,6 +132,10 @@ pub struct CloudRegistrationReport {
     pub source_points: usize,
     /// Points in the target cloud, or segments in the model.
     pub target_items: usize,
+    /// Point-to-point methods: the source and target points left to match
+    /// after voxel downsampling.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kept: Option<(usize, usize)>,
 }
 
 impl CloudRegistrationReport {
@@ -136,7 +143,7 @@ impl CloudRegistrationReport {
     pub fn render_text(&self) -> String {
         format!(
             "{}: x {:.6} m  y {:.6} m  theta {:.7} rad ({:.5}°)  {} iterations, {} passes{}\n\
-             median {:.3} ms over {} runs (prep {:.3} ms); {} source points, {} target {}\n",
+             median {:.3} ms over {} runs (prep {:.3} ms); {} source points, {} target {}{}\n",
             self.method,
             self.x,
             self.y,
@@ -158,6 +165,10 @@ impl CloudRegistrationReport {
                 "segments"
             } else {
                 "points"
+            },
+            match self.kept {
+                Some((s, t)) => format!(" ({s} and {t} after voxel downsampling)"),
+                None => String::new(),
             },
         )
     }
@@ -206,7 +217,7 @@ pub fn register_cloud_files(
             times.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     };
-    let (est, (iterations, passes), converged, prep_ms, target_items) = match method {
+    let (est, (iterations, passes), converged, prep_ms, target_items, kept) = match method {
         CloudMethod::PointToLine => {
             let path = req
                 .segments
@@ -240,6 +251,7 @@ pub fn register_cloud_files(
                 r.converged,
                 prep,
                 segs.len(),
+                None,
             )
         }
         CloudMethod::AllIcp | CloudMethod::AllKdtIcp => {
@@ -255,6 +267,16 @@ pub fn register_cloud_files(
                     .unwrap_or(defaults.max_pair_distance_m),
                 max_iterations: req.max_iterations.unwrap_or(defaults.max_iterations),
                 accelerate: req.accelerate,
+                source_voxel_m: if req.downsample {
+                    defaults.source_voxel_m
+                } else {
+                    0.0
+                },
+                target_voxel_m: if req.downsample {
+                    defaults.target_voxel_m
+                } else {
+                    0.0
+                },
                 search: if method == CloudMethod::AllIcp {
                     NeighbourSearch::BruteForce
                 } else {
@@ -273,6 +295,7 @@ pub fn register_cloud_files(
                 r.converged,
                 0.0,
                 target.len(),
+                Some(r.kept),
             )
         }
     };
@@ -296,6 +319,7 @@ pub fn register_cloud_files(
         repeats: repeat,
         source_points: source.len(),
         target_items,
+        kept,
     })
 }
 
