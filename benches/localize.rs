@@ -24,12 +24,12 @@
 //!   (`WallModel::building_mask`, `LabelTolerance::PLAN`). The printed lines
 //!   give the point counts, pairs, iterations and nearest-neighbour passes,
 //!   and the errors. The seed pairs e→g, g→i, i→k also run in a room
-//!   (`--room 2`: the paper's lab). Measured 2026-12-17 (session 5, one run:
-//!   ±30–50 % host noise), all/gb: room 3.1 (e→g), 1.4 (g→i), 0.73 (i→k:
-//!   Gb 50 iterations from the 30 mm / 1° prior); bare seed g→i 1.3, with 40
-//!   items 2.1; S5→S6 bare 2.4, 40 items 2.7 (gb-kdt-icp 106 mm off); S7→S8
-//!   bare 1.8, 40 items 0.7–1.5 over two runs, 160 items 2.1 (README
-//!   "Accuracy and speed" has the table);
+//!   (`--room 2`: the paper's lab). Measured 2026-12-17 (session 6, voxel-
+//!   downsampled clouds, one run: ±30–50 % host noise), all/gb: room 9.5
+//!   (e→g), 3.1 (g→i), 5.8 (i→k); bare seed g→i 1.5, with 40 items 1.9;
+//!   S5→S6 bare 1.5, 40 items 3.9 (gb-kdt-icp 106 mm off); S7→S8 bare 1.6,
+//!   40 items 1.1, 160 items 0.91 (README "Accuracy and speed" has the
+//!   table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`

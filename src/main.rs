@@ -140,7 +140,7 @@ enum Command {
     Eval {
         /// The task file (TOML); default: the built-in seed-site example.
         tasks: Option<PathBuf>,
-        /// Seeded runs (all-icp is brute force: about 1 s per run on the seed site).
+        /// Seeded runs (the seed site: 0.03 s per run bare, 0.2 s with --room 2, most of it all-icp's brute force).
         #[arg(long, default_value_t = 20)]
         runs: usize,
         /// Seed of the first run; run r uses seed + r (run 0 = `run --seed S`).

@@ -36,7 +36,8 @@ pub struct PointToPointParams {
     /// iterate mixes the last few closed-form steps so that they extrapolate
     /// along the way the iterates creep. Point-to-point ICP on noisy scans
     /// creeps along the walls by a few per cent of the remaining error per
-    /// iteration (40–50 iterations on the seed site); accelerated, 12–26.
+    /// iteration (40–50 iterations on every point of the seed site;
+    /// accelerated, 12–26; on downsampled clouds as well, 6–17).
     /// A jump that ends with a higher error than the plain step would have
     /// is taken back (one nearest-neighbour pass lost), so the answer is still
     /// a fixed point of the paper's iteration (eqs. 13–21), as near the truth
