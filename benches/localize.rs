@@ -13,8 +13,8 @@
 //! - `scan_to_scan/*`: the paper's point-to-point family between two adjacent
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
 //!   `gb-kdt-icp`; Anderson-accelerated, the default). gb-kdt-icp matches the
-//!   building points on walls that stood at the previous station too
-//!   (`WallModel::on_walls_among`, as the pipeline picks them);
+//!   building points on faces the previous station saw too
+//!   (`WallModel::on_faces_among`, as the pipeline picks them);
 //! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
 //!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
 //!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
@@ -50,7 +50,7 @@ use plansight::localize::icp::{
     locate_on_walls, register_points_to_points,
 };
 use plansight::localize::{LocalizeParams, locate_with_reflectors};
-use plansight::pipeline::{ClutterParams, SiteClutter, site_clutter};
+use plansight::pipeline::{ClutterParams, FACE_SEEN_POINTS, SiteClutter, site_clutter};
 use plansight::sequence::{Project, Scene};
 use plansight::visibility::SceneCaster;
 use std::hint::black_box;
@@ -258,10 +258,10 @@ fn bench_pair(
         .map(|q| prev.truth * q)
         .collect();
     // gb-kdt-icp's source, as the pipeline picks it: the building points on
-    // walls that stood at the previous station too.
+    // faces the previous station saw too.
     let source = if walls_only {
-        let stood: Vec<String> = prev.scene.walls.iter().map(|w| w.id.clone()).collect();
-        let old = cur.model.on_walls_among(&stood, &cur.wall_faces);
+        let seen = prev.model.faces_seen(&prev.wall_faces, FACE_SEEN_POINTS);
+        let old = cur.model.on_faces_among(&seen, &cur.wall_faces);
         (0..cur.scan.len())
             .filter(|&i| old[i])
             .filter_map(|i| cur.scan.point(i))

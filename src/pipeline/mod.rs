@@ -21,7 +21,9 @@ pub use locate::{
 };
 pub use log::{RunHeader, RunLog, read_log};
 pub use record::{Excluded, MethodResult, StationRecord, Truth, WallDeviation, rows};
-pub use station::{ExtraMethods, PreviousStation, StationFix, StationParams, localize_station};
+pub use station::{
+    ExtraMethods, FACE_SEEN_POINTS, PreviousStation, StationFix, StationParams, localize_station,
+};
 
 use crate::geom::{Point, Pose, PoseXYT, pose};
 use crate::lidar::{Scan, ScanFileError, SimParams, draw_true_pose, read_scan_csv, simulate_scan};

@@ -13,7 +13,7 @@ use crate::landmarks::{Detection, ExtractParams, extract_reflectors, nominal_dia
 use crate::lidar::{LidarModel, Scan};
 use crate::localize::fusion::{Fusion, Malobal, PoseEstimate, fuse_information, pose_difference};
 use crate::localize::icp::{
-    LabelTolerance, ModelOwner, NeighbourSearch, PointToLineParams, PointToPointParams,
+    FaceKey, LabelTolerance, ModelOwner, NeighbourSearch, PointToLineParams, PointToPointParams,
     Registration, WallModel, register_points_to_lines, register_points_to_points,
 };
 use crate::localize::{
@@ -50,6 +50,9 @@ pub struct StationParams {
     pub wall_outlier_m: f64,
     /// Largest |offset| of a wall still taken as built to plan, metres.
     pub as_built_tolerance_m: f64,
+    /// The placement tolerance, metres: a scan-to-scan result farther than
+    /// this from the fused estimate is marked weak (a mismatch).
+    pub placement_tolerance_m: f64,
 }
 
 impl StationParams {
@@ -61,6 +64,7 @@ impl StationParams {
             use_fixed: true,
             wall_outlier_m: (0.5 * tol).max(3.0 * lidar.range_sigma_m / 3.0).max(0.003),
             as_built_tolerance_m: tol,
+            placement_tolerance_m: tol,
         }
     }
 }
@@ -74,13 +78,18 @@ pub struct PreviousStation {
     pub all_points: Vec<Point>,
     /// Its building points (labelled as built walls by the prediction), robot frame.
     pub building_points: Vec<Point>,
-    /// The ids of the walls standing at it: the next station's `gb-kdt-icp`
-    /// matches its Gb points on these walls ([`WallModel::on_walls_among`]).
-    pub walls: Vec<String>,
-    /// Of its building points, how many lay on walls standing at the station
-    /// before it: what its `gb-kdt-icp` matched (0 at the first station).
+    /// The wall faces its building points lay on (at least
+    /// [`FACE_SEEN_POINTS`] of them): the next station's `gb-kdt-icp` matches
+    /// its Gb points on these faces ([`WallModel::on_faces_among`]).
+    pub faces: Vec<FaceKey>,
+    /// Of its building points, how many lay on faces the station before it
+    /// saw: what its `gb-kdt-icp` matched (0 at the first station).
     pub matched_building_points: usize,
 }
+
+/// Returns on a face for a station to have seen it: fewer are labelling
+/// noise where two faces meet (a return at a corner put on the face round it).
+pub const FACE_SEEN_POINTS: usize = 5;
 
 /// The fused outcome at a station.
 #[derive(Clone, Debug)]
@@ -467,11 +476,12 @@ pub fn localize_station(
             },
         )
     };
-    // gb-kdt-icp's source: the Gb points on walls the previous station saw
-    // standing too (a wall built since has no partner in its scan).
+    // gb-kdt-icp's source: the Gb points on faces the previous station saw
+    // too (a wall built since, or a face it could not see, has no partner in
+    // its scan).
     let (matched_building, t_overlap) = timed(|| match previous {
         Some(prev) => {
-            let old = model.on_walls_among(&prev.walls, &faces);
+            let old = model.on_faces_among(&prev.faces, &faces);
             (0..scan.len())
                 .filter(|&i| old[i])
                 .filter_map(|i| scan.point(i))
@@ -521,7 +531,10 @@ pub fn localize_station(
                 if !r.converged {
                     m.status = "weak: did not converge".into();
                 }
-                if gb {
+                // MALOBAL weights what Gb-Kdt-ICP gives as the paper has it,
+                // but not a match that leaves a direction unconstrained: that
+                // direction is a guess (4.4 m off at demo S11, on 6 pairs).
+                if gb && r.degenerate == 0 {
                     gb_kdt = Some((r.pose, r.mean_pair_distance));
                 }
             }
@@ -559,6 +572,9 @@ pub fn localize_station(
             );
         }
         None => m.status = "failed: neither reflectors nor a building match".into(),
+    }
+    if gb_kdt.is_none() && previous.is_some() {
+        m.status += " (gb-kdt-icp left out: no constrained match)";
     }
     methods.push(m);
 
@@ -662,6 +678,9 @@ pub fn localize_station(
         m.status = format!("failed: {}", concerns.join("; "));
     }
     methods.push(m);
+    if let Some(e) = &fused.estimate {
+        flag_mismatches(&mut methods, &e.pose, params.placement_tolerance_m);
+    }
 
     let estimate = fused.estimate;
     // Without a reflector fix the detections could not be named above; the
@@ -688,10 +707,40 @@ pub fn localize_station(
             pose: prev_pose,
             all_points,
             building_points: building,
-            walls: scene.walls.iter().map(|w| w.id.clone()).collect(),
+            faces: model.faces_seen(&faces, FACE_SEEN_POINTS),
             matched_building_points: matched_building.len(),
         },
         model,
+    }
+}
+
+/// Marks weak the paper's scan-to-scan results (and MALOBAL, which builds
+/// on Gb-Kdt-ICP) that lie farther than `tolerance_m` from the fused
+/// estimate: converged and constrained, yet matched the wrong structure (the
+/// other face of a wall, a look-alike room). Reported as they are, they
+/// would be confident wrong poses.
+fn flag_mismatches(methods: &mut [MethodResult], fused: &Pose, tolerance_m: f64) {
+    for m in methods.iter_mut() {
+        if !matches!(
+            m.method.as_str(),
+            "all-icp" | "all-kdt-icp" | "gb-kdt-icp" | "malobal"
+        ) || !m.status.starts_with("ok")
+        {
+            continue;
+        }
+        let Some(p) = &m.pose else { continue };
+        let d = (fused.translation.x - p.x).hypot(fused.translation.y - p.y);
+        if d > tolerance_m {
+            let rest = m.status.strip_prefix("ok").unwrap_or("");
+            let rest = rest
+                .strip_prefix(": ")
+                .map_or(String::new(), |r| format!("{r}; "));
+            m.status = format!(
+                "weak: {rest}{:.0} mm from the fused estimate, beyond the {:.0} mm placement tolerance",
+                d * 1e3,
+                tolerance_m * 1e3
+            );
+        }
     }
 }
 

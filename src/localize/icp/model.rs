@@ -26,6 +26,16 @@ impl ModelOwner {
     }
 }
 
+/// A wall's drawn face, the same in every model of the site (station models
+/// hold different structures, so a face's index does not carry over): the
+/// wall's id and the face's end points, to the micrometre.
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct FaceKey {
+    /// The wall's id.
+    pub wall: String,
+    ends: [i64; 4],
+}
+
 /// Circles (round columns) become polygons with this many sides for matching.
 const CIRCLE_SIDES: usize = 32;
 
@@ -188,6 +198,63 @@ impl WallModel {
         faces
             .iter()
             .map(|f| f.is_some_and(|k| stood[self.grid.segments()[k].owner]))
+            .collect()
+    }
+
+    /// The key of model face `k`; `None` for a fixed structure's.
+    fn face_key(&self, k: usize) -> Option<FaceKey> {
+        let seg = &self.grid.segments()[k];
+        let ModelOwner::Wall(_, id) = &self.owners[seg.owner] else {
+            return None;
+        };
+        let um = |v: f64| (v * 1e6).round() as i64;
+        let (a, b) = (seg.segment.a, seg.segment.b);
+        Some(FaceKey {
+            wall: id.clone(),
+            ends: [um(a.x), um(a.y), um(b.x), um(b.y)],
+        })
+    }
+
+    /// The wall faces that at least `min_points` of the building points
+    /// `faces` names (from [`building_faces`](Self::building_faces)) lie
+    /// on, sorted: what a station saw of the building, face by face.
+    pub fn faces_seen(&self, faces: &[Option<usize>], min_points: usize) -> Vec<FaceKey> {
+        let mut count = std::collections::HashMap::<usize, usize>::new();
+        for k in faces.iter().flatten() {
+            *count.entry(*k).or_default() += 1;
+        }
+        let mut seen: Vec<FaceKey> = count
+            .into_iter()
+            .filter(|&(_, n)| n >= min_points.max(1))
+            .filter_map(|(k, _)| self.face_key(k))
+            .collect();
+        seen.sort();
+        seen.dedup();
+        seen
+    }
+
+    /// Of the building points `faces` names, those on one of the faces
+    /// `seen` (sorted, from [`faces_seen`](Self::faces_seen) on another
+    /// station's model): the returns two stations can both have.
+    ///
+    /// Finer than [`on_walls_among`](Self::on_walls_among): a wall seen from
+    /// its other side, or one whose faces toward this station the other
+    /// could not see, has no partner in the other scan. On the demo floor a
+    /// station in a room matched the room's side of a partition with the
+    /// corridor's side that the station before had seen, and gb-kdt-icp
+    /// ended a wall's thickness (132–177 mm) off.
+    pub fn on_faces_among(&self, seen: &[FaceKey], faces: &[Option<usize>]) -> Vec<bool> {
+        let mut on: Vec<Option<bool>> = vec![None; self.grid.segments().len()];
+        faces
+            .iter()
+            .map(|f| {
+                f.is_some_and(|k| {
+                    *on[k].get_or_insert_with(|| {
+                        self.face_key(k)
+                            .is_some_and(|key| seen.binary_search(&key).is_ok())
+                    })
+                })
+            })
             .collect()
     }
 }
