@@ -14,7 +14,8 @@
 //!   seed stations and two demo-floor ones (`all-icp`, `all-kdt-icp`,
 //!   `gb-kdt-icp`; Anderson-accelerated, the default). gb-kdt-icp matches the
 //!   building points on faces the previous station saw too
-//!   (`WallModel::on_faces_among`, as the pipeline picks them);
+//!   (`WallModel::facing_faces`, `faces_seen`, `on_faces_among`, as the
+//!   pipeline picks them);
 //! - `scan_to_scan_clutter/*`: `all-kdt-icp` against `gb-kdt-icp` on the same
 //!   scans of a bare and a cluttered site (`pipeline::site_clutter` with a
 //!   hoarding, layout seed 1; 40 items as `plansight eval --clutter 40`, and
@@ -260,8 +261,9 @@ fn bench_pair(
     // gb-kdt-icp's source, as the pipeline picks it: the building points on
     // faces the previous station saw too.
     let source = if walls_only {
-        let seen = prev.model.faces_seen(&prev.wall_faces, FACE_SEEN_POINTS);
-        let old = cur.model.on_faces_among(&seen, &cur.wall_faces);
+        let facing = |s: &Station| s.model.facing_faces(&s.scan, &s.planned, &s.wall_faces);
+        let seen = prev.model.faces_seen(&facing(prev), FACE_SEEN_POINTS);
+        let old = cur.model.on_faces_among(&seen, &facing(cur));
         (0..cur.scan.len())
             .filter(|&i| old[i])
             .filter_map(|i| cur.scan.point(i))

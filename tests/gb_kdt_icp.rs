@@ -132,94 +132,108 @@ fn gb_kdt_icp_ends_near_the_truth_at_every_station_it_runs() {
     }
 }
 
-/// A 200 mm thick wall drawn as a closed outline, scanned from stations on
-/// either side of it: the points a station shares with another are those on
-/// the faces both saw.
+/// A wall drawn as a closed outline, 200 mm and 30 mm thick, scanned from
+/// stations on either side of it: the points a station shares with another
+/// are those on the faces both saw.
 #[test]
 fn gb_points_on_a_face_the_previous_station_did_not_see_are_left_out() {
-    use plansight::geom::{Point, pose};
+    use plansight::geom::{Point, Pose, pose};
     use plansight::lidar::LidarModel;
     use plansight::plan::{Geometry, Source, Wall};
     use plansight::sequence::Scene;
 
-    let wall = Wall {
-        id: "W".into(),
-        source: Source {
-            layer: "WALL".into(),
-            handle: "W".into(),
-        },
-        geometry: Geometry::Polyline {
-            points: [(0.0, 0.0), (4.0, 0.0), (4.0, 0.2), (0.0, 0.2)]
-                .iter()
-                .map(|&(x, y)| Point::new(x, y))
-                .collect(),
-            closed: true,
-        },
-    };
-    let scene = Scene {
-        task_index: 1,
-        fixed: Vec::new(),
-        reflectors: Vec::new(),
-        walls: vec![wall],
-    };
-    let lidar = LidarModel::default();
-    let model = WallModel::new(&scene, true, &[], 0.3);
-    let faces_from = |x: f64, y: f64, seed: u64| {
-        let at = pose(x, y, 0.0);
-        let scan = simulate_scan(
-            &SceneCaster::new(&scene),
-            &at,
-            &lidar,
-            &SimParams::default(),
-            seed,
-        )
-        .scan;
-        model.building_faces(&scan, &at, lidar.intensity_threshold, &LabelTolerance::PLAN)
-    };
-    let labelled = |f: &[Option<usize>]| f.iter().filter(|f| f.is_some()).count();
-    let kept = |v: Vec<bool>| v.into_iter().filter(|&k| k).count();
-    // Below the wall at two places, and above it.
-    let (below, below_too, above) = (
-        faces_from(2.0, -1.0, 1),
-        faces_from(1.0, -1.5, 2),
-        faces_from(2.0, 1.2, 3),
-    );
-    let seen = model.faces_seen(&below, 5);
-    assert_eq!(
-        seen.len(),
-        1,
-        "the station below sees the bottom face only: {seen:?}"
-    );
-    assert!(seen.iter().all(|f| f.wall == "W"));
-    // Seen from the same side: every building point has its partner face
-    // (but the odd return at a corner, nearer the end face in the noise).
-    assert!(labelled(&below_too) > 100);
-    let k = kept(model.on_faces_among(&seen, &below_too));
-    assert!(
-        k * 100 >= labelled(&below_too) * 99,
-        "{k} of {} kept",
-        labelled(&below_too)
-    );
-    // Seen from the other side: the same wall, but no face in common, which
-    // the wall ids alone do not tell.
-    assert!(labelled(&above) > 100);
-    assert_eq!(kept(model.on_faces_among(&seen, &above)), 0);
-    assert_eq!(
-        kept(model.on_walls_among(&["W".to_string()], &above)),
-        labelled(&above)
-    );
+    for thickness in [0.2, 0.03] {
+        let wall = Wall {
+            id: "W".into(),
+            source: Source {
+                layer: "WALL".into(),
+                handle: "W".into(),
+            },
+            geometry: Geometry::Polyline {
+                points: [(0.0, 0.0), (4.0, 0.0), (4.0, thickness), (0.0, thickness)]
+                    .iter()
+                    .map(|&(x, y)| Point::new(x, y))
+                    .collect(),
+                closed: true,
+            },
+        };
+        let scene = Scene {
+            task_index: 1,
+            fixed: Vec::new(),
+            reflectors: Vec::new(),
+            walls: vec![wall],
+        };
+        let lidar = LidarModel::default();
+        let model = WallModel::new(&scene, true, &[], 0.3);
+        // Labelled from a prior 30 mm and 1° off the truth, as from a plan:
+        // on the 30 mm plate many returns lie nearer its far face, which
+        // the lidar cannot have hit.
+        let faces_from = |at: &Pose, seed: u64| {
+            let scan = simulate_scan(
+                &SceneCaster::new(&scene),
+                at,
+                &lidar,
+                &SimParams::default(),
+                seed,
+            )
+            .scan;
+            let prior = at * pose(0.03, 0.0, 1f64.to_radians());
+            let nearest = model.building_faces(
+                &scan,
+                &prior,
+                lidar.intensity_threshold,
+                &LabelTolerance::PLAN,
+            );
+            model.facing_faces(&scan, &prior, &nearest)
+        };
+        let labelled = |f: &[Option<usize>]| f.iter().filter(|f| f.is_some()).count();
+        let kept = |v: Vec<bool>| v.into_iter().filter(|&k| k).count();
+        let (first, below, above) = (
+            faces_from(&pose(2.0, -1.0, 0.0), 1),
+            faces_from(&pose(1.0, -1.5, 0.3), 2),
+            faces_from(&pose(2.0, thickness + 1.0, 0.0), 3),
+        );
+        let seen = model.faces_seen(&first, 5);
+        assert_eq!(
+            seen.len(),
+            1,
+            "{thickness} m: the bottom face only: {seen:?}"
+        );
+        assert!(seen.iter().all(|f| f.wall == "W"));
+        // Seen from the same side: every building point has its partner face.
+        assert!(labelled(&below) > 100);
+        assert_eq!(
+            kept(model.on_faces_among(&seen, &below)),
+            labelled(&below),
+            "{thickness} m"
+        );
+        // From the other side: the same wall, but no face in common, which
+        // the wall ids alone do not tell.
+        assert!(labelled(&above) > 100);
+        assert_eq!(
+            kept(model.on_faces_among(&seen, &above)),
+            0,
+            "{thickness} m"
+        );
+        assert_eq!(
+            kept(model.on_walls_among(&["W".to_string()], &above)),
+            labelled(&above)
+        );
+    }
 }
 
 /// On the demo floor the rooms of the last stations share no face with the
 /// station before (seen from the corridor, or the room next door): matched
 /// wall by wall, gb-kdt-icp ended a partition's thickness off (132–177 mm)
 /// and MALOBAL passed that on as "ok". Now the paper's scan-to-scan methods
-/// and MALOBAL say "ok" only within the placement tolerance of the truth.
+/// and MALOBAL say "ok" only within the placement tolerance of the truth,
+/// and gb-kdt-icp is near the truth at S10 and final.
 #[test]
 fn no_scan_to_scan_result_is_ok_when_it_matched_the_wrong_structure() {
     let p = project("demo-floor");
     let tol_m = p.tolerance.position_mm / 1000.0;
     let mut flagged = 0;
+    let mut gb_at = Vec::new();
     for seed in [1, 2] {
         let source = ScanSource::simulated(0.005, 0.25f64.to_radians());
         let mut runner =
@@ -236,6 +250,9 @@ fn no_scan_to_scan_result_is_ok_when_it_matched_the_wrong_structure() {
                 let Some([e, _]) = m.error_to_truth else {
                     continue;
                 };
+                if m.method == "gb-kdt-icp" && matches!(p.tasks[k].id.as_str(), "S10" | "final") {
+                    gb_at.push((p.tasks[k].id.clone(), e));
+                }
                 // The fused estimate is within a few mm of the truth here.
                 if m.status.starts_with("ok") {
                     assert!(
@@ -253,4 +270,7 @@ fn no_scan_to_scan_result_is_ok_when_it_matched_the_wrong_structure() {
     }
     // all-kdt-icp at S10, S11 and final on both seeds at least.
     assert!(flagged >= 6, "{flagged} results flagged");
+    for (id, e) in gb_at {
+        assert!(e < 0.02, "gb-kdt-icp at {id}: {:.1} mm off", e * 1e3);
+    }
 }

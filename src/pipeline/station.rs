@@ -78,9 +78,10 @@ pub struct PreviousStation {
     pub all_points: Vec<Point>,
     /// Its building points (labelled as built walls by the prediction), robot frame.
     pub building_points: Vec<Point>,
-    /// The wall faces its building points lay on (at least
-    /// [`FACE_SEEN_POINTS`] of them): the next station's `gb-kdt-icp` matches
-    /// its Gb points on these faces ([`WallModel::on_faces_among`]).
+    /// The wall faces it saw: at least [`FACE_SEEN_POINTS`] of its building
+    /// points on each, on the face turned toward it
+    /// ([`WallModel::facing_faces`]). The next station's `gb-kdt-icp`
+    /// matches its Gb points on these faces ([`WallModel::on_faces_among`]).
     pub faces: Vec<FaceKey>,
     /// Of its building points, how many lay on faces the station before it
     /// saw: what its `gb-kdt-icp` matched (0 at the first station).
@@ -476,12 +477,14 @@ pub fn localize_station(
             },
         )
     };
+    // The face each Gb point is on, of those turned toward the lidar.
+    let (facing, t_facing) = timed(|| model.facing_faces(scan, label_pose, &faces));
     // gb-kdt-icp's source: the Gb points on faces the previous station saw
-    // too (a wall built since, or a face it could not see, has no partner in
-    // its scan).
+    // too (a wall built since, one seen from its other side or hidden from
+    // there has no partner in its scan).
     let (matched_building, t_overlap) = timed(|| match previous {
         Some(prev) => {
-            let old = model.on_faces_among(&prev.faces, &faces);
+            let old = model.on_faces_among(&prev.faces, &facing);
             (0..scan.len())
                 .filter(|&i| old[i])
                 .filter_map(|i| scan.point(i))
@@ -509,7 +512,7 @@ pub fn localize_station(
         };
         let (r, t) = timed(|| p2p(search, src, tgt, &prev.pose));
         // Its time includes picking its points out.
-        let t = if gb { t + t_overlap } else { t };
+        let t = if gb { t + t_facing + t_overlap } else { t };
         if gb {
             t_gb_kdt = t;
         }
@@ -707,7 +710,7 @@ pub fn localize_station(
             pose: prev_pose,
             all_points,
             building_points: building,
-            faces: model.faces_seen(&faces, FACE_SEEN_POINTS),
+            faces: model.faces_seen(&facing, FACE_SEEN_POINTS),
             matched_building_points: matched_building.len(),
         },
         model,

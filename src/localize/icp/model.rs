@@ -233,7 +233,8 @@ impl WallModel {
         seen
     }
 
-    /// Of the building points `faces` names, those on one of the faces
+    /// Of the building points `faces` names (best from
+    /// [`facing_faces`](Self::facing_faces)), those on one of the faces
     /// `seen` (sorted, from [`faces_seen`](Self::faces_seen) on another
     /// station's model): the returns two stations can both have.
     ///
@@ -254,6 +255,36 @@ impl WallModel {
                             .is_some_and(|key| seen.binary_search(&key).is_ok())
                     })
                 })
+            })
+            .collect()
+    }
+
+    /// The faces of the building points `faces` names (from
+    /// [`building_faces`](Self::building_faces) at `prior`), each moved to
+    /// the nearest wall face turned toward the station: the face the lidar
+    /// can have hit. The nearest face alone cannot tell the two faces of a
+    /// thin plate apart from a prior 30 mm off; the one turned away from
+    /// the lidar it cannot have hit.
+    pub fn facing_faces(
+        &self,
+        scan: &Scan,
+        prior: &Pose,
+        faces: &[Option<usize>],
+    ) -> Vec<Option<usize>> {
+        let station = Point::from(prior.translation.vector);
+        faces
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                f.as_ref()?;
+                let q = prior * scan.point(i)?;
+                let toward = station - q;
+                self.grid
+                    .nearest_where(&q, |s| {
+                        matches!(self.owners[s.owner], ModelOwner::Wall(..))
+                            && s.outward.is_none_or(|n| n.dot(&toward) > 0.0)
+                    })
+                    .map(|(k, _)| k)
             })
             .collect()
     }
