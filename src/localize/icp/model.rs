@@ -276,13 +276,18 @@ impl WallModel {
             .iter()
             .enumerate()
             .map(|(i, f)| {
-                f.as_ref()?;
+                let k = (*f)?;
                 let q = prior * scan.point(i)?;
                 let toward = station - q;
+                let facing = |s: &ModelSegment| s.outward.is_none_or(|n| n.dot(&toward) > 0.0);
+                // Most returns are labelled on a face turned toward the lidar
+                // already: only the others are searched again.
+                if facing(&self.grid.segments()[k]) {
+                    return Some(k);
+                }
                 self.grid
                     .nearest_where(&q, |s| {
-                        matches!(self.owners[s.owner], ModelOwner::Wall(..))
-                            && s.outward.is_none_or(|n| n.dot(&toward) > 0.0)
+                        matches!(self.owners[s.owner], ModelOwner::Wall(..)) && facing(s)
                     })
                     .map(|(k, _)| k)
             })
