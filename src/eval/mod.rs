@@ -174,8 +174,8 @@ pub struct EvalStation {
     pub building_points_mean: f64,
     /// Building points over returns, all runs together (0 without returns).
     pub building_fraction: f64,
-    /// Mean building points per scan on walls already standing at the
-    /// previous station: what gb-kdt-icp matched (0 at the first station).
+    /// Mean building points per scan on faces the previous station saw:
+    /// what gb-kdt-icp matched (0 at the first station).
     #[serde(default)]
     pub matched_building_points_mean: f64,
 }

@@ -173,13 +173,13 @@ pub fn render_table(report: &EvalReport) -> String {
         let _ = writeln!(
             s,
             "Building points per scan (returns the prediction labels as built walls; \
-             gb-kdt-icp matches those on walls that stood at the previous station too, \
+             gb-kdt-icp matches those on faces the previous station saw too, \
              all-kdt-icp every return), mean over the runs:"
         );
         for st in &report.stations {
             let _ = writeln!(
                 s,
-                "  {:<6} {:>7.0} of {:>5.0} returns  {:>5.1} %   {:>5.0} on walls standing before",
+                "  {:<6} {:>7.0} of {:>5.0} returns  {:>5.1} %   {:>5.0} on faces seen before",
                 st.task,
                 st.building_points_mean,
                 st.returns_mean,
