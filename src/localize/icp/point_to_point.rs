@@ -737,14 +737,28 @@ mod tests {
         v
     }
 
-    #[test]
-    fn acceleration_reaches_the_plain_answer_in_fewer_iterations() {
-        let src = noisy_room(0.012, 0.0, 1);
+    /// Two scans of the noisy room `step` apart along the walls, sampled
+    /// half a step apart, the second seen from the true pose returned.
+    fn noisy_room_pair(step: f64, seeds: (u64, u64)) -> (Vec<Point>, Vec<Point>, Pose) {
         let truth = pose(0.02, -0.015, 0.6f64.to_radians());
-        let tgt: Vec<Point> = noisy_room(0.012, 0.5, 2)
+        let tgt = noisy_room(step, 0.5, seeds.1)
             .iter()
             .map(|q| truth * q)
             .collect();
+        (noisy_room(step, 0.0, seeds.0), tgt, truth)
+    }
+
+    /// Position and heading error of a registration against `truth`.
+    fn off(r: &PointRegistration, truth: &Pose) -> (f64, f64) {
+        (
+            (r.pose.translation.vector - truth.translation.vector).norm(),
+            wrap_angle(r.pose.rotation.angle() - truth.rotation.angle()).abs(),
+        )
+    }
+
+    #[test]
+    fn acceleration_reaches_the_plain_answer_in_fewer_iterations() {
+        let (src, tgt, truth) = noisy_room_pair(0.012, (1, 2));
         let run = |accelerate: bool| {
             let p = PointToPointParams {
                 accelerate,
@@ -757,13 +771,7 @@ mod tests {
         assert!(plain.converged && fast.converged, "{plain:?}\n{fast:?}");
         let dp = (plain.pose.translation.vector - fast.pose.translation.vector).norm();
         let dth = wrap_angle(plain.pose.rotation.angle() - fast.pose.rotation.angle()).abs();
-        let off = |r: &PointRegistration| {
-            (
-                (r.pose.translation.vector - truth.translation.vector).norm(),
-                wrap_angle(r.pose.rotation.angle() - truth.rotation.angle()).abs(),
-            )
-        };
-        let ((ep, hp), (ef, hf)) = (off(&plain), off(&fast));
+        let ((ep, hp), (ef, hf)) = (off(&plain, &truth), off(&fast, &truth));
         eprintln!(
             "plain {} iterations, {ep:.5} m {:.4}° off; accelerated {} ({} passes), {ef:.5} m {:.4}° off; apart {:.4} mm {:.5}°",
             plain.iterations,
@@ -816,12 +824,7 @@ mod tests {
         // A room scanned every 2 mm with 10 mm of noise: a target so dense
         // that a point's nearest neighbour is nearly any of the noise band,
         // so that the iteration creeps.
-        let src = noisy_room(0.002, 0.0, 3);
-        let truth = pose(0.02, -0.015, 0.6f64.to_radians());
-        let tgt: Vec<Point> = noisy_room(0.002, 0.5, 4)
-            .iter()
-            .map(|q| truth * q)
-            .collect();
+        let (src, tgt, truth) = noisy_room_pair(0.002, (3, 4));
         let run = |p: PointToPointParams| {
             let p = PointToPointParams {
                 max_iterations: 200,
@@ -830,13 +833,7 @@ mod tests {
             register_points_to_points(&src, &tgt, &Pose::identity(), &p).unwrap()
         };
         let (all, down) = (run(every_point()), run(PointToPointParams::default()));
-        let off = |r: &PointRegistration| {
-            (
-                (r.pose.translation.vector - truth.translation.vector).norm(),
-                wrap_angle(r.pose.rotation.angle() - truth.rotation.angle()).abs(),
-            )
-        };
-        let ((ea, ha), (ed, hd)) = (off(&all), off(&down));
+        let ((ea, ha), (ed, hd)) = (off(&all, &truth), off(&down, &truth));
         eprintln!(
             "every point: {} pairs, {} passes, {:.2} mm {:.4}°; downsampled: {} pairs, {} passes, {:.2} mm {:.4}°",
             all.pairs,
