@@ -265,7 +265,7 @@ enum Command {
         #[arg(long)]
         no_accelerate: bool,
         /// Point-to-point methods: match every point, as the peers do (no
-        /// voxel downsampling: slower, no more accurate on 10 mm noise).
+        /// voxel downsampling).
         #[arg(long)]
         no_downsample: bool,
         /// Print one JSON object (x, y, theta, iterations, median_ms, ...).

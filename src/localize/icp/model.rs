@@ -216,7 +216,7 @@ impl WallModel {
     }
 
     /// The wall faces that at least `min_points` of the building points
-    /// `faces` names (from [`building_faces`](Self::building_faces)) lie
+    /// `faces` names (best from [`facing_faces`](Self::facing_faces)) lie
     /// on, sorted: what a station saw of the building, face by face.
     pub fn faces_seen(&self, faces: &[Option<usize>], min_points: usize) -> Vec<FaceKey> {
         let mut count = std::collections::HashMap::<usize, usize>::new();

@@ -69,9 +69,10 @@ impl Default for PointToPointParams {
 impl PointToPointParams {
     /// The defaults with the voxels set for a lidar of range noise `sigma_m`:
     /// source ¾σ, target 2σ (σ = 0: no downsampling). Measured on the seed
-    /// site (40 seeded runs, 30 mm / 1° priors): ¾σ keeps gb-kdt-icp as
-    /// accurate as on every point (1σ costs it 0.25° at e, where one plate
-    /// is all it sees); a 2σ target averages the noise band down to a line.
+    /// site (40 seeded runs, 30 mm / 1° priors): ¾σ keeps gb-kdt-icp within
+    /// about a millimetre and 0.1° of its accuracy on every point, and 1σ
+    /// cost it a further 0.25° at e, where one plate is all it sees; a 2σ
+    /// target averages the noise band down to a line.
     pub fn for_range_noise(sigma_m: f64) -> Self {
         let sigma = if sigma_m.is_finite() {
             sigma_m.max(0.0)
