@@ -8,15 +8,19 @@
 
 pub mod bag;
 mod carmen;
+mod clutter;
 mod csv;
 mod scan;
 mod simulate;
+mod source;
 pub mod stations;
 
 pub use bag::{BagError, BagScans, read_bag, read_timed_scans};
+pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
 pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
 pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
+pub use source::{ScanSource, SimFaults, SourceError, task_seed};
 pub use stations::{StationTiming, StopParams, scans_for_tasks};
 
 use serde::{Deserialize, Serialize};

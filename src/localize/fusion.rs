@@ -127,6 +127,16 @@ pub struct MalobalWeights {
     pub v_buildings: f64,
 }
 
+impl MalobalWeights {
+    /// MALOBAL's status: `ok`, with the weights it gave as the note.
+    pub fn status(&self) -> super::MethodStatus {
+        super::MethodStatus::Ok(Some(format!(
+            "W_fl = {:.3}, W_fm = {:.3}",
+            self.w_reflectors, self.w_buildings
+        )))
+    }
+}
+
 impl Default for Malobal {
     fn default() -> Self {
         Malobal {

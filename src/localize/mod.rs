@@ -10,15 +10,23 @@
 //! # Units
 //! Metres and radians; poses are `world_from_robot`; covariances in m², rad².
 
+mod arti_ref;
 mod crlb;
 pub mod fusion;
 pub mod icp;
+pub mod integrity;
 mod reflectors;
+pub mod scan_to_scan;
+mod status;
 mod trilaterate;
+pub mod walls;
 
+pub use arti_ref::{ReflectorStage, fix_estimate};
 pub use crlb::{centre_to_pose_information, reflector_centre_information, reflector_pose_crlb};
+pub use integrity::{Integrity, fuse_with_integrity};
 pub use reflectors::{
     FixStatus, LocalizeParams, ReflectorFix, ReflectorResidual, RejectReason, RejectedDetection,
     WeakReason, locate_with_reflectors,
 };
+pub use status::{Excluded, MethodStatus};
 pub use trilaterate::{Observation, PoseFit, multilaterate, refine_pose};

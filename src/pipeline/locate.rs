@@ -2,6 +2,7 @@
 //! station localization as a run (every method on the same scan), reported
 //! for the method asked for, with its placement verdict against the plan.
 
+use super::estimate::ScanStatus as LocateStatus;
 use super::record::{Excluded, MethodResult};
 use super::station::{PreviousStation, StationParams, localize_station};
 use crate::geom::{Pose, PoseXYT};
@@ -91,33 +92,6 @@ impl FromStr for Method {
 impl std::fmt::Display for Method {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
-    }
-}
-
-/// Trust in a located pose.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "UPPERCASE")]
-pub enum LocateStatus {
-    /// A pose its sources agree on.
-    Ok,
-    /// A pose with a reason to distrust it (two reflectors, a weak direction,
-    /// no convergence).
-    Weak,
-    /// A pose after excluding a source that contradicted the rest.
-    Degraded,
-    /// No trustworthy pose.
-    Lost,
-}
-
-impl LocateStatus {
-    /// The upper-case name used in text and JSON.
-    pub fn name(self) -> &'static str {
-        match self {
-            LocateStatus::Ok => "OK",
-            LocateStatus::Weak => "WEAK",
-            LocateStatus::Degraded => "DEGRADED",
-            LocateStatus::Lost => "LOST",
-        }
     }
 }
 
@@ -227,9 +201,9 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
             if k == 0 {
                 return Err(LocateError::NoPreviousTask(task.id.clone()));
             }
-            let scene = project.scene_at(k - 1);
             let fix = localize_station(
-                &scene,
+                &project.scene_at(k - 1),
+                &[],
                 &project.tasks[k - 1].planned,
                 lidar,
                 prev_scan,
@@ -245,6 +219,7 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
     let prior = req.prior.unwrap_or(task.planned);
     let fix = localize_station(
         &scene,
+        &[],
         &prior,
         lidar,
         req.scan,
@@ -299,26 +274,26 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
     }
 
     let pose = m.pose.map(Pose::from);
+    let est = &fix.scan;
+    let matches = est.reflectors.matches();
     let (reflectors_used, reflectors_excluded, walls_used, walls_excluded) = match req.method {
         Method::Fused => (
-            fix.reflector_matches
-                .iter()
-                .filter(|(id, _)| fix.reflectors_used.contains(id))
-                .cloned()
+            (matches.into_iter())
+                .filter(|(id, _)| est.reflectors_used.contains(id))
                 .collect::<Vec<_>>(),
-            fix.reflectors_excluded.clone(),
-            fix.walls_used.clone(),
-            fix.walls_excluded.clone(),
+            est.reflectors_excluded.clone(),
+            est.walls_used.clone(),
+            est.walls_excluded.clone(),
         ),
         Method::GbModel => (
-            fix.reflector_matches.clone(),
+            matches,
             Vec::new(),
-            fix.walls_used.clone(),
-            fix.walls_excluded.clone(),
+            est.walls_used.clone(),
+            est.walls_excluded.clone(),
         ),
         _ => (
-            fix.reflector_matches.clone(),
-            fix.reflectors_excluded.clone(),
+            matches,
+            est.reflectors_excluded.clone(),
             Vec::new(),
             Vec::new(),
         ),

@@ -5,19 +5,22 @@
 //! → localization (every method, fused) → placement verdict → as-built check
 //! → one [`StationRecord`], appended to the run log at once.
 
-mod as_built;
-mod clutter;
+mod estimate;
 mod locate;
 mod log;
 mod record;
-mod scan_check;
 mod station;
 
-pub use as_built::wall_deviations;
-pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
+pub use crate::lidar::{
+    ClutterItem, ClutterKind, ClutterParams, ScanSource, SimFaults, SiteClutter, site_clutter,
+    task_seed,
+};
+pub use crate::localize::walls::wall_deviations;
+/// The status `locate` reports: the per-scan estimator's.
+pub use estimate::ScanStatus as LocateStatus;
+pub use estimate::{ScanEstimate, ScanStatus, StageTimes, estimate_scan};
 pub use locate::{
-    LocateError, LocateRequest, LocateStatus, Located, LocatedPlacement, Method,
-    ReflectorResidualOut, locate,
+    LocateError, LocateRequest, Located, LocatedPlacement, Method, ReflectorResidualOut, locate,
 };
 pub use log::{RunHeader, RunLog, read_log};
 pub use record::{Excluded, MethodResult, StationRecord, Truth, WallDeviation, rows};
@@ -25,111 +28,22 @@ pub use station::{
     ExtraMethods, FACE_SEEN_POINTS, PreviousStation, StationFix, StationParams, localize_station,
 };
 
-use crate::geom::{Point, Pose, PoseXYT, pose};
-use crate::lidar::{Scan, ScanFileError, SimParams, draw_true_pose, read_scan_csv, simulate_scan};
+use crate::geom::{Pose, PoseXYT};
+use crate::lidar::{Scan, SourceError};
 use crate::localize::fusion::Malobal;
-use crate::plan::{Fixed, Geometry, Reflector, Source};
-use crate::sequence::{Project, Scene};
+use crate::localize::icp::building_points;
+use crate::sequence::Project;
 use crate::verify::verify_placement;
 use crate::visibility::{SceneCaster, predict};
-use std::collections::BTreeMap;
 use std::path::PathBuf;
-
-/// Differences between the drawing and what was really built, for simulated
-/// runs: the simulator sees the as-built site, the localizer the drawing.
-#[derive(Clone, Debug, Default)]
-pub struct SimFaults {
-    /// Walls built off-plan: id → (dx, dy metres, dθ radians about the wall's centre).
-    pub wall_offsets: BTreeMap<String, (f64, f64, f64)>,
-    /// Reflectors that are not on site.
-    pub missing_reflectors: Vec<String>,
-    /// Reflectors standing elsewhere than drawn: id → (dx, dy) metres.
-    pub moved_reflectors: BTreeMap<String, (f64, f64)>,
-    /// Bright things that are not reflectors (a hi-vis vest): centre, diameter.
-    pub ghost_reflectors: Vec<(Point, f64)>,
-    /// Unplanned obstacles (a pallet): closed outlines, metres.
-    pub obstacles: Vec<Vec<Point>>,
-    /// Walls of the drawing that are not built yet although the sequence says so.
-    pub walls_not_built: Vec<String>,
-}
-
-/// Where scans come from.
-#[derive(Clone, Debug)]
-#[allow(clippy::large_enum_variant)] // built once per run
-pub enum ScanSource {
-    /// The lidar simulator, from true poses drawn off the plan.
-    Simulate {
-        /// Noise model.
-        params: SimParams,
-        /// True poses lie within this distance of the plan, metres.
-        max_offset_m: f64,
-        /// ... and this heading error, radians.
-        max_heading_rad: f64,
-        /// True poses given explicitly for some tasks (task id → pose).
-        true_poses: BTreeMap<String, Pose>,
-        /// As-built differences from the drawing.
-        faults: SimFaults,
-    },
-    /// `DIR/<task-id>.csv`.
-    CsvDir(PathBuf),
-    /// Scans already read (e.g. from a bag), one per task in order.
-    Given(Vec<Scan>),
-}
-
-impl ScanSource {
-    /// The simulator, true poses up to `max_offset_m` and `max_heading_rad` off the plan.
-    pub fn simulated(max_offset_m: f64, max_heading_rad: f64) -> ScanSource {
-        ScanSource::Simulate {
-            params: SimParams::default(),
-            max_offset_m,
-            max_heading_rad,
-
-            true_poses: BTreeMap::new(),
-            faults: SimFaults::default(),
-        }
-    }
-
-    /// This simulator with these as-built faults (e.g. [`SiteClutter::faults`]);
-    /// other sources are returned unchanged.
-    pub fn with_faults(self, faults: SimFaults) -> ScanSource {
-        match self {
-            ScanSource::Simulate {
-                params,
-                max_offset_m,
-                max_heading_rad,
-                true_poses,
-                ..
-            } => ScanSource::Simulate {
-                params,
-                max_offset_m,
-                max_heading_rad,
-                true_poses,
-                faults,
-            },
-            other => other,
-        }
-    }
-
-    /// A short description for reports and the log header.
-    pub fn describe(&self) -> String {
-        match self {
-            ScanSource::Simulate { .. } => "simulated".into(),
-            ScanSource::CsvDir(d) => format!("csv:{}", d.display()),
-            ScanSource::Given(v) => format!("given:{}", v.len()),
-        }
-    }
-}
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PipelineError {
-    /// A scan file could not be read.
+    /// The scan source has no scan for a task.
     #[error(transparent)]
-    Scan(#[from] ScanFileError),
-    /// Fewer scans were given than there are tasks.
-    #[error("no scan for task `{0}`")]
-    NoScan(String),
+    Scan(#[from] SourceError),
     /// The run log could not be read or written.
     #[error("run log {path}: {message}")]
     Log {
@@ -138,14 +52,6 @@ pub enum PipelineError {
         /// What went wrong.
         message: String,
     },
-}
-
-/// The seed of task k's random draws: independent per task, so one station's
-/// scan never depends on how many draws another used.
-pub fn task_seed(seed: u64, k: usize) -> u64 {
-    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(k as u64 + 1)
-        .rotate_left(17)
 }
 
 /// Steps through a project's tasks, keeping the state that carries from one
@@ -188,98 +94,11 @@ impl<'a> Runner<'a> {
         self.previous.as_ref()
     }
 
-    /// The as-built scene the simulator sees at task k.
-    fn as_built_scene(&self, k: usize, faults: &SimFaults) -> Scene {
-        let mut scene = self.project.scene_at(k);
-        scene
-            .walls
-            .retain(|w| !faults.walls_not_built.contains(&w.id));
-        for w in &mut scene.walls {
-            if let Some(&(dx, dy, dth)) = faults.wall_offsets.get(&w.id) {
-                let c = w.geometry.aabb();
-                let c = Point::new((c.min.x + c.max.x) / 2.0, (c.min.y + c.max.y) / 2.0);
-                let t = pose(dx, dy, 0.0)
-                    * Pose::translation(c.x, c.y)
-                    * pose(0.0, 0.0, dth)
-                    * Pose::translation(-c.x, -c.y);
-                if let Geometry::Polyline { points, .. } = &mut w.geometry {
-                    points.iter_mut().for_each(|p| *p = t * *p);
-                }
-            }
-        }
-        scene
-            .reflectors
-            .retain(|r| !faults.missing_reflectors.contains(&r.id));
-        for r in &mut scene.reflectors {
-            if let Some(&(dx, dy)) = faults.moved_reflectors.get(&r.id) {
-                r.center += crate::geom::Vec2::new(dx, dy);
-            }
-        }
-        for (i, (c, d)) in faults.ghost_reflectors.iter().enumerate() {
-            scene.reflectors.push(Reflector {
-                id: format!("ghost{}", i + 1),
-                source: Source {
-                    layer: "(simulated fault)".into(),
-                    handle: String::new(),
-                },
-                center: *c,
-                diameter: *d,
-            });
-        }
-        for (i, o) in faults.obstacles.iter().enumerate() {
-            scene.fixed.push(Fixed {
-                id: format!("obstacle{}", i + 1),
-                source: Source {
-                    layer: "(simulated fault)".into(),
-                    handle: String::new(),
-                },
-                geometry: Geometry::Polyline {
-                    points: o.clone(),
-                    closed: true,
-                },
-            });
-        }
-        scene
-    }
-
-    /// The scan at task k, and the truth when simulated.
-    fn scan_for(&self, k: usize) -> Result<(Scan, String, Option<Pose>), PipelineError> {
-        let task = &self.project.tasks[k];
-        match &self.source {
-            ScanSource::Simulate {
-                params,
-                max_offset_m,
-                max_heading_rad,
-                true_poses,
-                faults,
-            } => {
-                let s = task_seed(self.seed, k);
-                let truth = true_poses.get(&task.id).copied().unwrap_or_else(|| {
-                    draw_true_pose(&task.planned, *max_offset_m, *max_heading_rad, s)
-                });
-                let scene = self.as_built_scene(k, faults);
-                let caster = SceneCaster::new(&scene);
-                let sim = simulate_scan(&caster, &truth, &self.project.lidar, params, s);
-                Ok((sim.scan, "simulated".into(), Some(truth)))
-            }
-            ScanSource::CsvDir(dir) => {
-                let p = dir.join(format!("{}.csv", task.id));
-                Ok((read_scan_csv(&p)?, p.display().to_string(), None))
-            }
-            ScanSource::Given(v) => {
-                let s = v
-                    .get(k)
-                    .cloned()
-                    .ok_or_else(|| PipelineError::NoScan(task.id.clone()))?;
-                Ok((s, "given".into(), None))
-            }
-        }
-    }
-
     /// The scan of task k from this runner's source, with the true pose when
     /// simulated (what `plansight simulate` writes).
     pub fn scan_at(&self, k: usize) -> Result<(Scan, Option<Pose>), PipelineError> {
-        self.scan_for(k).map(|(s, _, t)| (s, t))
+        let (scan, _, truth) = self.source.scan_for(self.project, self.seed, k)?;
+        Ok((scan, truth))
     }
 
     /// Localizes and verifies at task k (call for k = 0, 1, 2, ... in order).
@@ -287,15 +106,16 @@ impl<'a> Runner<'a> {
         let project = self.project;
         let task = &project.tasks[k];
         let lidar = &project.lidar;
-        // The localization scene: the drawing, minus walls flagged off-plan earlier.
-        let mut scene = project.scene_at(k);
+        let drawing = project.scene_at(k);
+        // The prediction at the plan, on the scene less the walls found off-plan.
+        let mut scene = drawing.clone();
         scene.walls.retain(|w| !self.flagged_walls.contains(&w.id));
-        let caster = SceneCaster::new(&scene);
-        let prediction = predict(&scene, &caster, &task.planned, lidar);
-        let (scan, scan_source, truth) = self.scan_for(k)?;
+        let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
+        let (scan, scan_source, truth) = self.source.scan_for(project, self.seed, k)?;
 
         let fix = localize_station(
-            &scene,
+            &drawing,
+            &self.flagged_walls,
             &task.planned,
             lidar,
             &scan,
@@ -303,118 +123,51 @@ impl<'a> Runner<'a> {
             &mut self.malobal,
             &self.params,
         );
-        // The scan against the drawing at the estimate: names what localization
-        // quietly survived (a wall not built, a reflector missing, an obstacle)
-        // and refuses an estimate at which the scan does not fit the drawing.
-        let mut estimate_kept = fix.estimate.clone();
-        let mut concerns = fix.concerns.clone();
-        if scan.returns() == 0 {
-            concerns.insert(
-                0,
-                format!(
-                    "the scan has no returns: all {} beams are empty (sensor blocked, dirty or disconnected?)",
-                    scan.len()
-                ),
-            );
-        }
-        let skip: Vec<String> = (self.flagged_walls.iter())
-            .chain(fix.walls_excluded.iter().map(|e| &e.id))
-            .cloned()
-            .collect();
-        let check = fix
-            .estimate
-            .as_ref()
-            .map(|e| scan_check::check_scan(&project.scene_at(k), &scan, &e.pose, lidar, &skip))
-            .unwrap_or_default();
-        concerns.extend(check.poor_fit());
-        let misfit = check.misfit();
-        if let Some(m) = &misfit {
-            estimate_kept = None;
-            concerns.push(m.clone());
-        }
+        let est = &fix.scan;
         let placement = verify_placement(
             &task.planned,
-            estimate_kept.as_ref(),
-            &concerns,
+            est.estimate.as_ref(),
+            &est.concerns,
             &project.tolerance,
         );
-
         // As-built check of the walls in view, at the final estimate, on the
         // station's model (a return off a fixed structure beside a wall then
         // counts for neither).
-        let as_built = match &estimate_kept {
+        let as_built = match &est.estimate {
             Some(e) => {
-                let pts = crate::localize::icp::building_points(&scan, lidar.intensity_threshold);
-                wall_deviations(&fix.model, &pts, &e.pose, self.params.as_built_tolerance_m)
+                let pts = building_points(&scan, lidar.intensity_threshold);
+                wall_deviations(&est.model, &pts, &e.pose, self.params.as_built_tolerance_m)
             }
             None => Vec::new(),
         };
-        let mut walls_excluded = fix.walls_excluded.clone();
-        let mut reflectors_excluded = fix.reflectors_excluded.clone();
-        if estimate_kept.is_some() {
-            walls_excluded.extend(check.walls_not_seen.iter().cloned());
-            reflectors_excluded.extend(
-                check
-                    .reflectors_not_seen
-                    .iter()
-                    .filter(|r| !reflectors_excluded.iter().any(|e| e.id == r.id))
-                    .cloned()
-                    .collect::<Vec<_>>(),
-            );
-        }
-        for id in project
-            .scene_at(k)
-            .walls
-            .iter()
-            .map(|w| &w.id)
-            .filter(|id| self.flagged_walls.contains(id))
+        let mut walls_excluded = est.walls_excluded.clone();
+        for id in (drawing.walls.iter().map(|w| &w.id)).filter(|id| self.flagged_walls.contains(id))
         {
             walls_excluded.push(Excluded {
                 id: id.clone(),
                 reason: "flagged off-plan at an earlier station".into(),
             });
         }
-        // Walls out of tolerance — measured now, or left out by the matcher — are
-        // left out from now on: the scene keeps its as-built state.
-        for d in as_built.iter().filter(|d| d.flagged) {
-            if !self.flagged_walls.contains(&d.wall) {
-                self.flagged_walls.push(d.wall.clone());
-            }
-        }
-        // A wall the scan looks through is not built: it is matched no more.
-        let not_seen = check
-            .walls_not_seen
-            .iter()
-            .filter(|_| estimate_kept.is_some());
-        for e in fix.walls_excluded.iter().chain(not_seen) {
-            if !self.flagged_walls.contains(&e.id) {
-                self.flagged_walls.push(e.id.clone());
-            }
-        }
+        self.flag_off_plan(&as_built, est);
 
-        let notes = if estimate_kept.is_some() {
-            let mut notes = check.notes.clone();
-            notes.extend(prediction_differences(
-                &prediction,
-                &fix.reflectors_used,
-                &reflectors_excluded,
-                lidar.min_reflector_hits,
-            ));
-            notes
-        } else {
-            Vec::new()
+        let notes = match &est.estimate {
+            Some(_) => (est.check.notes.iter().cloned())
+                .chain(prediction_differences(
+                    &prediction,
+                    &est.reflectors_used,
+                    &est.reflectors_excluded,
+                    lidar.min_reflector_hits,
+                ))
+                .collect(),
+            None => Vec::new(),
         };
         let mut methods = fix.methods.clone();
-        if let (Some(m), Some(fused)) = (&misfit, methods.iter_mut().find(|m| m.method == "fused"))
-        {
-            fused.status = format!("failed: {m}");
-        }
         if let Some(t) = &truth {
             for m in &mut methods {
                 m.error_to_truth = m.pose.as_ref().map(|p| station::error_to(t, p));
             }
         }
-        let estimate = estimate_kept.as_ref().map(|e| PoseXYT::from(&e.pose));
+        let estimate = est.estimate.as_ref().map(|e| PoseXYT::from(&e.pose));
         let record = StationRecord {
             index: k,
             task: task.id.clone(),
@@ -423,7 +176,7 @@ impl<'a> Runner<'a> {
             verdict: placement.verdict,
             planned: PoseXYT::from(&task.planned),
             estimate,
-            covariance: estimate_kept.as_ref().map(|e| rows(&e.covariance)),
+            covariance: est.estimate.as_ref().map(|e| rows(&e.covariance)),
             error_to_plan: placement.error_to_plan,
             correction: placement.correction,
             reasons: placement.reasons,
@@ -434,9 +187,9 @@ impl<'a> Runner<'a> {
                 .filter(|r| matches!(r.state, crate::visibility::ReflectorState::Visible))
                 .map(|r| r.id.clone())
                 .collect(),
-            reflectors_used: fix.reflectors_used.clone(),
-            reflectors_excluded,
-            walls_used: fix.walls_used.clone(),
+            reflectors_used: est.reflectors_used.clone(),
+            reflectors_excluded: est.reflectors_excluded.clone(),
+            walls_used: est.walls_used.clone(),
             walls_excluded,
             as_built,
             notes,
@@ -450,12 +203,22 @@ impl<'a> Runner<'a> {
                 }
             }),
         };
-        let mut previous = fix.previous;
-        if misfit.is_some() {
-            previous.pose = task.planned; // the refused estimate must not seed the next station
-        }
-        self.previous = Some(previous);
+        self.previous = Some(fix.previous);
         Ok(record)
+    }
+
+    /// Walls out of tolerance — measured now, left out by the matcher, or
+    /// looked through by the scan (not built) — are matched no more: the
+    /// scene keeps its as-built state.
+    fn flag_off_plan(&mut self, as_built: &[WallDeviation], est: &ScanEstimate) {
+        let measured = as_built.iter().filter(|d| d.flagged).map(|d| &d.wall);
+        // `walls_excluded` holds the walls the scan looked through only when
+        // the estimate was kept.
+        for id in measured.chain(est.walls_excluded.iter().map(|e| &e.id)) {
+            if !self.flagged_walls.contains(id) {
+                self.flagged_walls.push(id.clone());
+            }
+        }
     }
 }
 

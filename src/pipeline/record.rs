@@ -3,6 +3,8 @@
 //! frame unless a field name says otherwise.
 
 use crate::geom::PoseXYT;
+pub use crate::localize::Excluded;
+pub use crate::localize::walls::WallDeviation;
 use crate::verify::{Correction, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -33,31 +35,6 @@ pub struct MethodResult {
     pub time_ms: f64,
     /// Position and heading error against the simulator's truth (metres, radians).
     pub error_to_truth: Option<[f64; 2]>,
-}
-
-/// A reflector or wall left out of the fused estimate, and why.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Excluded {
-    /// Reflector or wall id.
-    pub id: String,
-    /// Why, one sentence.
-    pub reason: String,
-}
-
-/// As-built deviation of one standing wall against the drawing.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct WallDeviation {
-    /// Wall id.
-    pub wall: String,
-    /// Scan points on its faces.
-    pub points: usize,
-    /// Signed offset of the scanned face along its outward normal, metres
-    /// (positive: the wall stands proud of the drawing, toward the sensor).
-    pub offset_m: f64,
-    /// Rotation of the scanned face against the drawing, radians.
-    pub angle_rad: f64,
-    /// Outside the as-built tolerance: left out of the matching from now on.
-    pub flagged: bool,
 }
 
 /// The simulator's ground truth for a station (simulated runs only).

@@ -1,8 +1,11 @@
-//! `verify`: placement of the robot against the drawing (`[tolerance]`).
+//! `verify`: placement of the robot against the drawing (`[tolerance]`), and
+//! the scan against the drawing at an estimate.
 
 mod placement;
+mod scan_check;
 
 pub use placement::{Correction, Placement, Verdict, verify_placement};
+pub use scan_check::{ScanCheck, check_scan};
 
 use serde::{Deserialize, Serialize};
 

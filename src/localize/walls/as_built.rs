@@ -1,8 +1,24 @@
 //! As-built check: how far each standing wall's scanned faces sit from the drawing.
 
-use super::record::WallDeviation;
 use crate::geom::{Point, Pose};
 use crate::localize::icp::{ModelOwner, WallModel};
+use serde::{Deserialize, Serialize};
+
+/// As-built deviation of one standing wall against the drawing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WallDeviation {
+    /// Wall id.
+    pub wall: String,
+    /// Scan points on its faces.
+    pub points: usize,
+    /// Signed offset of the scanned face along its outward normal, metres
+    /// (positive: the wall stands proud of the drawing, toward the sensor).
+    pub offset_m: f64,
+    /// Rotation of the scanned face against the drawing, radians.
+    pub angle_rad: f64,
+    /// Outside the as-built tolerance: left out of the matching from now on.
+    pub flagged: bool,
+}
 
 /// Scan points closer than this to a face are taken as lying on it, metres.
 const FACE_GATE_M: f64 = 0.08;

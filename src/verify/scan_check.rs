@@ -4,9 +4,9 @@
 //! drawing does not (an unplanned obstacle). Localization is robust to these
 //! faults; this check makes them visible in the station record.
 
-use super::record::Excluded;
 use crate::geom::{Point, Pose, Vec2};
 use crate::lidar::{LidarModel, Scan};
+use crate::localize::Excluded;
 use crate::sequence::Scene;
 use crate::visibility::{SceneCaster, Target};
 use std::collections::BTreeMap;
@@ -62,7 +62,7 @@ const MAX_SHORT_FRACTION: f64 = 0.5;
 
 /// What [`check_scan`] found.
 #[derive(Debug, Default)]
-pub(super) struct ScanCheck {
+pub struct ScanCheck {
     /// Standing walls of the drawing that the scan looks through.
     pub walls_not_seen: Vec<Excluded>,
     /// Reflectors that should be in view but return nothing bright.
@@ -140,7 +140,7 @@ struct Count {
 /// Compares `scan`, taken at `pose`, with the scene it should show (the
 /// drawing's, with every standing wall). Beams toward the walls in `skip`
 /// (already reported off-plan) are not judged: their faults are named.
-pub(super) fn check_scan(
+pub fn check_scan(
     scene: &Scene,
     scan: &Scan,
     pose: &Pose,

@@ -1,0 +1,305 @@
+//! The per-scan estimator: one scan, the scene standing when it was taken and
+//! a prior pose in; the pose, its covariance, how far to trust it and what it
+//! rests on out. `run`, `locate` and `eval` (through [`super::localize_station`])
+//! all localize through [`estimate_scan`].
+//!
+//! reflector stage (Arti-Ref-M) → the drawing's model around the station →
+//! gb-model from the reflector fix (else the prior) → information fusion with
+//! the integrity check → the scan against the drawing at the estimate.
+
+use super::station::StationParams;
+use crate::geom::Pose;
+use crate::lidar::{LidarModel, Scan};
+use crate::localize::fusion::PoseEstimate;
+use crate::localize::icp::{Registration, WallModel, building_points};
+use crate::localize::integrity::Evidence;
+use crate::localize::walls::{
+    GB_MODEL_GATE_M, WallEstimate, WallFitError, fit_walls_robust, lidar_reach, walls_matched,
+};
+use crate::localize::{Excluded, Integrity, MethodStatus, ReflectorStage, fuse_with_integrity};
+use crate::sequence::Scene;
+use crate::verify::{ScanCheck, check_scan};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Trust in a scan's pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "UPPERCASE")]
+pub enum ScanStatus {
+    /// A pose its sources agree on.
+    Ok,
+    /// A pose with a reason to distrust it (two reflectors, a weak direction,
+    /// no convergence).
+    Weak,
+    /// A pose after excluding a source that contradicted the rest, or one the
+    /// scan fits only in part: it cannot verify a placement.
+    Degraded,
+    /// No trustworthy pose.
+    Lost,
+}
+
+impl ScanStatus {
+    /// The upper-case name used in text and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScanStatus::Ok => "OK",
+            ScanStatus::Weak => "WEAK",
+            ScanStatus::Degraded => "DEGRADED",
+            ScanStatus::Lost => "LOST",
+        }
+    }
+}
+
+/// Milliseconds each stage of [`estimate_scan`] took (wall clock).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Reflector extraction, association and trilateration.
+    pub reflectors_ms: f64,
+    /// The drawing's lookup grid around the station.
+    pub model_ms: f64,
+    /// gb-model, with its robust exclusions (not counting the grid).
+    pub walls_ms: f64,
+    /// The fusion and its integrity check.
+    pub fusion_ms: f64,
+}
+
+impl StageTimes {
+    /// gb-model's time: its grid and its registrations.
+    pub fn gb_model_ms(&self) -> f64 {
+        self.walls_ms + self.model_ms
+    }
+
+    /// The whole chain up to the fused pose.
+    pub fn fused_ms(&self) -> f64 {
+        self.reflectors_ms + self.gb_model_ms() + self.fusion_ms
+    }
+}
+
+/// What [`estimate_scan`] makes of one scan.
+#[derive(Debug)]
+pub struct ScanEstimate {
+    /// The pose, when it can be trusted (`None`: LOST).
+    pub estimate: Option<PoseEstimate>,
+    /// OK, DEGRADED (with `concerns`) or LOST.
+    pub status: ScanStatus,
+    /// Why the pose is weaker than it should be, or why there is none.
+    pub concerns: Vec<String>,
+    /// The fused estimate before the scan check, and what the fusion left out.
+    pub fused: Integrity,
+    /// The fused method's own status (`failed` when the scan check refused it).
+    pub fused_status: MethodStatus,
+    /// Why the scan check refused the fused estimate, if it did.
+    pub misfit: Option<String>,
+    /// The scan against the drawing at the fused estimate.
+    pub check: ScanCheck,
+    /// The reflector stage.
+    pub reflectors: ReflectorStage,
+    /// The reflector fix as an estimate (`None` when there is none, or it is
+    /// ambiguous).
+    pub reflector_estimate: Option<PoseEstimate>,
+    /// gb-model's registration, after the walls it left out.
+    pub walls: Result<Registration, WallFitError>,
+    /// gb-model's registration judged.
+    pub wall_estimate: WallEstimate,
+    /// The drawing's model of the scene around the station (its walls, and
+    /// its fixed structures when matched).
+    pub model: WallModel,
+    /// Reflectors in the estimate.
+    pub reflectors_used: Vec<String>,
+    /// Reflectors left out, and why.
+    pub reflectors_excluded: Vec<Excluded>,
+    /// Walls in the estimate.
+    pub walls_used: Vec<String>,
+    /// Walls left out at this scan, and why.
+    pub walls_excluded: Vec<Excluded>,
+    /// The pose the paper's methods start from: the reflector fix, else the prior.
+    pub start: Pose,
+    /// Time per stage.
+    pub times: StageTimes,
+}
+
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = Instant::now();
+    let v = f();
+    (v, t.elapsed().as_secs_f64() * 1000.0)
+}
+
+/// Localizes `scan` against `drawing` (the scene standing when it was taken),
+/// leaving out the walls `off_plan` (found off the drawing earlier), from
+/// `prior` (where the robot should be: the planned pose at a station).
+pub fn estimate_scan(
+    drawing: &Scene,
+    off_plan: &[String],
+    scan: &Scan,
+    prior: &Pose,
+    lidar: &LidarModel,
+    params: &StationParams,
+) -> ScanEstimate {
+    let mut scene = drawing.clone();
+    scene.walls.retain(|w| !off_plan.contains(&w.id));
+    let mut times = StageTimes::default();
+
+    let (reflectors, t) = timed(|| ReflectorStage::run(scan, &scene.reflectors, prior, lidar));
+    times.reflectors_ms = t;
+    let reflector_estimate = reflectors.estimate();
+
+    // The drawing's model of this scene state, built once: it is gb-model's
+    // first target and labels the paper's Gb points. Around the prior, and
+    // around the reflector fix where it puts the robot elsewhere.
+    let (model, t) = timed(|| {
+        let mut reach = lidar_reach(prior, lidar);
+        if let Some(e) = &reflector_estimate {
+            reach.merge(&lidar_reach(&e.pose, lidar));
+        }
+        WallModel::within(&scene, params.use_fixed, &[], GB_MODEL_GATE_M, Some(&reach))
+    });
+    times.model_ms = t;
+    let start = reflector_estimate.as_ref().map_or(*prior, |e| e.pose);
+
+    let wall_points = building_points(scan, lidar.intensity_threshold);
+    let walls_params = params.walls();
+    let ((fit, walls_left_out), t) = timed(|| {
+        fit_walls_robust(
+            &scene,
+            Some(&model),
+            &wall_points,
+            &start,
+            lidar,
+            &walls_params,
+        )
+    });
+    times.walls_ms = t;
+    let walls_used = fit
+        .as_ref()
+        .map(|(reg, m)| walls_matched(reg, m))
+        .unwrap_or_default();
+    let walls = fit.map(|(reg, _)| reg);
+    let wall_estimate = WallEstimate::judge(walls.as_ref(), lidar);
+
+    let evidence = Evidence {
+        reflectors: &reflectors,
+        scene: &scene,
+        model: &model,
+        wall_points: &wall_points,
+        lidar,
+        params: &walls_params,
+    };
+    let (fused, t) = timed(|| {
+        fuse_with_integrity(
+            reflector_estimate.as_ref(),
+            (wall_estimate.estimate.as_ref()).map(|e| (e, wall_estimate.unconstrained)),
+            &evidence,
+        )
+    });
+    times.fusion_ms = t;
+
+    let mut out = ScanEstimate {
+        estimate: None,
+        status: ScanStatus::Lost,
+        concerns: Vec::new(),
+        fused,
+        fused_status: MethodStatus::OK,
+        misfit: None,
+        check: ScanCheck::default(),
+        reflectors,
+        reflector_estimate,
+        walls,
+        wall_estimate,
+        model,
+        reflectors_used: Vec::new(),
+        reflectors_excluded: Vec::new(),
+        walls_used,
+        walls_excluded: walls_left_out,
+        start,
+        times,
+    };
+    out.account_for_fusion(&scene);
+    out.check_against(drawing, off_plan, scan, lidar);
+    out
+}
+
+impl ScanEstimate {
+    /// What the fused estimate uses and leaves out, and its status.
+    fn account_for_fusion(&mut self, scene: &Scene) {
+        let fused = &self.fused;
+        self.concerns = (self.walls_excluded.iter())
+            .map(|w| format!("wall {} left out: {}", w.id, w.reason))
+            .chain(fused.concerns.iter().cloned())
+            .collect();
+        if fused.use_reflectors {
+            self.reflectors_used = self.reflectors.fix.used.clone();
+        }
+        (self.reflectors_used).retain(|id| !fused.reflectors_excluded.iter().any(|e| &e.id == id));
+        self.reflectors_excluded = self.reflectors.excluded();
+        (self.reflectors_excluded).extend(fused.reflectors_excluded.iter().cloned());
+        (self.walls_excluded).extend(fused.walls_excluded.iter().cloned());
+        if !fused.use_walls {
+            self.walls_used.clear();
+        }
+        let joined = self.concerns.join("; ");
+        self.fused_status = match (&fused.estimate, self.concerns.is_empty()) {
+            (Some(_), true) => MethodStatus::OK,
+            (Some(_), false) => MethodStatus::Degraded(joined),
+            (None, _) => MethodStatus::Failed(joined),
+        };
+        // Without a reflector fix the detections could not be named; the
+        // walls' pose names them now: a drawn reflector off its position, or a ghost.
+        if let (None, Some(e)) = (self.reflectors.fix.pose, &fused.estimate) {
+            let pose = e.pose;
+            (self.reflectors).name_detections_at(
+                &mut self.reflectors_excluded,
+                &scene.reflectors,
+                &pose,
+            );
+        }
+    }
+
+    /// The scan against the drawing at the fused estimate: names what
+    /// localization quietly survived (a wall not built, a reflector missing,
+    /// an obstacle) and refuses an estimate at which the scan does not fit.
+    fn check_against(
+        &mut self,
+        drawing: &Scene,
+        off_plan: &[String],
+        scan: &Scan,
+        lidar: &LidarModel,
+    ) {
+        if scan.returns() == 0 {
+            self.concerns.insert(
+                0,
+                format!(
+                    "the scan has no returns: all {} beams are empty (sensor blocked, dirty or disconnected?)",
+                    scan.len()
+                ),
+            );
+        }
+        let skip: Vec<String> = (off_plan.iter())
+            .chain(self.walls_excluded.iter().map(|e| &e.id))
+            .cloned()
+            .collect();
+        if let Some(e) = &self.fused.estimate {
+            self.check = check_scan(drawing, scan, &e.pose, lidar, &skip);
+        }
+        self.concerns.extend(self.check.poor_fit());
+        self.misfit = self.check.misfit();
+        self.estimate = self.fused.estimate.clone();
+        if let Some(m) = &self.misfit {
+            self.estimate = None;
+            self.concerns.push(m.clone());
+            self.fused_status = MethodStatus::Failed(m.clone());
+        }
+        if self.estimate.is_some() {
+            (self.walls_excluded).extend(self.check.walls_not_seen.iter().cloned());
+            let not_seen: Vec<Excluded> = (self.check.reflectors_not_seen.iter())
+                .filter(|r| !self.reflectors_excluded.iter().any(|e| e.id == r.id))
+                .cloned()
+                .collect();
+            self.reflectors_excluded.extend(not_seen);
+        }
+        self.status = match (&self.estimate, self.concerns.is_empty()) {
+            (None, _) => ScanStatus::Lost,
+            (Some(_), false) => ScanStatus::Degraded,
+            (Some(_), true) => ScanStatus::Ok,
+        };
+    }
+}
