@@ -3,11 +3,13 @@
 use std::path::PathBuf;
 
 /// Why a drawing could not be read or written. Every variant names the file.
+/// A cause (the OS error) is the variant's `source()`, not part of
+/// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlanError {
     /// The file could not be opened or read.
-    #[error("cannot read drawing {path}: {source}")]
+    #[error("cannot read drawing {path}")]
     Io {
         /// The drawing.
         path: PathBuf,

@@ -25,11 +25,13 @@ impl Location {
 }
 
 /// What is wrong with a task file.
+/// A cause (the OS error, or the drawing's) is the variant's `source()`, not part of
+/// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SequenceErrorKind {
     /// The file could not be read.
-    #[error("cannot read task file: {0}")]
+    #[error("cannot read task file")]
     Io(#[source] std::io::Error),
     /// TOML syntax or shape error (unknown key, wrong type, missing key).
     #[error("{0}")]
@@ -181,10 +183,34 @@ impl fmt::Display for SequenceError {
 
 impl std::error::Error for SequenceError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self.kind.as_ref() {
-            SequenceErrorKind::Io(e) => Some(e),
-            SequenceErrorKind::Plan(e) => Some(e),
-            _ => None,
+        // The kind's message is part of this one's: its cause comes next.
+        std::error::Error::source(self.kind.as_ref())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chain_prints_each_cause_once() {
+        let denied = || std::io::Error::from_raw_os_error(13);
+        let os = denied().to_string();
+        let drawing = PlanError::Io {
+            path: "site.dxf".into(),
+            source: denied(),
+        };
+        for (kind, want) in [
+            (SequenceErrorKind::Io(denied()), "cannot read task file"),
+            (
+                SequenceErrorKind::Plan(drawing),
+                "cannot read drawing site.dxf",
+            ),
+        ] {
+            let e = SequenceError::new(std::path::Path::new("t.toml"), None, kind);
+            assert_eq!(e.to_string(), format!("t.toml: {want}"));
+            let chain = format!("{:#}", anyhow::Error::from(e));
+            assert_eq!(chain, format!("t.toml: {want}: {os}"));
         }
     }
 }

@@ -5,11 +5,13 @@ use std::path::PathBuf;
 
 /// Why real scans could not be read or matched to tasks. Every message names
 /// the file (and line, topic or message) and what is wrong.
+/// A cause (an I/O, MCAP or CDR error) is the variant's `source()`, not part of
+/// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum BagError {
     /// The file or directory cannot be read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Io {
         /// The path.
         path: PathBuf,
@@ -52,7 +54,7 @@ pub enum BagError {
     },
     /// The MCAP container is corrupt or truncated.
     #[error(
-        "{}: corrupt or truncated MCAP after {messages} message(s): {source}", path.display()
+        "{}: corrupt or truncated MCAP after {messages} message(s)", path.display()
     )]
     Mcap {
         /// The `.mcap` file.
@@ -124,7 +126,7 @@ pub enum BagError {
         topic: String,
     },
     /// A LaserScan message does not decode.
-    #[error("{}: topic {topic}, message {index}: {source}", path.display())]
+    #[error("{}: topic {topic}, message {index}", path.display())]
     BadMessage {
         /// The bag.
         path: PathBuf,

@@ -11,11 +11,13 @@ use crate::geom::{Point, Segment};
 use std::path::{Path, PathBuf};
 
 /// Why a cloud or segment file could not be read.
+/// A cause (the OS error) is the variant's `source()`, not part of
+/// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CloudFileError {
     /// The file could not be read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

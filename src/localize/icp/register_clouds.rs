@@ -175,6 +175,8 @@ impl CloudRegistrationReport {
 }
 
 /// Why `plansight icp` failed.
+/// A cause (a file or registration error) is the variant's `source()`, not part of
+/// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CloudRegistrationError {
@@ -190,10 +192,10 @@ pub enum CloudRegistrationError {
         what: &'static str,
     },
     /// Point-to-line registration failed.
-    #[error("gb-model: {0}")]
+    #[error("gb-model")]
     PointToLine(#[from] IcpError),
     /// Point-to-point registration failed.
-    #[error("point-to-point: {0}")]
+    #[error("point-to-point")]
     PointToPoint(#[from] PointIcpError),
 }
 
