@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 const MAX_SCAN_FILE_BYTES: u64 = 16 << 20;
 
 /// Why a scan file could not be read or written.
+///
 /// A cause (the OS error) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]

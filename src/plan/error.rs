@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 /// Why a drawing could not be read or written. Every variant names the file.
+///
 /// A cause (the OS error) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]

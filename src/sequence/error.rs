@@ -25,6 +25,7 @@ impl Location {
 }
 
 /// What is wrong with a task file.
+///
 /// A cause (the OS error, or the drawing's) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]

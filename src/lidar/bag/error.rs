@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 /// Why real scans could not be read or matched to tasks. Every message names
 /// the file (and line, topic or message) and what is wrong.
+///
 /// A cause (an I/O, MCAP or CDR error) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]

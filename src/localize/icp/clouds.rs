@@ -11,6 +11,7 @@ use crate::geom::{Point, Segment};
 use std::path::{Path, PathBuf};
 
 /// Why a cloud or segment file could not be read.
+///
 /// A cause (the OS error) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]

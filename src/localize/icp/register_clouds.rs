@@ -175,6 +175,7 @@ impl CloudRegistrationReport {
 }
 
 /// Why `plansight icp` failed.
+///
 /// A cause (a file or registration error) is the variant's `source()`, not part of
 /// its message: print the chain (anyhow's `{:#}`) to see it.
 #[derive(Debug, thiserror::Error)]
