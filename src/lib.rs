@@ -18,6 +18,7 @@ pub mod geom;
 pub mod landmarks;
 pub mod lidar;
 pub mod localize;
+pub mod locate;
 pub mod pipeline;
 pub mod plan;
 pub mod report;

@@ -254,7 +254,7 @@ fn no_scan_to_scan_result_is_ok_when_it_matched_the_wrong_structure() {
                     gb_at.push((p.tasks[k].id.clone(), e));
                 }
                 // The fused estimate is within a few mm of the truth here.
-                if m.status.starts_with("ok") {
+                if m.status.is_ok() {
                     assert!(
                         e < tol_m + 0.005,
                         "seed {seed} {}: {} ok {:.1} mm off",

@@ -4,7 +4,8 @@ use super::{Outcome, print_report, task_index};
 use anyhow::Result;
 use plansight::lidar::read_scan_csv;
 use plansight::localize::icp::InitPose;
-use plansight::pipeline::{LocateRequest, LocateStatus, Method};
+use plansight::locate::{LocateRequest, LocateStatus};
+use plansight::pipeline::Method;
 use plansight::sequence::Project;
 use std::path::PathBuf;
 
@@ -40,7 +41,7 @@ pub fn run(a: Args) -> Result<Outcome> {
     let k = task_index(&project, &a.tasks, &a.task)?;
     let scan = read_scan_csv(&a.scan)?;
     let previous = a.previous.as_deref().map(read_scan_csv).transpose()?;
-    let located = plansight::pipeline::locate(
+    let located = plansight::locate::locate(
         &project,
         &LocateRequest {
             task: k,

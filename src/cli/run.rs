@@ -4,10 +4,11 @@ use super::example::{materialize_example, simulator};
 use super::{Outcome, progress_bar, stem};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
-use plansight::pipeline::{RunHeader, RunLog, Runner, ScanSource, StationRecord, read_log};
+use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
     INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with,
 };
+use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
 use std::path::{Path, PathBuf};

@@ -53,6 +53,41 @@ impl fmt::Display for MethodStatus {
     }
 }
 
+impl std::str::FromStr for MethodStatus {
+    type Err = String;
+
+    /// Reads back what `Display` wrote.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, reason) = match s.split_once(": ") {
+            Some((k, r)) => (k, Some(r.to_string())),
+            None => (s, None),
+        };
+        match (kind, reason) {
+            ("ok", note) => Ok(MethodStatus::Ok(note)),
+            ("weak", Some(r)) => Ok(MethodStatus::Weak(r)),
+            ("degraded", Some(r)) => Ok(MethodStatus::Degraded(r)),
+            ("failed", Some(r)) => Ok(MethodStatus::Failed(r)),
+            _ => Err(format!(
+                "`{s}` is not a method status (ok, ok: …, weak: …, degraded: … or failed: …)"
+            )),
+        }
+    }
+}
+
+// The record carries a status as its text, and reads it back on --resume.
+impl Serialize for MethodStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for MethodStatus {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// A reflector or wall left out of an estimate, and why.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Excluded {

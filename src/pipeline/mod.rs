@@ -6,8 +6,6 @@
 //! → one [`StationRecord`], appended to the run log at once.
 
 mod estimate;
-mod locate;
-mod log;
 mod record;
 mod station;
 
@@ -15,27 +13,19 @@ pub use crate::lidar::{
     ClutterItem, ClutterKind, ClutterParams, ScanSource, SimFaults, SiteClutter, site_clutter,
     task_seed,
 };
+pub use crate::localize::scan_to_scan::{FACE_SEEN_POINTS, PreviousStation};
 pub use crate::localize::walls::wall_deviations;
-/// The status `locate` reports: the per-scan estimator's.
-pub use estimate::ScanStatus as LocateStatus;
 pub use estimate::{ScanEstimate, ScanStatus, StageTimes, estimate_scan};
-pub use locate::{
-    LocateError, LocateRequest, Located, LocatedPlacement, Method, ReflectorResidualOut, locate,
-};
-pub use log::{RunHeader, RunLog, read_log};
-pub use record::{Excluded, MethodResult, StationRecord, Truth, WallDeviation, rows};
-pub use station::{
-    ExtraMethods, FACE_SEEN_POINTS, PreviousStation, StationFix, StationParams, localize_station,
-};
+pub use record::{Excluded, Method, MethodResult, StationRecord, Truth, WallDeviation, rows};
+pub use station::{ExtraMethods, StationFix, StationParams, localize_station};
 
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::{Scan, SourceError};
 use crate::localize::fusion::Malobal;
 use crate::localize::icp::building_points;
-use crate::sequence::Project;
+use crate::sequence::{Project, Scene};
 use crate::verify::verify_placement;
-use crate::visibility::{SceneCaster, predict};
-use std::path::PathBuf;
+use crate::visibility::{ReflectorState, SceneCaster, predict};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -44,14 +34,6 @@ pub enum PipelineError {
     /// The scan source has no scan for a task.
     #[error(transparent)]
     Scan(#[from] SourceError),
-    /// The run log could not be read or written.
-    #[error("run log {path}: {message}")]
-    Log {
-        /// The log file.
-        path: PathBuf,
-        /// What went wrong.
-        message: String,
-    },
 }
 
 /// Steps through a project's tasks, keeping the state that carries from one
@@ -140,22 +122,14 @@ impl<'a> Runner<'a> {
             }
             None => Vec::new(),
         };
-        let mut walls_excluded = est.walls_excluded.clone();
-        for id in (drawing.walls.iter().map(|w| &w.id)).filter(|id| self.flagged_walls.contains(id))
-        {
-            walls_excluded.push(Excluded {
-                id: id.clone(),
-                reason: "flagged off-plan at an earlier station".into(),
-            });
-        }
+        let walls_excluded = self.walls_excluded(&drawing, est);
         self.flag_off_plan(&as_built, est);
 
         let notes = match &est.estimate {
             Some(_) => (est.check.notes.iter().cloned())
-                .chain(prediction_differences(
-                    &prediction,
+                .chain(prediction.differences(
                     &est.reflectors_used,
-                    &est.reflectors_excluded,
+                    |id| est.reflectors_excluded.iter().any(|e| e.id == id),
                     lidar.min_reflector_hits,
                 ))
                 .collect(),
@@ -181,10 +155,8 @@ impl<'a> Runner<'a> {
             correction: placement.correction,
             reasons: placement.reasons,
             methods,
-            reflectors_predicted: prediction
-                .reflectors
-                .iter()
-                .filter(|r| matches!(r.state, crate::visibility::ReflectorState::Visible))
+            reflectors_predicted: (prediction.reflectors.iter())
+                .filter(|r| matches!(r.state, ReflectorState::Visible))
                 .map(|r| r.id.clone())
                 .collect(),
             reflectors_used: est.reflectors_used.clone(),
@@ -207,6 +179,18 @@ impl<'a> Runner<'a> {
         Ok(record)
     }
 
+    /// The walls left out at this station: by the estimator, and those
+    /// flagged off-plan at earlier stations.
+    fn walls_excluded(&self, drawing: &Scene, est: &ScanEstimate) -> Vec<Excluded> {
+        let earlier = (drawing.walls.iter())
+            .filter(|w| self.flagged_walls.contains(&w.id))
+            .map(|w| Excluded {
+                id: w.id.clone(),
+                reason: "flagged off-plan at an earlier station".into(),
+            });
+        est.walls_excluded.iter().cloned().chain(earlier).collect()
+    }
+
     /// Walls out of tolerance — measured now, left out by the matcher, or
     /// looked through by the scan (not built) — are matched no more: the
     /// scene keeps its as-built state.
@@ -220,49 +204,4 @@ impl<'a> Runner<'a> {
             }
         }
     }
-}
-
-/// Where the reflectors used differ from the prediction at the planned pose
-/// (the table's "used/predicted"): one used that the prediction had hidden,
-/// or one predicted that was neither used nor reported missing. Both happen
-/// at the edge of visibility, a few beams either way at a pose off the plan.
-fn prediction_differences(
-    prediction: &crate::visibility::Prediction,
-    used: &[String],
-    excluded: &[Excluded],
-    min_hits: usize,
-) -> Vec<String> {
-    use crate::visibility::ReflectorState;
-    let mut notes = Vec::new();
-    for r in &prediction.reflectors {
-        let is_used = used.contains(&r.id);
-        // Why the prediction had it hidden; `None`: it had it visible.
-        let hidden = match &r.state {
-            ReflectorState::Visible => None,
-            ReflectorState::Occluded { by: Some(b) } => Some(format!(
-                "hidden by {} {} (only {} beams reach it)",
-                b.kind.name(),
-                b.id,
-                r.hits
-            )),
-            ReflectorState::Occluded { by: None } => Some(format!(
-                "too few beams on it ({} of the {min_hits} a detection needs)",
-                r.hits
-            )),
-            ReflectorState::OutOfRange => Some("out of range".into()),
-            ReflectorState::OutsideFov => Some("outside the field of view".into()),
-        };
-        match hidden {
-            Some(why) if is_used => notes.push(format!(
-                "reflector {} used, though the prediction at the planned pose had it {why}: at the edge of visibility",
-                r.id
-            )),
-            None if !is_used && !excluded.iter().any(|e| e.id == r.id) => notes.push(format!(
-                "reflector {} predicted visible at the planned pose ({} beams) but not detected: at the edge of visibility",
-                r.id, r.hits
-            )),
-            _ => {}
-        }
-    }
-    notes
 }

@@ -4,17 +4,19 @@
 
 use crate::geom::PoseXYT;
 pub use crate::localize::Excluded;
+use crate::localize::MethodStatus;
 pub use crate::localize::walls::WallDeviation;
 use crate::verify::{Correction, Verdict};
 use serde::{Deserialize, Serialize};
+use std::str::FromStr;
 
 /// One localization method's result at a station.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MethodResult {
     /// Method name (`arti-ref-m`, `gb-model`, `fused`, ...).
     pub method: String,
-    /// `ok`, `weak: …`, `degraded: …`, or `failed: …`.
-    pub status: String,
+    /// `ok`, `weak: …`, `degraded: …`, or `failed: …` (its text in JSON).
+    pub status: MethodStatus,
     /// Its pose, when it gave one.
     pub pose: Option<PoseXYT>,
     /// Its covariance of (x, y, θ), row-major, when it has one.
@@ -106,4 +108,84 @@ pub fn rows(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
         [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
         [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
     ]
+}
+
+/// A localization method, by the name reports and the CLI use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Reflector extraction, association and trilateration (paper §3.1).
+    ArtiRefM,
+    /// Point-to-point ICP of all points, scan-to-scan, brute-force neighbours.
+    AllIcp,
+    /// The same with a kd-tree.
+    AllKdtIcp,
+    /// The same on the generated-building points only (paper §3.2.1).
+    GbKdtIcp,
+    /// The paper's adaptive weighting of Arti-Ref-M and Gb-Kdt-ICP (§3.2.2).
+    Malobal,
+    /// Point-to-line registration against the drawing's standing walls.
+    GbModel,
+    /// Information fusion of reflectors and `gb-model` with the integrity check.
+    Fused,
+}
+
+impl Method {
+    /// Every method, in report order.
+    pub const ALL: [Method; 7] = [
+        Method::ArtiRefM,
+        Method::AllIcp,
+        Method::AllKdtIcp,
+        Method::GbKdtIcp,
+        Method::Malobal,
+        Method::GbModel,
+        Method::Fused,
+    ];
+
+    /// The name in reports (`arti-ref-m`, `gb-model`, ...).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Method::ArtiRefM => "arti-ref-m",
+            Method::AllIcp => "all-icp",
+            Method::AllKdtIcp => "all-kdt-icp",
+            Method::GbKdtIcp => "gb-kdt-icp",
+            Method::Malobal => "malobal",
+            Method::GbModel => "gb-model",
+            Method::Fused => "fused",
+        }
+    }
+
+    /// Needs the previous station's scan (the paper's scan-to-scan family).
+    pub fn scan_to_scan(self) -> bool {
+        matches!(
+            self,
+            Method::AllIcp | Method::AllKdtIcp | Method::GbKdtIcp | Method::Malobal
+        )
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let k = s.trim().to_ascii_lowercase();
+        if k == "reflectors" {
+            return Ok(Method::ArtiRefM);
+        }
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == k)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!(
+                    "unknown method `{s}` (methods: reflectors, {})",
+                    names.join(", ")
+                )
+            })
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }

@@ -212,7 +212,7 @@ pub fn write_html_with(
                 h,
                 "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{x}</td><td>{y}</td><td>{t}</td><td>{:.2}</td><td>{et}</td></tr>",
                 esc(&m.method),
-                esc(&m.status),
+                esc(&m.status.to_string()),
                 m.time_ms
             );
         }

@@ -2,9 +2,12 @@
 //! and the HTML page with one SVG picture per station.
 
 mod html;
+mod locate;
+mod log;
 mod svg;
 
 pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
+pub use log::{LogError, RunHeader, RunLog, read_log};
 pub use svg::station_svg;
 
 use crate::pipeline::StationRecord;

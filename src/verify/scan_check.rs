@@ -151,24 +151,17 @@ pub fn check_scan(
     let gate = EXPLAINED_M.max(10.0 * lidar.range_sigma_m);
     let origin = Point::from(pose.translation.vector);
     let heading = pose.rotation.angle();
-    let mut walls: BTreeMap<usize, Count> = BTreeMap::new();
-    let mut reflectors: BTreeMap<usize, Count> = BTreeMap::new();
-    // Per beam: predicted surface missing (empty or beyond it), and the wall it was.
-    let mut empty: Vec<(usize, Option<usize>)> = Vec::new();
-    let mut predicted = 0usize;
-    let mut unexplained: Vec<(usize, Point)> = Vec::new();
-    let (mut out_returned, mut out_explained, mut out_short) = (0, 0, 0);
-    // Beams that returned beyond the drawn surface, with the wall they went through.
-    let mut beyond_returns: Vec<Option<usize>> = Vec::new();
+    let mut t = Tally::default();
     for i in 0..scan.len() {
         let r = scan.ranges[i];
         let a = heading + scan.angles[i];
         let hit = caster
             .cast_ray(&origin, &Vec2::new(a.cos(), a.sin()), lidar.max_range_m)
             .filter(|h| h.range >= lidar.min_range_m);
+        let world = || pose * scan.point(i).unwrap_or(Point::origin());
         let Some(h) = hit else {
             if r.is_finite() {
-                unexplained.push((i, pose * scan.point(i).unwrap_or(Point::origin())));
+                t.unexplained.push((i, world()));
             }
             continue;
         };
@@ -177,99 +170,119 @@ pub fn check_scan(
         {
             continue;
         }
-        predicted += 1;
-        let seen = r.is_finite() && (r - h.range).abs() <= gate;
-        out_returned += usize::from(r.is_finite());
-        out_explained += usize::from(seen);
-        let beyond = !r.is_finite() || r > h.range + gate;
         if r.is_finite() && r < h.range - gate {
-            out_short += 1;
-            unexplained.push((i, pose * scan.point(i).unwrap_or(Point::origin())));
+            t.unexplained.push((i, world()));
         }
-        if r.is_finite() && r > h.range + gate {
-            beyond_returns.push(match h.target {
+        let bright =
+            !scan.intensities[i].is_finite() || scan.intensities[i] >= lidar.intensity_threshold;
+        t.beam(i, r, h.range, h.target, gate, bright);
+    }
+    t.into_check(scene, scan.len())
+}
+
+/// Beam by beam, what the drawing predicts against what the scan shows.
+#[derive(Default)]
+struct Tally {
+    walls: BTreeMap<usize, Count>,
+    reflectors: BTreeMap<usize, Count>,
+    /// Per empty beam toward a surface: the wall it was toward, if a wall.
+    empty: Vec<(usize, Option<usize>)>,
+    /// Beams toward a judged surface.
+    predicted: usize,
+    /// Returns the drawing does not explain (beam, world point): nothing
+    /// predicted there, or short of the surface.
+    unexplained: Vec<(usize, Point)>,
+    returned: usize,
+    explained: usize,
+    short: usize,
+    /// Returns beyond the drawn surface, with the wall they went through.
+    beyond_returns: Vec<Option<usize>>,
+}
+
+impl Tally {
+    /// Counts beam `i` with range `r` toward `target`, predicted at `range`.
+    fn beam(&mut self, i: usize, r: f64, range: f64, target: Target, gate: f64, bright: bool) {
+        self.predicted += 1;
+        let seen = r.is_finite() && (r - range).abs() <= gate;
+        self.returned += usize::from(r.is_finite());
+        self.explained += usize::from(seen);
+        let beyond = !r.is_finite() || r > range + gate;
+        self.short += usize::from(r.is_finite() && r < range - gate);
+        if r.is_finite() && r > range + gate {
+            self.beyond_returns.push(match target {
                 Target::Wall(w) => Some(w),
                 _ => None,
             });
         }
-        match h.target {
+        let empty_toward = match target {
             Target::Wall(w) => {
-                let c = walls.entry(w).or_default();
+                let c = self.walls.entry(w).or_default();
                 c.predicted += 1;
                 c.missing += usize::from(beyond);
-                if !r.is_finite() {
-                    empty.push((i, Some(w)));
-                }
+                Some(w)
             }
             Target::Reflector(k) => {
-                let c = reflectors.entry(k).or_default();
+                let c = self.reflectors.entry(k).or_default();
                 c.predicted += 1;
-                let bright = !scan.intensities[i].is_finite()
-                    || scan.intensities[i] >= lidar.intensity_threshold;
                 c.missing += usize::from(!(seen && bright));
-                if !r.is_finite() {
-                    empty.push((i, None));
-                }
+                None
             }
-            Target::Fixed(_) => {
-                if !r.is_finite() {
-                    empty.push((i, None));
-                }
-            }
+            Target::Fixed(_) => None,
+        };
+        if !r.is_finite() {
+            self.empty.push((i, empty_toward));
         }
     }
 
-    let mut out = ScanCheck {
-        returned: out_returned,
-        explained: out_explained,
-        short: out_short,
-        ..Default::default()
-    };
-    let mut gone: Vec<usize> = Vec::new();
-    for (&w, c) in &walls {
-        if c.predicted >= MIN_WALL_BEAMS
-            && c.missing as f64 >= WALL_MISSING_FRACTION * c.predicted as f64
-        {
-            gone.push(w);
-            out.walls_not_seen.push(Excluded {
-                id: scene.walls[w].id.clone(),
-                reason: format!(
-                    "not seen where the drawing has it: {} of the {} beams toward it pass through or return nothing (not built yet?)",
-                    c.missing, c.predicted
-                ),
-            });
+    /// The walls and reflectors not seen, the fractions and the notes.
+    fn into_check(self, scene: &Scene, beams: usize) -> ScanCheck {
+        let mut out = ScanCheck {
+            returned: self.returned,
+            explained: self.explained,
+            short: self.short,
+            ..Default::default()
+        };
+        let mut gone: Vec<usize> = Vec::new();
+        for (&w, c) in &self.walls {
+            if c.predicted >= MIN_WALL_BEAMS
+                && c.missing as f64 >= WALL_MISSING_FRACTION * c.predicted as f64
+            {
+                gone.push(w);
+                out.walls_not_seen.push(Excluded {
+                    id: scene.walls[w].id.clone(),
+                    reason: format!(
+                        "not seen where the drawing has it: {} of the {} beams toward it pass through or return nothing (not built yet?)",
+                        c.missing, c.predicted
+                    ),
+                });
+            }
         }
-    }
-    for (&k, c) in &reflectors {
-        if c.predicted >= MIN_REFLECTOR_BEAMS && c.missing == c.predicted {
-            out.reflectors_not_seen.push(Excluded {
-                id: scene.reflectors[k].id.clone(),
-                reason: format!(
-                    "not seen: none of the {} beams toward it returns bright (missing, covered or dirty?)",
-                    c.predicted
-                ),
-            });
+        for (&k, c) in &self.reflectors {
+            if c.predicted >= MIN_REFLECTOR_BEAMS && c.missing == c.predicted {
+                out.reflectors_not_seen.push(Excluded {
+                    id: scene.reflectors[k].id.clone(),
+                    reason: format!(
+                        "not seen: none of the {} beams toward it returns bright (missing, covered or dirty?)",
+                        c.predicted
+                    ),
+                });
+            }
         }
+        // Empty beams, not counting those through a wall that is not there.
+        let standing = |w: &Option<usize>| w.is_none_or(|w| !gone.contains(&w));
+        out.beyond = self.beyond_returns.iter().filter(|w| standing(w)).count();
+        let through_gone: usize = gone.iter().map(|w| self.walls[w].predicted).sum();
+        let n_empty = self.empty.iter().filter(|(_, w)| standing(w)).count();
+        let expected = self.predicted.saturating_sub(through_gone);
+        if expected > 0 && n_empty as f64 > DROPOUT_NOTE_FRACTION * expected as f64 {
+            out.notes.push(format!(
+                "{:.0} % of the {expected} beams that the drawing expects a return from came back empty (dropouts: dust, rain, a dark or glossy surface?)",
+                100.0 * n_empty as f64 / expected as f64
+            ));
+        }
+        out.notes.extend(cluster_notes(&self.unexplained, beams));
+        out
     }
-    // Empty beams, not counting those through a wall that is not there.
-    out.beyond = beyond_returns
-        .iter()
-        .filter(|w| w.is_none_or(|w| !gone.contains(&w)))
-        .count();
-    let through_gone: usize = gone.iter().map(|w| walls[w].predicted).sum();
-    let n_empty = empty
-        .iter()
-        .filter(|(_, w)| w.is_none_or(|w| !gone.contains(&w)))
-        .count();
-    let expected = predicted.saturating_sub(through_gone);
-    if expected > 0 && n_empty as f64 > DROPOUT_NOTE_FRACTION * expected as f64 {
-        out.notes.push(format!(
-            "{:.0} % of the {expected} beams that the drawing expects a return from came back empty (dropouts: dust, rain, a dark or glossy surface?)",
-            100.0 * n_empty as f64 / expected as f64
-        ));
-    }
-    out.notes.extend(cluster_notes(&unexplained, scan.len()));
-    out
 }
 
 /// Groups unexplained returns (beam index, world point) into clusters of

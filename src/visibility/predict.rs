@@ -284,3 +284,49 @@ pub fn predict_many(
         .map(|p| predict_with(scene, caster, p, lidar, params))
         .collect()
 }
+
+impl Prediction {
+    /// Where the reflectors `used` differ from this prediction (the table's
+    /// "used/predicted"): one used that the prediction had hidden, or one
+    /// predicted that was neither used nor `reported_missing`. Both happen
+    /// at the edge of visibility, a few beams either way at a pose off the plan.
+    pub fn differences(
+        &self,
+        used: &[String],
+        reported_missing: impl Fn(&str) -> bool,
+        min_hits: usize,
+    ) -> Vec<String> {
+        let mut notes = Vec::new();
+        for r in &self.reflectors {
+            let is_used = used.contains(&r.id);
+            // Why the prediction had it hidden; `None`: it had it visible.
+            let hidden = match &r.state {
+                ReflectorState::Visible => None,
+                ReflectorState::Occluded { by: Some(b) } => Some(format!(
+                    "hidden by {} {} (only {} beams reach it)",
+                    b.kind.name(),
+                    b.id,
+                    r.hits
+                )),
+                ReflectorState::Occluded { by: None } => Some(format!(
+                    "too few beams on it ({} of the {min_hits} a detection needs)",
+                    r.hits
+                )),
+                ReflectorState::OutOfRange => Some("out of range".into()),
+                ReflectorState::OutsideFov => Some("outside the field of view".into()),
+            };
+            match hidden {
+            Some(why) if is_used => notes.push(format!(
+                "reflector {} used, though the prediction at the planned pose had it {why}: at the edge of visibility",
+                r.id
+            )),
+            None if !is_used && !reported_missing(&r.id) => notes.push(format!(
+                "reflector {} predicted visible at the planned pose ({} beams) but not detected: at the edge of visibility",
+                r.id, r.hits
+            )),
+            _ => {}
+        }
+        }
+        notes
+    }
+}

@@ -2,8 +2,7 @@
 //! finished station, each flushed and synced to disk before the next station
 //! starts, so a killed run loses no finished station.
 
-use super::PipelineError;
-use super::record::StationRecord;
+use crate::pipeline::StationRecord;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -25,14 +24,24 @@ pub struct RunHeader {
     pub tasks: usize,
 }
 
+/// The run log could not be read or written.
+#[derive(Debug, thiserror::Error)]
+#[error("run log {}: {message}", path.display())]
+pub struct LogError {
+    /// The log file.
+    pub path: PathBuf,
+    /// What went wrong.
+    pub message: String,
+}
+
 /// An open run log.
 pub struct RunLog {
     path: PathBuf,
     file: File,
 }
 
-fn log_err(path: &Path, e: impl std::fmt::Display) -> PipelineError {
-    PipelineError::Log {
+fn log_err(path: &Path, e: impl std::fmt::Display) -> LogError {
+    LogError {
         path: path.to_path_buf(),
         message: e.to_string(),
     }
@@ -40,7 +49,7 @@ fn log_err(path: &Path, e: impl std::fmt::Display) -> PipelineError {
 
 impl RunLog {
     /// Starts a new log (replacing any old one) with its header.
-    pub fn create(path: &Path, header: &RunHeader) -> Result<RunLog, PipelineError> {
+    pub fn create(path: &Path, header: &RunHeader) -> Result<RunLog, LogError> {
         let file = File::create(path).map_err(|e| log_err(path, e))?;
         let mut log = RunLog {
             path: path.to_path_buf(),
@@ -52,7 +61,7 @@ impl RunLog {
 
     /// Reopens a log for appending after its last complete line (a line cut by
     /// a kill is dropped).
-    pub fn reopen(path: &Path, complete_bytes: u64) -> Result<RunLog, PipelineError> {
+    pub fn reopen(path: &Path, complete_bytes: u64) -> Result<RunLog, LogError> {
         let file = OpenOptions::new()
             .write(true)
             .open(path)
@@ -69,12 +78,12 @@ impl RunLog {
     }
 
     /// Appends one station, flushed and synced.
-    pub fn append(&mut self, record: &StationRecord) -> Result<(), PipelineError> {
+    pub fn append(&mut self, record: &StationRecord) -> Result<(), LogError> {
         let line = serde_json::to_string(record).map_err(|e| log_err(&self.path, e))?;
         self.append_line(&line)
     }
 
-    fn append_line(&mut self, line: &str) -> Result<(), PipelineError> {
+    fn append_line(&mut self, line: &str) -> Result<(), LogError> {
         let mut buf = line.as_bytes().to_vec();
         buf.push(b'\n');
         self.file
@@ -87,7 +96,7 @@ impl RunLog {
 
 /// Reads a log: its header, the complete station records, and the byte length
 /// of the complete part.
-pub fn read_log(path: &Path) -> Result<(RunHeader, Vec<StationRecord>, u64), PipelineError> {
+pub fn read_log(path: &Path) -> Result<(RunHeader, Vec<StationRecord>, u64), LogError> {
     let bytes = std::fs::read(path).map_err(|e| log_err(path, e))?;
     let mut complete = 0usize;
     let mut header: Option<RunHeader> = None;
