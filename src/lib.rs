@@ -10,6 +10,45 @@
 //! ```
 //!
 //! Units inside are metres and radians (f64); DXF units are converted on import.
+//!
+//! `pipeline` is the glue where the stages meet: [`pipeline::estimate_scan`]
+//! is the one per-scan estimator (reflectors, walls, fusion, the scan check),
+//! [`pipeline::localize_station`] adds the paper's methods, and
+//! [`pipeline::Runner`] steps through the build. `check`, `eval` and `locate`
+//! sit on top of it.
+//!
+//! # Example
+//!
+//! Load a task file, predict what the lidar sees at one station, and localize
+//! one simulated scan taken 4 mm and 0.2° off the plan:
+//!
+//! ```
+//! use plansight::geom::pose;
+//! use plansight::lidar::{SimParams, simulate_scan};
+//! use plansight::pipeline::{ScanStatus, StationParams, estimate_scan};
+//! use plansight::sequence::Project;
+//! use plansight::visibility::{SceneCaster, predict};
+//!
+//! let tasks = concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/seed-site.toml");
+//! let project = Project::load(tasks)?;
+//! let (k, lidar) = (3, &project.lidar); // task g: two plates stand, reflectors in view
+//! let task = &project.tasks[k];
+//! let scene = project.scene_at(k);
+//! let caster = SceneCaster::new(&scene);
+//!
+//! let prediction = predict(&scene, &caster, &task.planned, lidar);
+//! assert_eq!(prediction.condition.number(), 2); // reflectors and walls
+//!
+//! let truth = task.planned * pose(0.004, 0.0, 0.2f64.to_radians());
+//! let scan = simulate_scan(&caster, &truth, lidar, &SimParams::default(), 7).scan;
+//! let params = StationParams::new(lidar, &project.tolerance);
+//! let fix = estimate_scan(&scene, &[], &scan, &task.planned, lidar, &params);
+//! assert_eq!(fix.status, ScanStatus::Ok, "{:?}", fix.concerns);
+//! let est = fix.estimate.expect("a pose");
+//! let error = (est.pose.translation.vector - truth.translation.vector).norm();
+//! assert!(error < 0.005, "{error} m off");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![warn(missing_docs)]
 
 pub mod check;

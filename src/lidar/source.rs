@@ -63,7 +63,7 @@ impl ScanSource {
         }
     }
 
-    /// This simulator with these as-built faults (e.g. [`SiteClutter::faults`]);
+    /// This simulator with these as-built faults (e.g. [`SiteClutter::faults`](super::SiteClutter::faults));
     /// other sources are returned unchanged.
     pub fn with_faults(self, faults: SimFaults) -> ScanSource {
         match self {
