@@ -13,9 +13,14 @@ pub struct ModelSegment {
     pub normal: crate::geom::Vec2,
     /// Index of the structure it belongs to in the caller's list.
     pub owner: usize,
-    /// For a face of a closed outline, its outward normal: the face is only
-    /// seen from that side. `None` for a thin face, seen from both sides.
+    /// For a face of a closed outline, its outward normal (from the winding):
+    /// the face is only seen from that side by a lidar outside the outline,
+    /// and only from the other by one inside it (a room, a hoarding). `None`
+    /// for a thin face, seen from both sides. [`Self::front`] decides per pose.
     pub outward: Option<crate::geom::Vec2>,
+    /// The closed outline it belongs to, as an index into the grid's
+    /// [`SegmentGrid::outlines`].
+    pub outline: Option<u32>,
 }
 
 impl ModelSegment {
@@ -35,8 +40,46 @@ impl ModelSegment {
             normal,
             owner,
             outward,
+            outline: None,
         })
     }
+
+    /// This face as part of closed outline `k` of the grid.
+    pub fn in_outline(mut self, k: usize) -> ModelSegment {
+        self.outline = Some(k as u32);
+        self
+    }
+
+    /// The normal of the side this face is seen from, given which outlines
+    /// enclose the lidar ([`SegmentGrid::enclosing`]): the outward normal, turned
+    /// round when the lidar stands inside the outline. `None`: seen from both sides.
+    #[inline]
+    pub fn front(&self, enclosing: &[bool]) -> Option<Vec2> {
+        let inside = self
+            .outline
+            .is_some_and(|k| enclosing.get(k as usize).copied().unwrap_or(false));
+        self.outward.map(|o| if inside { -o } else { o })
+    }
+
+    /// True when the face can be seen from `sensor` ([`Self::front`]).
+    #[inline]
+    pub fn seen_from(&self, sensor: &Point, enclosing: &[bool]) -> bool {
+        self.front(enclosing)
+            .is_none_or(|n| n.dot(&(sensor - self.segment.a)) > 0.0)
+    }
+}
+
+/// True when `p` lies inside the closed polygon `poly` (even-odd rule).
+pub fn polygon_contains(poly: &[Point], p: &Point) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+    }
+    inside
 }
 
 /// The grid. Cells hold indices into `segments`.
@@ -55,6 +98,8 @@ pub struct SegmentGrid {
     /// Per segment, what a query needs in one cache line: no recomputation of
     /// b − a or 1/|b − a|² per point and candidate.
     hot: Vec<HotSegment>,
+    /// The closed outlines the faces belong to ([`ModelSegment::outline`]).
+    outlines: Vec<Vec<Point>>,
 }
 
 /// The per-query data of a segment: start, direction, 1/|d|² and unit normal.
@@ -86,6 +131,27 @@ impl SegmentGrid {
             .filter_map(|(s, owner)| ModelSegment::new(s, owner, None))
             .collect();
         Self::from_segments(segments, gate, cell)
+    }
+
+    /// This grid with the closed outlines its faces name
+    /// ([`ModelSegment::in_outline`]).
+    pub fn with_outlines(mut self, outlines: Vec<Vec<Point>>) -> SegmentGrid {
+        self.outlines = outlines;
+        self
+    }
+
+    /// The closed outlines the faces belong to.
+    pub fn outlines(&self) -> &[Vec<Point>] {
+        &self.outlines
+    }
+
+    /// Per closed outline: does it enclose `sensor`? What decides, per pose,
+    /// which side of an outline's faces is their front ([`ModelSegment::front`]).
+    pub fn enclosing(&self, sensor: &Point) -> Vec<bool> {
+        self.outlines
+            .iter()
+            .map(|o| polygon_contains(o, sensor))
+            .collect()
     }
 
     /// Builds the grid over prepared faces (see [`ModelSegment::new`]).
@@ -191,6 +257,7 @@ impl SegmentGrid {
             .collect();
         SegmentGrid {
             hot,
+            outlines: Vec::new(),
             segments,
             origin,
             inv_cell: 1.0 / cell,

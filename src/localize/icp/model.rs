@@ -68,6 +68,7 @@ impl WallModel {
         let inside = |g: &crate::plan::Geometry| region.is_none_or(|r| r.intersects(&g.aabb()));
         let mut owners = Vec::new();
         let mut segs: Vec<ModelSegment> = Vec::new();
+        let mut outlines: Vec<Vec<Point>> = Vec::new();
         let mut add = |owner: ModelOwner, g: &crate::plan::Geometry| {
             let k = owners.len();
             owners.push(owner);
@@ -80,20 +81,31 @@ impl WallModel {
                         })
                         .collect();
                     // Counter-clockwise: the outside is on the right.
+                    let o = outlines.len();
                     segs.extend(pts.windows(2).filter_map(|w| {
                         ModelSegment::new(Segment::new(w[0], w[1]), k, Some(false))
+                            .map(|s| s.in_outline(o))
                     }));
+                    outlines.push(pts);
                 }
                 crate::plan::Geometry::Polyline { points, closed } => {
-                    // A closed outline is seen from outside only; which side that is
-                    // follows from its winding. A thin open face is seen from both.
+                    // A closed outline is a solid seen from outside, or a room
+                    // seen from inside: its faces' front side follows from the
+                    // winding and, per pose, from whether it encloses the lidar.
+                    // A thin open face is seen from both sides.
                     let outward_left =
                         (*closed && points.len() > 2).then(|| signed_area(points) < 0.0);
-                    segs.extend(
-                        g.segments()
-                            .into_iter()
-                            .filter_map(|s| ModelSegment::new(s, k, outward_left)),
-                    );
+                    let o = outward_left.map(|_| outlines.len());
+                    segs.extend(g.segments().into_iter().filter_map(|s| {
+                        let s = ModelSegment::new(s, k, outward_left)?;
+                        Some(match o {
+                            Some(o) => s.in_outline(o),
+                            None => s,
+                        })
+                    }));
+                    if o.is_some() {
+                        outlines.push(points.clone());
+                    }
                 }
             }
         };
@@ -111,7 +123,7 @@ impl WallModel {
         }
         drop_shared_faces(&mut segs);
         WallModel {
-            grid: SegmentGrid::from_segments(segs, gate_m, 0.05),
+            grid: SegmentGrid::from_segments(segs, gate_m, 0.05).with_outlines(outlines),
             owners,
         }
     }
@@ -272,6 +284,7 @@ impl WallModel {
         faces: &[Option<usize>],
     ) -> Vec<Option<usize>> {
         let station = Point::from(prior.translation.vector);
+        let enclosing = self.grid.enclosing(&station);
         faces
             .iter()
             .enumerate()
@@ -279,7 +292,8 @@ impl WallModel {
                 let k = (*f)?;
                 let q = prior * scan.point(i)?;
                 let toward = station - q;
-                let facing = |s: &ModelSegment| s.outward.is_none_or(|n| n.dot(&toward) > 0.0);
+                let facing =
+                    |s: &ModelSegment| s.front(&enclosing).is_none_or(|n| n.dot(&toward) > 0.0);
                 // Most returns are labelled on a face turned toward the lidar
                 // already: only the others are searched again.
                 if facing(&self.grid.segments()[k]) {

@@ -681,10 +681,11 @@ fn collect_matches(
     let min_cos = params.min_cos_incidence;
     // Which faces are seen from the sensor side depends on the pose only: once per
     // pass, not once per point and candidate.
+    let enclosing = grid.enclosing(&sensor);
     facing.clear();
     facing.extend(grid.segments().iter().map(|seg| {
         let side = sensor - seg.segment.a;
-        match seg.outward {
+        match seg.front(&enclosing) {
             Some(o) => o.dot(&side) > 1e-9,
             None => seg.normal.dot(&side).abs() > 1e-9,
         }

@@ -37,14 +37,12 @@ pub fn wall_deviations(
 ) -> Vec<WallDeviation> {
     let sensor = Point::from(pose.translation.vector);
     let grid = model.grid();
+    let enclosing = grid.enclosing(&sensor);
     // Per face: (along-face coordinate, outward residual).
     let mut per_face: std::collections::BTreeMap<usize, Vec<(f64, f64)>> = Default::default();
     for p in points {
         let w = pose * p;
-        let accept = |s: &crate::localize::icp::ModelSegment| {
-            s.outward
-                .is_none_or(|o| o.dot(&(sensor - s.segment.a)) > 0.0)
-        };
+        let accept = |s: &crate::localize::icp::ModelSegment| s.seen_from(&sensor, &enclosing);
         let Some((k, d)) = grid.nearest_where(&w, accept) else {
             continue;
         };
@@ -52,7 +50,7 @@ pub fn wall_deviations(
             continue;
         }
         let s = &grid.segments()[k];
-        let out = s.outward.unwrap_or_else(|| {
+        let out = s.front(&enclosing).unwrap_or_else(|| {
             // A thin face: outward is the side the sensor is on.
             if s.normal.dot(&(sensor - s.segment.a)) >= 0.0 {
                 s.normal
