@@ -15,11 +15,21 @@ fn project(name: &str) -> Project {
 
 struct Stats {
     rmse: [f64; 3],
+    /// Mean error per axis (x m, y m, θ rad): the bias.
+    mean: [f64; 3],
+    /// The σ per axis gb-model states (root mean of its covariance's diagonal).
+    stated: [f64; 3],
     bound: [f64; 3],
     median_pos: f64,
     p95_pos: f64,
     median_heading: f64,
     max_iterations: usize,
+    /// Nearest-segment lookups per point looked up per association pass, over
+    /// every run (at most one: a pass looks each of its points up once).
+    lookups_per_point_pass: f64,
+    /// Candidate segments measured per lookup: the mean and the largest mean of a run.
+    candidates_per_lookup: f64,
+    max_candidates_per_lookup: f64,
 }
 
 /// `runs` scans from true poses up to 30 mm / 1° off the plan; gb-model from the plan.
@@ -36,6 +46,9 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
         ..Default::default()
     };
     let mut sq = [0.0; 3];
+    let mut sum = [0.0; 3];
+    let mut var = [0.0; 3];
+    let (mut lookups, mut offered, mut candidates, mut worst_candidates) = (0, 0, 0, 0.0f64);
     let mut pos = Vec::new();
     let mut head = Vec::new();
     let mut max_it = 0;
@@ -57,7 +70,18 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
         ];
         for i in 0..3 {
             sq[i] += e[i] * e[i];
+            sum[i] += e[i];
+            var[i] += r.covariance[(i, i)];
         }
+        // The points each pass looked up: every one in a full pass, every
+        // `stride`-th in a coarse one (as register_points_to_lines strides).
+        let n =
+            plansight::localize::icp::building_points(&sim.scan, p.lidar.intensity_threshold).len();
+        let coarse = n.div_ceil((n / 200).max(1));
+        offered += r.full_passes * n + (r.associations - r.full_passes) * coarse;
+        lookups += r.lookups;
+        candidates += r.candidates;
+        worst_candidates = worst_candidates.max(r.candidates as f64 / r.lookups.max(1) as f64);
         pos.push(e[0].hypot(e[1]));
         head.push(e[2].abs());
         max_it = max_it.max(r.iterations);
@@ -68,6 +92,8 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
     };
     Some(Stats {
         rmse: sq.map(|s| (s / runs as f64).sqrt()),
+        mean: sum.map(|s| s / runs as f64),
+        stated: var.map(|s| (s / runs as f64).sqrt()),
         bound: [
             bound[(0, 0)].sqrt(),
             bound[(1, 1)].sqrt(),
@@ -77,6 +103,9 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
         p95_pos: q(&mut pos, 0.95),
         median_heading: q(&mut head, 0.5),
         max_iterations: max_it,
+        lookups_per_point_pass: lookups as f64 / offered.max(1) as f64,
+        candidates_per_lookup: candidates as f64 / lookups.max(1) as f64,
+        max_candidates_per_lookup: worst_candidates,
     })
 }
 
@@ -125,15 +154,35 @@ fn check_near_the_bound(p: &Project) {
             s.median_heading.to_degrees(),
             s.max_iterations
         );
+        eprintln!(
+            "{}: bias {:.3} {:.3} mm {:.4}° = {:.2} {:.2} {:.2} CRLB | lookups/point/pass {:.3}, candidates/lookup {:.2} (worst run {:.2})",
+            p.tasks[k].id,
+            s.mean[0] * 1e3,
+            s.mean[1] * 1e3,
+            s.mean[2].to_degrees(),
+            s.mean[0] / s.bound[0],
+            s.mean[1] / s.bound[1],
+            s.mean[2] / s.bound[2],
+            s.lookups_per_point_pass,
+            s.candidates_per_lookup,
+            s.max_candidates_per_lookup
+        );
+        eprintln!(
+            "{}: rmse/stated σ {:.2} {:.2} {:.2}",
+            p.tasks[k].id,
+            s.rmse[0] / s.stated[0],
+            s.rmse[1] / s.stated[1],
+            s.rmse[2] / s.stated[2]
+        );
         // 100 runs estimate an RMSE to about ±7 %; 1.2 is the bound.
+        // Measured 0.81–1.18 (both lidars): two-sided, so a simulator with too
+        // little noise (or an estimator that beats the bound) fails too.
         for (i, r) in ratio.iter().enumerate() {
-            if *r > 1.2 {
+            if !(0.75..=1.2).contains(r) {
                 failures.push(format!("{} axis {i}: RMSE/CRLB = {r:.2}", p.tasks[k].id));
             }
         }
-        if s.median_pos > 0.002 || s.p95_pos > 0.005 || s.median_heading > 0.05f64.to_radians() {
-            failures.push(format!("{}: median/p95 over the target", p.tasks[k].id));
-        }
+        failures.extend(common_checks(&p.tasks[k].id, &s, DEMO_LIMITS));
     }
     assert!(failures.is_empty(), "{failures:#?}");
     assert!(
@@ -142,24 +191,126 @@ fn check_near_the_bound(p: &Project) {
     );
 }
 
+/// Bounds on one station's Monte Carlo besides RMSE/CRLB.
+struct Limits {
+    median_m: f64,
+    p95_m: f64,
+    median_heading_deg: f64,
+    /// |mean error| per axis over the CRLB σ of that axis (100 runs: the
+    /// sampling error of a mean is 0.1 CRLB σ).
+    bias_crlb: f64,
+}
+
+/// Demo floor, both lidars, 100 runs: measured median ≤ 0.87 mm, p95 ≤ 2.14 mm,
+/// median heading ≤ 0.0021°, |bias| ≤ 0.45 CRLB σ (S7 y, 0.17°); about 2× that.
+const DEMO_LIMITS: Limits = Limits {
+    median_m: 0.0018,
+    p95_m: 0.0043,
+    median_heading_deg: 0.0045,
+    bias_crlb: 0.75,
+};
+
+/// Seed site g, i, k (plates only), 100 runs: measured median ≤ 0.56 mm, p95
+/// ≤ 1.40 mm, median heading ≤ 0.0364°, |bias| ≤ 0.80 CRLB σ (i x, 0.31 mm);
+/// about 2× that (the bias 1.5×: a 1.5 mm bias is ≥ 2.5 CRLB σ on every axis).
+const SEED_LIMITS: Limits = Limits {
+    median_m: 0.0012,
+    p95_m: 0.0028,
+    median_heading_deg: 0.075,
+    bias_crlb: 1.2,
+};
+
+/// The checks both sites share: accuracy against `limits`, the bias, the
+/// covariance gb-model states against its spread, and the speed smoke.
+fn common_checks(id: &str, s: &Stats, limits: Limits) -> Vec<String> {
+    let mut failures = Vec::new();
+    if s.median_pos > limits.median_m
+        || s.p95_pos > limits.p95_m
+        || s.median_heading > limits.median_heading_deg.to_radians()
+    {
+        failures.push(format!(
+            "{id}: median {:.2} mm, p95 {:.2} mm, heading {:.4}° over the limits",
+            s.median_pos * 1e3,
+            s.p95_pos * 1e3,
+            s.median_heading.to_degrees()
+        ));
+    }
+    for i in 0..3 {
+        let b = s.mean[i] / s.bound[i];
+        if b.abs() > limits.bias_crlb {
+            failures.push(format!("{id} axis {i}: bias {b:.2} CRLB σ"));
+        }
+        // The covariance gb-model states (it weights gb-model in the fusion):
+        // RMSE / stated σ measured 0.80–1.21 on every station of both sites.
+        let c = s.rmse[i] / s.stated[i];
+        if !(0.7..=1.35).contains(&c) {
+            failures.push(format!("{id} axis {i}: RMSE / stated σ = {c:.2}"));
+        }
+    }
+    // Speed smoke (the O(1) claim, counted, not timed): a pass looks each of its
+    // points up once (measured exactly 1.000 lookups per point per pass), and a
+    // lookup measures the few segments of the point's grid cell (measured mean
+    // 1.04–2.80 per lookup; 2.82 in the worst run).
+    if s.lookups_per_point_pass > 1.0 {
+        failures.push(format!(
+            "{id}: {:.3} nearest-segment lookups per point per pass",
+            s.lookups_per_point_pass
+        ));
+    }
+    if s.max_candidates_per_lookup > 6.0 {
+        failures.push(format!(
+            "{id}: {:.2} candidate segments per lookup",
+            s.max_candidates_per_lookup
+        ));
+    }
+    failures
+}
+
 #[test]
 fn seed_site_wall_stations_localize_within_millimetres() {
     let p = project("seed-site");
+    let mut failures = Vec::new();
+    let mut checked = Vec::new();
     for k in 1..p.tasks.len() {
         let Some(s) = monte_carlo(&p, k, 100) else {
             continue;
         };
+        let id = &p.tasks[k].id;
+        checked.push(id.as_str());
+        let ratio = [0, 1, 2].map(|i| s.rmse[i] / s.bound[i]);
         eprintln!(
-            "{}: median {:.2} mm p95 {:.2} mm {:.4}° | rmse/crlb {:.2} {:.2} {:.2}",
-            p.tasks[k].id,
+            "{id}: median {:.2} mm p95 {:.2} mm {:.4}° | rmse/crlb {:.2} {:.2} {:.2}",
             s.median_pos * 1e3,
             s.p95_pos * 1e3,
             s.median_heading.to_degrees(),
-            s.rmse[0] / s.bound[0],
-            s.rmse[1] / s.bound[1],
-            s.rmse[2] / s.bound[2]
+            ratio[0],
+            ratio[1],
+            ratio[2]
         );
+        eprintln!(
+            "{id}: bias {:.3} {:.3} mm {:.4}° = {:.2} {:.2} {:.2} CRLB | lookups/point/pass {:.3}, candidates/lookup {:.2} (worst run {:.2})",
+            s.mean[0] * 1e3,
+            s.mean[1] * 1e3,
+            s.mean[2].to_degrees(),
+            s.mean[0] / s.bound[0],
+            s.mean[1] / s.bound[1],
+            s.mean[2] / s.bound[2],
+            s.lookups_per_point_pass,
+            s.candidates_per_lookup,
+            s.max_candidates_per_lookup
+        );
+        // Measured 0.91–1.24 (i x 1.24, g x 1.21: the plates' ends, not in the
+        // bound); two-sided.
+        for (i, r) in ratio.iter().enumerate() {
+            if !(0.8..=1.3).contains(r) {
+                failures.push(format!("{id} axis {i}: RMSE/CRLB = {r:.2}"));
+            }
+        }
+        failures.extend(common_checks(id, &s, SEED_LIMITS));
     }
+    // The stations where walls bound every axis: g, i, k (plates only).
+    assert_eq!(checked, ["g", "i", "k"]);
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// The Gb points (`WallModel::building_mask`) labelled from a plan up to

@@ -261,6 +261,19 @@ impl SegmentGrid {
         p: &Point,
         accept: impl Fn(usize) -> bool,
     ) -> Option<(usize, f64)> {
+        self.nearest_by_index_counted(p, accept, &mut 0)
+    }
+
+    /// Like [`nearest_by_index`](Self::nearest_by_index), and adds the number of
+    /// candidate segments the lookup looked at (those listed in the point's cell)
+    /// to `candidates`: the cost of the lookup, O(1) by construction of the grid.
+    #[inline]
+    pub(crate) fn nearest_by_index_counted(
+        &self,
+        p: &Point,
+        accept: impl Fn(usize) -> bool,
+        candidates: &mut usize,
+    ) -> Option<(usize, f64)> {
         let fx = (p.x - self.origin.x) * self.inv_cell;
         let fy = (p.y - self.origin.y) * self.inv_cell;
         // Also rejects NaN coordinates.
@@ -278,6 +291,7 @@ impl SegmentGrid {
         let mut best_i = usize::MAX;
         let mut best2 = self.gate * self.gate;
         let (lo, hi) = (self.starts[c] as usize, self.starts[c + 1] as usize);
+        *candidates += hi - lo;
         for &i in &self.items[lo..hi] {
             let i = i as usize;
             if !accept(i) {

@@ -97,6 +97,12 @@ pub struct Registration {
     pub associations: usize,
     /// Of those, the passes on every point (usually one or two).
     pub full_passes: usize,
+    /// Nearest-segment lookups in the grid, over all passes: at most one per
+    /// point a pass looks up.
+    pub lookups: usize,
+    /// Candidate segments those lookups measured the distance to (the segments
+    /// listed in each point's grid cell): the lookups' cost, O(1) per lookup.
+    pub candidates: usize,
     /// True when the step fell below the tolerances.
     pub converged: bool,
     /// RMS of the inlier residuals, metres.
@@ -288,6 +294,7 @@ pub fn register_points_to_lines(
     let mut iterations = 0;
     let mut associations = 0;
     let mut full_passes = 0;
+    let mut lookups = (0, 0);
     let mut converged = false;
     let motion = |a: (f64, f64, f64), b: (f64, f64, f64)| {
         Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
@@ -301,7 +308,16 @@ pub fn register_points_to_lines(
     let mut stride = (scan.len() / COARSE_POINTS).max(1);
     let mut last_pass = false;
     let (m, inliers) = loop {
-        collect_matches(scan, stride, grid, (x, y, th), params, facing, matches);
+        collect_matches(
+            scan,
+            stride,
+            grid,
+            (x, y, th),
+            params,
+            facing,
+            matches,
+            &mut lookups,
+        );
         associations += 1;
         full_passes += usize::from(stride == 1);
         let assoc_start = (x, y, th);
@@ -383,6 +399,8 @@ pub fn register_points_to_lines(
         iterations,
         associations,
         full_passes,
+        lookups: lookups.0,
+        candidates: lookups.1,
         converged,
         rms_residual: rms,
         inliers,
@@ -663,7 +681,9 @@ fn principal_axis(sxx: f64, sxy: f64, syy: f64) -> Option<Vec2> {
 /// Matches every `stride`-th point to its nearest acceptable face at pose (x, y, θ) and
 /// writes the residual coefficients and base weights of each match within the
 /// initial gate to `out` (the adaptive gate and Huber act in [`reweight`]).
-/// `facing` is scratch space (one flag per segment).
+/// `facing` is scratch space (one flag per segment); `lookups` counts the grid
+/// lookups and the candidate segments they measured.
+#[allow(clippy::too_many_arguments)]
 fn collect_matches(
     scan: &[ScanPoint],
     stride: usize,
@@ -672,6 +692,7 @@ fn collect_matches(
     params: &PointToLineParams,
     facing: &mut Vec<bool>,
     out: &mut Vec<Match>,
+    lookups: &mut (usize, usize),
 ) {
     out.clear();
     let (s, c) = th.sin_cos();
@@ -702,7 +723,8 @@ fn collect_matches(
             let along = n.dot(&tangent);
             facing[k] && n.dot(&beam).abs() >= min_cos && along * along <= limit2
         };
-        let Some((k, d2)) = grid.nearest_by_index(&w, accept) else {
+        lookups.0 += 1;
+        let Some((k, d2)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
             continue;
         };
         let seg = grid.hot(k);
