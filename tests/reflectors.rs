@@ -140,7 +140,10 @@ fn dropouts_and_all_nan_scans_do_not_invent_or_split_reflectors() {
 /// Monte Carlo at seed-site station b: 200 true poses up to 30 mm / 1° off the
 /// plan, prior = plan. Returns (position errors, heading errors, CRLB position
 /// variances, CRLB heading variances).
-fn station_b_monte_carlo(runs: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+fn station_b_monte_carlo(
+    runs: usize,
+    seed: u64,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, [f64; 3]) {
     let lidar = paper_lidar();
     let map = seed_map();
     let world = world_of(&map);
@@ -149,6 +152,7 @@ fn station_b_monte_carlo(runs: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64
     let lp = LocalizeParams::default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut ep, mut eh, mut cp, mut ch) = (vec![], vec![], vec![], vec![]);
+    let mut mean = [0.0; 3];
     for run in 0..runs {
         let truth = jitter(&plan, &mut rng);
         let scan = world.scan(&truth, &lidar, 0.01, &mut rng);
@@ -156,19 +160,33 @@ fn station_b_monte_carlo(runs: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64
         assert_eq!(dets.len(), 4, "run {run}: {dets:?}");
         let fix = locate_with_reflectors(&dets, &map, Some(&plan), &lp);
         assert_eq!(fix.status, FixStatus::Ok, "run {run}: {fix:?}");
-        let (p, h) = errors(&fix.pose.unwrap(), &truth);
+        let got = fix.pose.unwrap();
+        let (p, h) = errors(&got, &truth);
         ep.push(p);
         eh.push(h);
+        let signed = signed_errors(&got, &truth);
+        for i in 0..3 {
+            mean[i] += signed[i] / runs as f64;
+        }
         let bound = reflector_pose_crlb(&map, &truth, &lidar).unwrap();
         cp.push(bound[(0, 0)] + bound[(1, 1)]);
         ch.push(bound[(2, 2)]);
     }
-    (ep, eh, cp, ch)
+    (ep, eh, cp, ch, mean)
+}
+
+/// Signed errors (x m, y m, θ rad) of a fix.
+fn signed_errors(got: &Pose, truth: &Pose) -> [f64; 3] {
+    [
+        got.translation.x - truth.translation.x,
+        got.translation.y - truth.translation.y,
+        wrap_angle(got.rotation.angle() - truth.rotation.angle()),
+    ]
 }
 
 #[test]
 fn station_b_meets_the_accuracy_targets_and_the_crlb() {
-    let (mut ep, mut eh, cp, ch) = station_b_monte_carlo(200, 2020);
+    let (mut ep, mut eh, cp, ch, mean) = station_b_monte_carlo(200, 2020);
     let rmse_p = (ep.iter().map(|e| e * e).sum::<f64>() / ep.len() as f64).sqrt();
     let rmse_h = (eh.iter().map(|e| e * e).sum::<f64>() / eh.len() as f64).sqrt();
     let crlb_p = (cp.iter().sum::<f64>() / cp.len() as f64).sqrt();
@@ -189,19 +207,38 @@ fn station_b_meets_the_accuracy_targets_and_the_crlb() {
         crlb_h.to_degrees(),
         rmse_h / crlb_h
     );
+    eprintln!(
+        "station b: bias {:.3} {:.3} mm {:.4}° (CRLB per axis {:.3} mm)",
+        mean[0] * 1e3,
+        mean[1] * 1e3,
+        mean[2].to_degrees(),
+        crlb_p / 2f64.sqrt() * 1e3
+    );
+    // Measured: median 1.38 mm, p95 2.87 mm, median heading 0.0206°.
     assert!(med_p <= 0.002, "median position error {med_p}");
     assert!(p95 <= 0.005, "95th percentile {p95}");
-    assert!(med_h <= 0.05, "median heading error {med_h}°");
+    assert!(med_h <= 0.04, "median heading error {med_h}°");
+    // Two-sided: measured 1.01× (position) and 0.86× (heading) the CRLB; a
+    // simulator with too little noise fails as well as a poor estimator.
     assert!(
-        rmse_p <= 1.5 * crlb_p,
+        (0.8..=1.25).contains(&(rmse_p / crlb_p)),
         "position RMSE/CRLB {}",
         rmse_p / crlb_p
     );
     assert!(
-        rmse_h <= 1.5 * crlb_h,
+        (0.65..=1.25).contains(&(rmse_h / crlb_h)),
         "heading RMSE/CRLB {}",
         rmse_h / crlb_h
     );
+    // The bias: measured 0.08, 0.06 mm and 0.002° (0.07 CRLB σ, 200 runs:
+    // sampling error 0.07 CRLB σ); a constant 1.5 mm error is 1.3 CRLB σ.
+    let axis = crlb_p / 2f64.sqrt();
+    for (i, b) in [mean[0] / axis, mean[1] / axis, mean[2] / crlb_h]
+        .iter()
+        .enumerate()
+    {
+        assert!(b.abs() <= 0.35, "axis {i}: bias {b:.2} CRLB σ");
+    }
 }
 
 /// Scans of station b (true pose jittered) from `world`, run through
@@ -284,12 +321,14 @@ fn three_reflectors_left_still_give_a_good_fix() {
     }
     let (med, p95) = (percentile(&mut ep, 0.5), percentile(&mut ep, 0.95));
     eprintln!(
-        "3 reflectors: median {:.2} mm, p95 {:.2} mm",
+        "3 reflectors: median {:.2} mm, p95 {:.2} mm, heading {:.4}°",
         med * 1e3,
-        p95 * 1e3
+        p95 * 1e3,
+        percentile(&mut eh, 0.5).to_degrees()
     );
-    assert!(med <= 0.003 && p95 <= 0.008, "{med} {p95}");
-    assert!(percentile(&mut eh, 0.5).to_degrees() <= 0.1);
+    // Measured: median 1.43 mm, p95 2.82 mm, median heading 0.0292°.
+    assert!(med <= 0.003 && p95 <= 0.0055, "{med} {p95}");
+    assert!(percentile(&mut eh, 0.5).to_degrees() <= 0.06);
 }
 
 #[test]
@@ -343,7 +382,17 @@ fn two_reflectors_give_a_weak_fix_and_one_gives_none() {
         assert!(fix.covariance.is_some());
     }
     // Two centres still fix the pose, only less well.
-    assert!(percentile(&mut ep, 0.5) <= 0.01);
+    let mut eh: Vec<f64> = out.iter().map(|o| o.1).collect();
+    eprintln!(
+        "2 reflectors: median {:.2} mm, p95 {:.2} mm, heading {:.4}°",
+        percentile(&mut ep, 0.5) * 1e3,
+        percentile(&mut ep, 0.95) * 1e3,
+        percentile(&mut eh, 0.5).to_degrees()
+    );
+    // Measured: median 2.50 mm, p95 5.06 mm, median heading 0.0549°.
+    assert!(percentile(&mut ep, 0.5) <= 0.005);
+    assert!(percentile(&mut ep, 0.95) <= 0.01);
+    assert!(percentile(&mut eh, 0.5).to_degrees() <= 0.11);
     let one = world_of(&map[..1]);
     for (_, _, fix) in run_station_b(&one, &map, |_| station_b(), 5, 62) {
         assert_eq!(fix.status, FixStatus::NotEnough);
