@@ -68,6 +68,17 @@ fn validate(name: &str, p: &Project, runs: u64) -> (Vec<String>, usize) {
             ratio[2],
             m.failures
         );
+        let bias: Vec<f64> = (0..3).map(|i| m.mean[i] / predicted[i]).collect();
+        eprintln!(
+            "{name} {:<6} bias {:.3} {:.3} mm {:.4}° = {:.2} {:.2} {:.2} predicted σ",
+            p.tasks[k].id,
+            m.mean[0] * 1e3,
+            m.mean[1] * 1e3,
+            m.mean[2].to_degrees(),
+            bias[0],
+            bias[1],
+            bias[2]
+        );
         // The reflector fit beats the linearised prediction in heading at short
         // range (many beams per reflector; see check::accuracy): allowed on the
         // safe side down to 0.6 for the reflector-only heading.
@@ -99,6 +110,17 @@ fn validate(name: &str, p: &Project, runs: u64) -> (Vec<String>, usize) {
                 failures.push(format!(
                     "{name} {} {source:?} {axis}: empirical/predicted = {r:.2}",
                     p.tasks[k].id
+                ));
+            }
+            // The spread is about the mean: a constant error would pass the
+            // band. Measured |mean| ≤ 0.44 predicted σ at every station but
+            // seed-site i (0.73 in x: gb-model's plate ends, tests/gb_model.rs);
+            // 100 runs estimate a mean to 0.1 σ. A 1.5 mm bias is 1.1 σ at
+            // seed-site b (reflectors, σ 1.3 mm) and 3–14 σ at the wall stations.
+            if bias[i].abs() > 0.9 {
+                failures.push(format!(
+                    "{name} {} {source:?} {axis}: bias {:.2} predicted σ",
+                    p.tasks[k].id, bias[i]
                 ));
             }
         }

@@ -19,10 +19,11 @@ pub enum Source {
     Fused,
 }
 
-/// Empirical standard deviation per axis (x m, y m, θ rad), and how many runs
-/// gave no estimate.
+/// Empirical standard deviation and mean error (the bias) per axis (x m, y m,
+/// θ rad), and how many runs gave no estimate.
 pub struct Spread {
     pub std: [f64; 3],
+    pub mean: [f64; 3],
     pub failures: usize,
 }
 
@@ -90,10 +91,14 @@ pub fn spread(p: &Project, k: usize, source: Source, runs: u64) -> Spread {
         }
     }
     let n = errs.len().max(2) as f64;
-    let mut std = [0.0; 3];
-    for (i, s) in std.iter_mut().enumerate() {
-        let mean = errs.iter().map(|e| e[i]).sum::<f64>() / n;
-        *s = (errs.iter().map(|e| (e[i] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let (mut std, mut mean) = ([0.0; 3], [0.0; 3]);
+    for i in 0..3 {
+        mean[i] = errs.iter().map(|e| e[i]).sum::<f64>() / n;
+        std[i] = (errs.iter().map(|e| (e[i] - mean[i]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
     }
-    Spread { std, failures }
+    Spread {
+        std,
+        mean,
+        failures,
+    }
 }
