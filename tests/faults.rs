@@ -352,8 +352,24 @@ fn an_all_nan_scan_is_lost_and_says_so() {
     let mut r = Runner::new(&p, ScanSource::Given(vec![nan]), 1);
     let rec = r.step(0).unwrap();
     assert_eq!(rec.verdict, Verdict::Lost);
-    assert!(rec.estimate.is_none());
-    assert!(rec.reasons[0].contains("no returns"), "{:?}", rec.reasons);
+    assert!(rec.estimate.is_none() && rec.correction.is_none());
+    // The one test of an all-NaN scan through the pipeline (extraction,
+    // every method, the verdict); `locate`'s LOST exit is tested in locate.rs.
+    assert_eq!(
+        rec.reasons[0],
+        format!(
+            "the scan has no returns: all {n} beams are empty (sensor blocked, dirty or disconnected?)"
+        ),
+        "{:?}",
+        rec.reasons
+    );
+    assert_eq!(n, 3600);
+    assert!(rec.reflectors_used.is_empty() && rec.walls_used.is_empty());
+    assert!(
+        rec.methods.iter().all(|m| m.pose.is_none()),
+        "{:?}",
+        rec.methods
+    );
 }
 
 #[test]
@@ -363,9 +379,17 @@ fn another_stations_scan_never_passes() {
     let scans: Vec<Scan> = (0..p.tasks.len())
         .map(|k| sim.scan_at(k).unwrap().0)
         .collect();
-    // (task, whose scan): open site, corridor (translation-symmetric), and the
-    // two rooms, which are near mirror images of each other.
-    for (k, from) in [(0, 1), (3, 2), (6, 7), (7, 6), (9, 10), (10, 9)] {
+    // (task, whose scan, the verdict the README states): open site, corridor
+    // (translation-symmetric), and the two rooms, which are near mirror images
+    // of each other.
+    for (k, from, want) in [
+        (0, 1, Verdict::Fail),
+        (3, 2, Verdict::Fail),
+        (6, 7, Verdict::Lost),
+        (7, 6, Verdict::Lost),
+        (9, 10, Verdict::Degraded),
+        (10, 9, Verdict::Degraded),
+    ] {
         let mut v = scans.clone();
         v[k] = scans[from].clone();
         let mut r = Runner::new(&p, ScanSource::Given(v), 1);
@@ -376,13 +400,26 @@ fn another_stations_scan_never_passes() {
             "task {k} with the scan of {from}: {:?}: {:?}",
             rec.verdict, rec.reasons
         );
+        assert_eq!(rec.verdict, want, "task {k} with the scan of {from}: {why}");
         match rec.verdict {
-            Verdict::Pass => panic!("task {k} with the scan of {from} PASSES: {why}"),
-            // The correction is right for that scan, and the reason says the
-            // error is no placement error.
-            Verdict::Fail => assert!(why.contains("far more than a placement error"), "{why}"),
+            // The correction is right for that scan (the other station is where
+            // the scan was taken, 2 mm / 0.06° at most off its plan), and the
+            // reason says the error is no placement error.
+            Verdict::Fail => {
+                assert!(why.contains("far more than a placement error"), "{why}");
+                let c = rec.correction.unwrap();
+                let apart = (p.tasks[k].planned.translation.vector
+                    - p.tasks[from].planned.translation.vector)
+                    .norm();
+                assert!(
+                    (c.dx.hypot(c.dy) - apart).abs() < 0.01,
+                    "task {k}: correction {:.4} m, the stations are {apart:.4} m apart",
+                    c.dx.hypot(c.dy)
+                );
+            }
             Verdict::Degraded => assert!(why.contains("fits the drawing only in part"), "{why}"),
             Verdict::Lost => assert!(why.contains("does not fit the drawing"), "{why}"),
+            Verdict::Pass => unreachable!(),
         }
         // The stations before it are untouched.
         assert!(recs[..k].iter().all(|r| r.verdict == Verdict::Pass));
@@ -390,9 +427,17 @@ fn another_stations_scan_never_passes() {
 }
 
 #[test]
-fn a_kidnapped_robot_is_recovered_by_the_reflectors_or_lost_never_passed() {
+fn a_kidnapped_robot_fails_with_the_correction_where_reflectors_are_in_view_else_is_lost() {
     let p = demo();
-    for (station, seed) in [("S1", 1), ("S1", 2), ("S3", 1), ("S7", 1), ("S10", 1)] {
+    // Reflectors in view (S1, S3): the global association finds the true pose,
+    // FAIL; walls only or two reflectors (S7, S10): LOST (README, Faults).
+    for (station, seed, want) in [
+        ("S1", 1, Verdict::Fail),
+        ("S1", 2, Verdict::Fail),
+        ("S3", 1, Verdict::Fail),
+        ("S7", 1, Verdict::Lost),
+        ("S10", 1, Verdict::Lost),
+    ] {
         let k = task(&p, station);
         let t = &p.tasks[k].planned;
         // 2 m off and turned by 90°.
@@ -408,31 +453,39 @@ fn a_kidnapped_robot_is_recovered_by_the_reflectors_or_lost_never_passed() {
         );
         let r = run_to(&p, src, seed, k).pop().unwrap();
         eprintln!(
-            "kidnapped at {station}/{seed}: {:?}: {:?}",
-            r.verdict, r.reasons
+            "kidnapped at {station}/{seed}: {:?}, {:.2} mm from the truth: {:?}",
+            r.verdict,
+            truth_error(&r) * 1e3,
+            r.reasons
         );
-        match r.verdict {
-            // The global reflector association finds the true pose: FAIL with
-            // the correction that brings the robot back.
-            Verdict::Fail => {
-                assert!(
-                    truth_error(&r) < 0.005,
-                    "{station}: {:.1} mm",
-                    truth_error(&r) * 1e3
-                );
-                assert!(said(&r).contains("far more than a placement error"));
-                let c = r.correction.unwrap();
-                let back = truth * pose(c.dx, c.dy, c.dtheta);
-                assert!((back.translation.vector - t.translation.vector).norm() < 0.01);
-            }
-            // LOST, saying why: a pose the scan refutes, or no source converged.
-            Verdict::Lost => assert!(
+        assert_eq!(
+            r.verdict,
+            want,
+            "kidnapped at {station}/{seed}: {}",
+            said(&r)
+        );
+        if r.verdict == Verdict::Fail {
+            // The estimate is on the truth (README: < 1 mm; measured 0.71 mm at
+            // S1/1 but 2.63 mm at S1/2), and the correction brings the robot back.
+            assert!(
+                truth_error(&r) < 0.005,
+                "{station}: {:.1} mm",
+                truth_error(&r) * 1e3
+            );
+            assert!(said(&r).contains("far more than a placement error"));
+            let c = r.correction.unwrap();
+            let back = truth * pose(c.dx, c.dy, c.dtheta);
+            assert!((back.translation.vector - t.translation.vector).norm() < 0.005);
+        } else {
+            // LOST, saying why: a pose the scan refutes (S10), or no source
+            // converged (S7: the walls' pose is refused, the two reflectors
+            // fit nothing).
+            assert!(
                 said(&r).contains("does not fit the drawing")
                     || said(&r).contains("neither the reflectors nor the walls gave a usable pose"),
                 "{}",
                 said(&r)
-            ),
-            v => panic!("{station}: kidnapped robot gives {v:?}: {}", said(&r)),
+            );
         }
     }
 }

@@ -67,8 +67,9 @@ fn fused_locates_every_seed_station_near_the_truth_with_its_covariance() {
         assert_eq!(v["method"], "fused");
         assert_eq!(v["status"], "OK", "{task}: {v}");
         let (ep, eh) = error(&v, &truth["true_poses"][task]);
+        // Measured ≤ 1.97 mm and ≤ 0.104° (b) on this seed: about 2×.
         assert!(
-            ep < 0.006 && eh < 0.2f64.to_radians(),
+            ep < 0.004 && eh < 0.21f64.to_radians(),
             "{task}: {ep} m, {eh} rad"
         );
         let c = v["covariance"].as_array().unwrap();
@@ -154,15 +155,20 @@ fn every_method_answers_by_name_and_the_scan_to_scan_ones_need_the_previous_scan
             continue;
         }
         assert_eq!(out.status.code(), Some(0), "{method}: {v}");
-        let (ep, _) = error(&v, &truth["true_poses"]["i"]);
-        // The paper's scan-to-scan family is centimetre-class; the drawing-aided ones millimetre.
-        let bound = if matches!(method, "gb-model" | "fused") {
-            0.006
-        } else {
-            0.06
+        let (ep, eh) = error(&v, &truth["true_poses"]["i"]);
+        eprintln!("{method} at i: {:.2} mm {:.4}°", ep * 1e3, eh.to_degrees());
+        // About 2× what each reaches on this scan (measured: all-icp and
+        // all-kdt-icp 11.93 mm / 0.517°, gb-kdt-icp and malobal 1.05 mm /
+        // 0.0020°, gb-model and fused 0.63 mm / 0.0210°).
+        let (bound_m, bound_deg) = match method {
+            "all-icp" | "all-kdt-icp" => (0.024, 1.0),
+            "gb-kdt-icp" | "malobal" => (0.0025, 0.005),
+            _ => (0.0015, 0.045),
         };
-        assert!(ep < bound, "{method}: {ep} m");
-        assert!(v["time_ms"].as_f64().unwrap() >= 0.0);
+        assert!(
+            ep < bound_m && eh.to_degrees() < bound_deg,
+            "{method}: {ep} m, {eh} rad"
+        );
         if method != "malobal" {
             assert!(v["covariance"].is_array(), "{method}");
         }
@@ -307,7 +313,8 @@ fn bad_requests_are_errors_that_say_what_is_wrong() {
         2,
         "/nonexistent/b.csv",
     );
-    // A scan with no return at all: LOST, exit 1, with the reason.
+    // A scan with no return at all: LOST, exit 1, with the reason (the
+    // pipeline's handling of it: tests/faults.rs).
     let nan = dir.path().join("nan.csv");
     let rows: String = (0..2118)
         .map(|i| format!("{},nan,0\n", -std::f64::consts::PI + i as f64 * 0.00296))
@@ -322,5 +329,10 @@ fn bad_requests_are_errors_that_say_what_is_wrong() {
     let v = json(&out);
     assert_eq!(v["status"], "LOST");
     assert_eq!(v["placement"]["verdict"], "LOST");
-    assert!(!v["reason"].as_str().unwrap().is_empty());
+    assert!(v["pose"].is_null());
+    // (Unlike `run`, which says the scan has no returns.)
+    assert_eq!(
+        v["reason"], "neither the reflectors nor the walls gave a usable pose",
+        "{v}"
+    );
 }

@@ -105,7 +105,7 @@ fn reflector_on_the_scan_seam_is_one_detection() {
 }
 
 #[test]
-fn dropouts_and_all_nan_scans_do_not_invent_or_split_reflectors() {
+fn dropouts_do_not_invent_or_split_reflectors() {
     let lidar = paper_lidar();
     let map = seed_map();
     let truth = station_b();
@@ -127,9 +127,7 @@ fn dropouts_and_all_nan_scans_do_not_invent_or_split_reflectors() {
         assert!((a.center - b.center).norm() < 0.005);
         assert!(b.points < a.points);
     }
-    let n = scan.len();
-    let dark = Scan::new(scan.angles.clone(), vec![f64::NAN; n], vec![f64::NAN; n]).unwrap();
-    assert!(extract_reflectors(&dark, &params(&lidar)).is_empty());
+    // (An all-NaN scan: tests/faults.rs, through the whole pipeline.)
     let fix = locate_with_reflectors(&[], &map, Some(&truth), &LocalizeParams::default());
     assert_eq!(fix.status, FixStatus::NotEnough);
     assert!(fix.pose.is_none());
