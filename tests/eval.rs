@@ -2,6 +2,7 @@
 //! every station × method present, the CSV and JSON agree, the statistics are
 //! ordered, fused stays near the truth, the plots are well-formed SVG.
 
+use plansight::pipeline::{ExtraMethods, Runner, ScanSource};
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
@@ -132,12 +133,12 @@ fn eval_on_the_seed_site_reports_every_station_and_method() {
             }
         }
         // fused: the wall / reflector estimates are millimetre-accurate here
-        // (README: < 3 mm from the truth); 5 mm = half the tolerance.
+        // (README: < 3 mm from the truth).
         let f = by_key[&(s.to_string(), "fused".to_string())];
         let med = f["position_median_mm"].as_f64().unwrap();
-        assert!(med < 5.0, "fused at {s}: median {med} mm");
-        assert!(f["heading_median_deg"].as_f64().unwrap() < 0.25, "{f}");
-        assert!(f["median_time_ms"].as_f64().unwrap() >= 0.0);
+        // (4 runs; measured ≤ 1.18 mm (c) and ≤ 0.085° (i): about 2×.)
+        assert!(med < 2.4, "fused at {s}: median {med} mm");
+        assert!(f["heading_median_deg"].as_f64().unwrap() < 0.17, "{f}");
     }
     // Brute force and the k-d tree find the same neighbours, so all-icp and
     // all-kdt-icp end at the same poses after the same iterations (their
@@ -275,6 +276,89 @@ fn eval_draws_true_poses_as_far_off_as_asked_and_refuses_negative_offsets() {
         (v["max_heading_deg"].as_f64().unwrap() - 1.0).abs() < 1e-12,
         "{v}"
     );
+
+    // The poses drawn: eval's run 0 is the runner of seed 1 (the default) on
+    // scans from true poses up to 30 mm / 1° off the plan. The same runner here
+    // gives every method's error exactly as the report has it, so those are the
+    // poses eval localized (with the default 5 mm / 0.25° the errors differ).
+    let p = plansight::sequence::Project::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tasks/seed-site.toml"
+    ))
+    .unwrap();
+    let (off, head) = (0.03, 1f64.to_radians());
+    let mut runner = Runner::new(&p, ScanSource::simulated(off, head), 1)
+        .with_extra(ExtraMethods { all_points: true });
+    let rows = v["rows"].as_array().unwrap();
+    let mut compared = 0;
+    for k in 0..p.tasks.len() {
+        let rec = runner.step(k).unwrap();
+        for m in &rec.methods {
+            let row = rows
+                .iter()
+                .find(|r| r["task"] == rec.task && r["method"] == m.method.as_str())
+                .unwrap();
+            let got = row["position_median_mm"].as_f64();
+            let want = m.error_to_truth.map(|e| e[0] * 1000.0);
+            assert_eq!(got.is_some(), want.is_some(), "{} {}", rec.task, m.method);
+            if let (Some(g), Some(w)) = (got, want) {
+                assert!(
+                    (g - w).abs() < 1e-6,
+                    "{} {}: {g} vs {w}",
+                    rec.task,
+                    m.method
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared >= 30, "{compared} errors compared");
+    // And those true poses fill the disc and the heading range asked for:
+    // uniform in a 30 mm disc (median offset 30/√2 = 21.2 mm), ±1°.
+    let mut offsets = Vec::new();
+    let mut headings = Vec::new();
+    let mut mean = [0.0; 2];
+    for seed in 0..50 {
+        let r = Runner::new(&p, ScanSource::simulated(off, head), seed);
+        for (k, task) in p.tasks.iter().enumerate() {
+            let truth = r
+                .scan_at(k)
+                .unwrap()
+                .1
+                .expect("simulated scans know the truth");
+            let d = truth.translation.vector - task.planned.translation.vector;
+            offsets.push(d.norm());
+            mean[0] += d.x;
+            mean[1] += d.y;
+            headings.push(plansight::geom::wrap_angle(
+                truth.rotation.angle() - task.planned.rotation.angle(),
+            ));
+        }
+    }
+    let n = offsets.len() as f64;
+    offsets.sort_by(f64::total_cmp);
+    let max_heading = headings.iter().fold(0.0f64, |a, h| a.max(h.abs()));
+    let median = offsets[offsets.len() / 2];
+    eprintln!(
+        "{} true poses: offset max {:.2} mm, median {:.2} mm, mean ({:.2}, {:.2}) mm; heading max {:.4}°",
+        offsets.len(),
+        offsets.last().unwrap() * 1e3,
+        median * 1e3,
+        mean[0] / n * 1e3,
+        mean[1] / n * 1e3,
+        max_heading.to_degrees()
+    );
+    // Measured: max 29.72 mm, median 22.06 mm, mean (−1.42, 0.88) mm (its
+    // sampling error is 0.9 mm), max heading 0.9885°.
+    assert!(*offsets.last().unwrap() <= off + 1e-12);
+    assert!(*offsets.last().unwrap() >= 0.9 * off);
+    assert!(
+        (0.018..=0.025).contains(&median),
+        "median offset {median} m"
+    );
+    assert!(mean.iter().all(|m| (m / n).abs() <= 0.003), "{mean:?}");
+    assert!(max_heading <= head + 1e-12);
+    assert!(max_heading >= 0.95 * head);
 
     for bad in ["--offset-mm=-1", "--heading-deg=NaN"] {
         let out = plansight(&["eval", "--runs", "1", "--quiet", bad], dir.path());

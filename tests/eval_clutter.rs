@@ -83,11 +83,12 @@ fn eval_with_clutter_states_it_and_lowers_the_building_fraction() {
         "open shell cluttered: {open:?}"
     );
     // Localization is not thrown by the clutter: fused stays millimetre-accurate
-    // (2 mm median and 5 mm p95 in the Monte Carlo; 1 run: < 5 mm).
+    // (2 mm median and 5 mm p95 in the Monte Carlo; 1 run: measured
+    // ≤ 1.57 mm (S5), so < 3.2 mm).
     for r in clut["rows"].as_array().unwrap() {
         if r["method"] == "fused" {
             let e = r["position_median_mm"].as_f64().unwrap();
-            assert!(e < 5.0, "fused at {}: {e} mm", r["task"]);
+            assert!(e < 3.2, "fused at {}: {e} mm", r["task"]);
         }
     }
 }
