@@ -63,9 +63,20 @@ fn monte_carlo(
     out
 }
 
-/// Checks the targets at every station and prints the table; with
+/// Per working condition (1 reflectors, 2 both, 3 walls): the bounds on the
+/// median and 95th-percentile position error (mm) and the median heading error
+/// (degrees). The targets are 2 mm, 5 mm and 0.05° (3 mm median at
+/// condition 3); each bound is that or about 2× the worst station measured at
+/// the condition, whichever is tighter (the measured values are with each site).
+struct Limits {
+    median_mm: [f64; 3],
+    p95_mm: [f64; 3],
+    heading_deg: [f64; 3],
+}
+
+/// Checks the targets at every station and prints the table; with
 /// `resolution_deg`, on a lidar of that angular step instead of the site's.
-fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>) {
+fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>, limits: Limits) {
     let mut p = project(name);
     if let Some(d) = resolution_deg {
         p.lidar.angular_resolution_deg = d;
@@ -101,14 +112,14 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
             p95 * 1e3,
             heading.to_degrees()
         );
-        let median_bound = if s.condition == 3 { 0.003 } else { 0.002 };
-        if median > median_bound {
+        let c = usize::from(s.condition.clamp(1, 3)) - 1;
+        if median > limits.median_mm[c] / 1e3 {
             failures.push(format!("{}: median {:.2} mm", s.task, median * 1e3));
         }
-        if p95 > 0.005 {
+        if p95 > limits.p95_mm[c] / 1e3 {
             failures.push(format!("{}: p95 {:.2} mm", s.task, p95 * 1e3));
         }
-        if heading > 0.05f64.to_radians() {
+        if heading > limits.heading_deg[c].to_radians() {
             failures.push(format!(
                 "{}: median heading {:.4}°",
                 s.task,
@@ -119,21 +130,42 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
     assert!(failures.is_empty(), "{name}: {failures:#?}");
 }
 
+/// Measured: b (1) 1.48 / 2.99 mm / 0.0258°; c–i (2) ≤ 1.42 / 3.77 mm /
+/// 0.0392°; k (3) 0.43 / 1.37 mm / 0.0323°.
 #[test]
 fn seed_site_fused_is_within_millimetres_at_every_station() {
-    check_site("seed-site", |_| RUNS, None);
+    let limits = Limits {
+        median_mm: [2.0, 2.0, 0.9],
+        p95_mm: [5.0, 5.0, 2.8],
+        heading_deg: [0.05, 0.05, 0.05],
+    };
+    check_site("seed-site", |_| RUNS, None, limits);
 }
 
-/// On the paper's 0.17° lidar (the setting) ...
+/// On the paper's 0.17° lidar (the setting) ... Measured: S1 (1)
+/// 1.36 / 2.84 mm / 0.0033°; condition 2 ≤ 0.72 / 1.80 mm / 0.0015°; S10, S11
+/// (3) ≤ 0.37 / 0.87 mm / 0.0009°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_at_every_station() {
-    check_site("demo-floor", |_| RUNS, Some(0.17));
+    let limits = Limits {
+        median_mm: [2.0, 1.5, 0.75],
+        p95_mm: [5.0, 3.6, 1.8],
+        heading_deg: [0.007, 0.0035, 0.002],
+    };
+    check_site("demo-floor", |_| RUNS, Some(0.17), limits);
 }
 
-/// ... and on the demo floor's own 0.1° lidar.
+/// ... and on the demo floor's own 0.1° lidar. Measured: S1 (1) 1.01 / 2.85 mm
+/// / 0.0032°; condition 2 ≤ 0.64 / 1.48 mm / 0.0014°; S10 (3) 0.28 / 0.66 mm /
+/// 0.0006°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_on_its_own_lidar() {
-    check_site("demo-floor", |_| RUNS, None);
+    let limits = Limits {
+        median_mm: [2.0, 1.3, 0.6],
+        p95_mm: [5.0, 3.0, 1.4],
+        heading_deg: [0.0065, 0.003, 0.0015],
+    };
+    check_site("demo-floor", |_| RUNS, None, limits);
 }
 
 /// A wall built 30 mm off the drawing (moved across its long side) either

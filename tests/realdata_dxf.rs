@@ -14,17 +14,12 @@ const GEOMETRY_TYPES: [&str; 7] = [
     "POINT",
 ];
 
+mod common;
+
+/// The drawings' folder (`dxf/` of the real data, with its
+/// `reference_counts.json`); a skip, or a failure under `PLANSIGHT_STRICT=1`.
 fn realdata() -> Option<PathBuf> {
-    let dir = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/realdata/dxf"
-    ));
-    if dir.join("reference_counts.json").is_file() {
-        Some(dir.to_path_buf())
-    } else {
-        eprintln!("skipped: {} is absent", dir.display());
-        None
-    }
+    common::realdata("dxf/reference_counts.json").map(|p| p.parent().unwrap().to_path_buf())
 }
 
 fn reference(dir: &Path) -> Vec<serde_json::Value> {
@@ -36,8 +31,11 @@ fn reference(dir: &Path) -> Vec<serde_json::Value> {
 fn every_real_drawing_loads_with_reference_counts() {
     let Some(dir) = realdata() else { return };
     let refs = reference(&dir);
-    assert!(
-        refs.len() >= 20,
+    // MANIFEST §1: 18 drawings and 5 odd files; a file it lists and the
+    // folder lacks fails below (inspect cannot read it).
+    assert_eq!(
+        refs.len(),
+        23,
         "reference_counts.json lists {} files",
         refs.len()
     );

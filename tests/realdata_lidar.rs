@@ -176,11 +176,22 @@ fn truncated_copies_of_the_real_bag_fail_cleanly() {
     let bytes = std::fs::read(dir.join("tim781s_scan_mcap.mcap")).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("cut.mcap");
+    let mut last = 0;
     for k in 1..40 {
         let cut = bytes.len() * k / 40 + k;
         std::fs::write(&p, &bytes[..cut]).unwrap();
         match read_bag(&p, None) {
-            Err(BagError::Mcap { messages, .. }) => assert!(messages <= 140),
+            // The error says how many messages came before the cut: the bag's
+            // 140 scans are evenly spread over the file, so about 140·k/40
+            // (measured within one of it at every cut), more at every cut.
+            Err(BagError::Mcap { messages, .. }) => {
+                let expected = 140.0 * k as f64 / 40.0;
+                assert!(
+                    (messages as f64 - expected).abs() <= 1.5 && messages > last,
+                    "cut {k}/40: {messages} messages, expected about {expected}"
+                );
+                last = messages;
+            }
             other => panic!("cut at {cut}: {other:?}"),
         }
     }
@@ -288,8 +299,9 @@ fn carmen_icp(name: &str) -> Option<(usize, usize, f64, f64, f64)> {
 #[test]
 fn carmen_intel_and_aces_scan_to_scan_icp_matches_the_corrected_poses() {
     for name in ["intel-corrected.log.gz", "aces-corrected.log.gz"] {
+        // A missing log skips that log only (a failure under PLANSIGHT_STRICT=1).
         let Some((n, failed, t, r, odo_r)) = carmen_icp(name) else {
-            return;
+            continue;
         };
         eprintln!(
             "{name}: {n} pairs ({failed} failed): median error {:.1} mm, {r:.3}° (odometry prior {odo_r:.2}°)",
@@ -311,7 +323,7 @@ fn carmen_logs_parse_with_the_manifest_counts() {
         ("aces-corrected.log.gz", 440, 7814),
     ] {
         let Some(p) = realdata(&format!("carmen/{name}")) else {
-            return;
+            continue;
         };
         let log = read_carmen(&p, &CarmenOptions::default()).unwrap();
         assert_eq!(

@@ -1,6 +1,8 @@
 //! `plansight run` end to end: reports, scans from files, verdicts against
 //! known offsets and faults, resume after a kill, and the HTML in a browser.
 
+mod common;
+
 use plansight::geom::{Pose, pose};
 use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
 use plansight::sequence::Project;
@@ -383,16 +385,8 @@ fn resuming_after_a_kill_gives_the_same_report_as_an_uninterrupted_run() {
 
 #[test]
 fn report_html_renders_every_station_panel_in_headless_chromium() {
-    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"]
-        .iter()
-        .find(|c| {
-            Command::new(c)
-                .arg("--version")
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-    else {
-        eprintln!("skipped: no chromium on this machine (.ci/run installs Debian's chromium)");
+    // A skip without chromium; a failure under PLANSIGHT_STRICT=1 (.ci/run).
+    let Some(chromium) = common::chromium() else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -433,11 +427,9 @@ fn report_html_renders_every_station_panel_in_headless_chromium() {
 
 #[test]
 fn run_takes_scans_from_a_ros2_bag_with_a_stations_csv() {
-    let bag = root().join("../shared/realdata/lidar/ros2/tim781s_scan_mcap");
-    if !bag.is_dir() {
-        eprintln!("skipped: {} is absent", bag.display());
+    let Some(bag) = common::realdata("lidar/ros2/tim781s_scan_mcap") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     // Six stations one second apart on the bag's clock (it starts at 37595.43 s).
     let rows: String = "bcegik"
@@ -479,7 +471,9 @@ fn run_takes_scans_from_a_ros2_bag_with_a_stations_csv() {
             .as_array()
             .unwrap()
             .iter()
-            .all(|s| s["verdict"] != "PASS")
+            .all(|s| s["verdict"] == "LOST"),
+        "{}",
+        r["stations"]
     );
     assert!(r["source"].as_str().unwrap().starts_with("given"));
 }

@@ -6,19 +6,13 @@ use plansight::lidar::bag::{LASER_SCAN_TYPE, LaserScanMsg, encode_laser_scan};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// `../shared/realdata/lidar/<rel>`, or `None` (with the reason printed) when absent.
+#[path = "../common/mod.rs"]
+mod common;
+
+/// `../shared/realdata/lidar/<rel>`, or `None` (with the reason printed) when
+/// absent; a failure under `PLANSIGHT_STRICT=1` (tests/common/mod.rs).
 pub fn realdata(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/realdata/lidar"
-    ))
-    .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is absent", p.display());
-        None
-    }
+    common::realdata(&format!("lidar/{rel}"))
 }
 
 /// A LaserScan of `ranges` from −90° at 1° steps, limits 0.05..20 m.
