@@ -13,7 +13,8 @@ use plansight::localize::icp::{
     PointToLineParams, WallModel, building_points, register_points_to_lines,
 };
 use plansight::localize::{
-    FixStatus, LocalizeParams, Observation, locate_with_reflectors, multilaterate, refine_pose,
+    FixStatus, LocalizeParams, Observation, WeakReason, locate_with_reflectors, multilaterate,
+    refine_pose,
 };
 use plansight::plan::{
     Fixed, Geometry, ImportOptions, PlanWriter, Reflector, SitePlan, Source, Units, Wall,
@@ -320,17 +321,126 @@ proptest! {
             })
             .collect();
         // With the truth as prior (gated association) and with a prior 1 m off.
-        for prior in [Some(truth), Some(pose(1.0, 0.0, 0.0) * truth)] {
-            let f = locate_with_reflectors(&detections, &map, prior.as_ref(), &LocalizeParams::default());
+        for (i, prior) in [truth, pose(1.0, 0.0, 0.0) * truth].into_iter().enumerate() {
+            let f = locate_with_reflectors(&detections, &map, Some(&prior), &LocalizeParams::default());
             let got = f.pose.expect("a pose from ≥ 3 exact reflectors");
             let (dp, dth) = pose_error(&got, &truth);
-            // A symmetric layout may admit another pose that fits equally well:
-            // then the fix says so, and the truth is among the fits.
-            if !matches!(f.status, FixStatus::Weak(_)) {
-                prop_assert!(dp < 1e-6 && dth < 1e-6, "fix: {dp} m, {dth} rad ({:?})", f.status);
-                prop_assert_eq!(f.used.len(), refl.len());
+            prop_assert_eq!(f.used.len(), refl.len(), "{:?}", f.status);
+            match f.status {
+                FixStatus::Ok => {
+                    prop_assert!(dp < 1e-6 && dth < 1e-6, "fix: {dp} m, {dth} rad");
+                }
+                // A symmetric layout may admit another pose that fits equally
+                // well: then the fix says so, takes the one nearest the prior
+                // (the truth itself when it is the prior), and the pose it gives
+                // explains every detection exactly, each by its own reflector.
+                FixStatus::Weak(WeakReason::Ambiguous { alternatives }) => {
+                    prop_assert!(alternatives >= 1);
+                    if i == 0 {
+                        prop_assert!(dp < 1e-6 && dth < 1e-6, "weak fix from the truth: {dp} m, {dth} rad");
+                    }
+                    let mut matched: Vec<usize> = detections
+                        .iter()
+                        .map(|d| {
+                            let w = got * d.center;
+                            refl.iter().position(|c| (c - w).norm() < 1e-6).unwrap_or(usize::MAX)
+                        })
+                        .collect();
+                    matched.sort_unstable();
+                    matched.dedup();
+                    prop_assert!(
+                        matched.len() == refl.len() && matched[refl.len() - 1] < refl.len(),
+                        "weak fix {dp} m, {dth} rad off explains only some detections"
+                    );
+                }
+                ref s => prop_assert!(false, "{s:?} from ≥ 3 exact reflectors"),
             }
         }
+
+    }
+}
+
+/// Exact detections of `refl` from `truth`, as the extractor reports them.
+fn exact_detections(refl: &[Point], truth: &Pose) -> Vec<Detection> {
+    let cov = nalgebra::Matrix2::identity() * 1e-6;
+    refl.iter()
+        .map(|c| {
+            let r = truth.inverse_transform_point(c);
+            Detection {
+                center: r,
+                range: r.coords.norm(),
+                bearing: r.y.atan2(r.x),
+                points: 10,
+                rms_residual: 0.0,
+                covariance: cov,
+                beams: 0..10,
+            }
+        })
+        .collect()
+}
+
+/// A regular n-gon of reflectors (n = 3..6, 1.5–6 m circumradius) and a pose
+/// inside it: the layout looks the same turned by any multiple of 360°/n.
+fn symmetric_layout() -> impl Strategy<Value = (Vec<Point>, Point, Pose)> {
+    (
+        3..7usize,
+        point(),
+        1.5..6.0f64,
+        -PI..PI,
+        0.0..0.45f64,
+        -PI..PI,
+        -PI..PI,
+    )
+        .prop_map(|(n, c, r, phase, rho, phi, th)| {
+            let refl = (0..n)
+                .map(|k| {
+                    let a = phase + k as f64 * std::f64::consts::TAU / n as f64;
+                    Point::new(c.x + r * a.cos(), c.y + r * a.sin())
+                })
+                .collect();
+            let at = Vec2::new(c.x + rho * r * phi.cos(), c.y + rho * r * phi.sin());
+            (refl, c, Pose::new(at, th))
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, rng_seed: RngSeed::Fixed(2026), failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// The weak fix (random layouts above never give one: 0 in 256 cases). On a
+    /// regular n-gon without a prior the global search finds n poses that fit
+    /// equally: the fix is WEAK with n − 1 alternatives, and its pose is the
+    /// truth turned about the polygon's centre by a multiple of 360°/n, which
+    /// explains every detection exactly. From the truth as prior the gated
+    /// association gives the truth, OK.
+    #[test]
+    fn a_symmetric_layout_gives_a_weak_fix_that_names_its_alternatives((refl, c, truth) in symmetric_layout()) {
+        let n = refl.len();
+        let map: Vec<Reflector> = refl
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Reflector { id: format!("R{i}"), source: source(), center: *c, diameter: 0.1 })
+            .collect();
+        let detections = exact_detections(&refl, &truth);
+        let f = locate_with_reflectors(&detections, &map, None, &LocalizeParams::default());
+        prop_assert_eq!(&f.status, &FixStatus::Weak(WeakReason::Ambiguous { alternatives: n - 1 }));
+        prop_assert!(f.global);
+        prop_assert_eq!(f.used.len(), n);
+        let got = f.pose.unwrap();
+        let turned = (0..n).find(|&k| {
+            let a = k as f64 * std::f64::consts::TAU / n as f64;
+            let about_c = Pose::new(c.coords, 0.0) * Pose::new(Vec2::zeros(), a) * Pose::new(-c.coords, 0.0);
+            let (dp, dth) = pose_error(&got, &(about_c * truth));
+            dp < 1e-6 && dth < 1e-6
+        });
+        prop_assert!(turned.is_some(), "weak pose {got:?} is no turn of the truth {truth:?}");
+        for d in &detections {
+            let w = got * d.center;
+            prop_assert!(refl.iter().any(|c| (c - w).norm() < 1e-6));
+        }
+        let f = locate_with_reflectors(&detections, &map, Some(&truth), &LocalizeParams::default());
+        prop_assert_eq!(&f.status, &FixStatus::Ok);
+        let (dp, dth) = pose_error(&f.pose.unwrap(), &truth);
+        prop_assert!(dp < 1e-6 && dth < 1e-6, "from the truth: {dp} m, {dth} rad");
     }
 }
 
