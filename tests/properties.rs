@@ -130,10 +130,13 @@ fn scene() -> impl Strategy<Value = Scene> {
     let outline = (point(), 0.1..2.0f64, 0.1..2.0f64, -PI..PI);
     let circle = || (point(), 0.02..0.5f64);
     (
-        prop::collection::vec(wall, 0..25),
+        // Up to 150 walls and 25 reflectors, so the BVH is several levels deep
+        // (tests/visibility/caster.rs checked one such scene against parry's
+        // shapes, which the caster itself uses; folded in here).
+        prop::collection::vec(wall, 0..150),
         prop::collection::vec(outline, 0..4),
         prop::collection::vec(circle(), 0..3),
-        prop::collection::vec(circle(), 0..8),
+        prop::collection::vec(circle(), 0..25),
     )
         .prop_map(|(walls, outlines, columns, reflectors)| {
             let mut fixed: Vec<Fixed> = outlines

@@ -135,13 +135,13 @@ fn dropouts_do_not_invent_or_split_reflectors() {
     assert!(extract_reflectors(&empty, &params(&lidar)).is_empty());
 }
 
+/// Position errors, heading errors, CRLB position variances, CRLB heading
+/// variances, mean signed error (x m, y m, θ rad).
+type StationB = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, [f64; 3]);
+
 /// Monte Carlo at seed-site station b: 200 true poses up to 30 mm / 1° off the
-/// plan, prior = plan. Returns (position errors, heading errors, CRLB position
-/// variances, CRLB heading variances).
-fn station_b_monte_carlo(
-    runs: usize,
-    seed: u64,
-) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, [f64; 3]) {
+/// plan, prior = plan.
+fn station_b_monte_carlo(runs: usize, seed: u64) -> StationB {
     let lidar = paper_lidar();
     let map = seed_map();
     let world = world_of(&map);

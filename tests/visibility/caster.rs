@@ -1,80 +1,14 @@
-//! The ray caster: first hits against a brute-force oracle, empty scenes,
+//! The ray caster: empty scenes,
 //! grazing rays, a robot touching or inside a wall.
 
 use super::common::*;
 use approx::assert_relative_eq;
-use parry2d_f64::query::{Ray, RayCast};
 use plansight::geom::{Point, Vec2, pose};
-use plansight::plan::Reflector;
-use plansight::visibility::{SceneCaster, Target, WorkingCondition, predict};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use plansight::visibility::{SceneCaster, WorkingCondition, predict};
 
-#[test]
-fn bvh_first_hit_matches_brute_force_on_random_rays() {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut walls = Vec::new();
-    for i in 0..150 {
-        let (x, y) = (rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0));
-        let (dx, dy) = (rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
-        walls.push(wall(&format!("W{i}"), &[(x, y), (x + dx, y + dy)], false));
-    }
-    let refl: Vec<Reflector> = (0..25)
-        .map(|i| {
-            let (x, y) = (rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0));
-            reflector(&format!("R{i}"), x, y, rng.random_range(0.05..1.0))
-        })
-        .collect();
-    let s = scene(walls, refl, vec![]);
-    let caster = SceneCaster::new(&s);
-    assert_eq!(caster.primitive_count(), 175);
-    let to_v = |p: Point| parry2d_f64::math::Vector::new(p.x, p.y);
-    let (mut hits, max) = (0, 25.0);
-    for _ in 0..3000 {
-        let o = Point::new(rng.random_range(-22.0..22.0), rng.random_range(-22.0..22.0));
-        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-        let d = Vec2::new(a.cos(), a.sin());
-        // Oracle: parry's own shape ray casts over every item, no BVH.
-        let ray = Ray::new(to_v(o), to_v(Point::from(d)));
-        let mut best: Option<(f64, Target)> = None;
-        let mut keep = |t: Option<f64>, target| {
-            if let Some(t) = t.filter(|&t| t > 1e-7)
-                && best.is_none_or(|(b, _)| t < b)
-            {
-                best = Some((t, target));
-            }
-        };
-        for (i, w) in s.walls.iter().enumerate() {
-            let seg = w.geometry.segments()[0];
-            let shape = parry2d_f64::shape::Segment::new(to_v(seg.a), to_v(seg.b));
-            keep(
-                shape.cast_ray(&Default::default(), &ray, max, true),
-                Target::Wall(i),
-            );
-        }
-        for (i, r) in s.reflectors.iter().enumerate() {
-            let ball = parry2d_f64::shape::Ball::new(r.diameter / 2.0);
-            let at = parry2d_f64::math::Pose::translation(r.center.x, r.center.y);
-            keep(ball.cast_ray(&at, &ray, max, false), Target::Reflector(i));
-        }
-        let got = caster.cast_ray(&o, &d, max);
-        match (got, best) {
-            (None, None) => {}
-            (Some(h), Some((t, target))) => {
-                hits += 1;
-                assert_relative_eq!(h.range, t, epsilon = 1e-9);
-                assert_eq!(h.target, target);
-                assert_relative_eq!(h.point, o + d * t, epsilon = 1e-9);
-                assert!((0.0..=std::f64::consts::FRAC_PI_2).contains(&h.incidence));
-            }
-            (g, b) => panic!("ray from {o} at {a}: caster {g:?}, brute force {b:?}"),
-        }
-    }
-    assert!(
-        hits > 1000,
-        "too few rays hit anything ({hits}): test is weak"
-    );
-}
+// The first hit against brute force on random scenes and rays: the property
+// `ray_caster_matches_brute_force` in tests/properties.rs (an independent
+// ray–segment and ray–circle solver, every primitive kind, up to 150 walls).
 
 #[test]
 fn empty_scene_every_beam_misses_and_is_unlocalizable() {
