@@ -157,13 +157,15 @@ fn every_method_answers_by_name_and_the_scan_to_scan_ones_need_the_previous_scan
         assert_eq!(out.status.code(), Some(0), "{method}: {v}");
         let (ep, eh) = error(&v, &truth["true_poses"]["i"]);
         eprintln!("{method} at i: {:.2} mm {:.4}°", ep * 1e3, eh.to_degrees());
-        // About 2× what each reaches on this scan (measured: all-icp and
-        // all-kdt-icp 11.93 mm / 0.517°, gb-kdt-icp and malobal 1.05 mm /
-        // 0.0020°, gb-model and fused 0.63 mm / 0.0210°).
+        // About 2× what each reaches: on this scan (all-icp and all-kdt-icp
+        // 11.93 mm / 0.517°, gb-kdt-icp and malobal 1.05 mm / 0.0020°, gb-model
+        // and fused 0.63 mm / 0.0210°) or the 95th percentile at i of
+        // `plansight eval --runs 20` (5.36 mm / 0.417°, 1.59 mm / 0.197°,
+        // 0.39 mm / 0.058°), whichever is larger: one scan's error is one draw.
         let (bound_m, bound_deg) = match method {
             "all-icp" | "all-kdt-icp" => (0.024, 1.0),
-            "gb-kdt-icp" | "malobal" => (0.0025, 0.005),
-            _ => (0.0015, 0.045),
+            "gb-kdt-icp" | "malobal" => (0.0032, 0.4),
+            _ => (0.0015, 0.12),
         };
         assert!(
             ep < bound_m && eh.to_degrees() < bound_deg,
