@@ -19,6 +19,9 @@ struct Stats {
     mean: [f64; 3],
     /// The σ per axis gb-model states (root mean of its covariance's diagonal).
     stated: [f64; 3],
+    /// gb-model's information matrix (its weights: Σ wᵢ Jᵢᵀ Jᵢ) over the
+    /// predicted beams' Fisher information, per diagonal entry, mean of the runs.
+    information_ratio: [f64; 3],
     bound: [f64; 3],
     median_pos: f64,
     p95_pos: f64,
@@ -38,9 +41,8 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
     let caster = SceneCaster::new(&scene);
     let model = WallModel::new(&scene, true, &[], 0.3);
     let planned = p.tasks[k].planned;
-    let bound = wall_crlb(&wall_fisher_information(
-        &scene, &caster, &planned, &p.lidar, true,
-    ))?;
+    let fisher = wall_fisher_information(&scene, &caster, &planned, &p.lidar, true);
+    let bound = wall_crlb(&fisher)?;
     let params = PointToLineParams {
         sigma_m: p.lidar.range_sigma_m,
         ..Default::default()
@@ -48,6 +50,7 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
     let mut sq = [0.0; 3];
     let mut sum = [0.0; 3];
     let mut var = [0.0; 3];
+    let mut info = [0.0; 3];
     let (mut lookups, mut offered, mut candidates, mut worst_candidates) = (0, 0, 0, 0.0f64);
     let mut pos = Vec::new();
     let mut head = Vec::new();
@@ -72,6 +75,7 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
             sq[i] += e[i] * e[i];
             sum[i] += e[i];
             var[i] += r.covariance[(i, i)];
+            info[i] += r.information[(i, i)] / fisher[(i, i)] / runs as f64;
         }
         // The points each pass looked up: every one in a full pass, every
         // `stride`-th in a coarse one (as register_points_to_lines strides).
@@ -94,6 +98,7 @@ fn monte_carlo(p: &Project, k: usize, runs: u64) -> Option<Stats> {
         rmse: sq.map(|s| (s / runs as f64).sqrt()),
         mean: sum.map(|s| s / runs as f64),
         stated: var.map(|s| (s / runs as f64).sqrt()),
+        information_ratio: info,
         bound: [
             bound[(0, 0)].sqrt(),
             bound[(1, 1)].sqrt(),
@@ -245,6 +250,17 @@ fn common_checks(id: &str, s: &Stats, limits: Limits) -> Vec<String> {
         let c = s.rmse[i] / s.stated[i];
         if !(0.7..=1.35).contains(&c) {
             failures.push(format!("{id} axis {i}: RMSE / stated σ = {c:.2}"));
+        }
+    }
+    // The weights themselves: gb-model's information against the Fisher
+    // information of the predicted beams (the stated covariance, rescaled by
+    // the residuals, does not show weights off by a constant factor). Measured
+    // 0.86–1.07 per entry at every station but demo S8 (0.50 in heading, 0.68
+    // in y: returns the registration gates out), so 0.45–1.3: weights 2× too
+    // high give ≥ 1.3 wherever they are ≥ 0.65 now.
+    for (i, r) in s.information_ratio.iter().enumerate() {
+        if !(0.45..=1.3).contains(r) {
+            failures.push(format!("{id} axis {i}: information / Fisher = {r:.3}"));
         }
     }
     // Speed smoke (the O(1) claim, counted, not timed): a pass looks each of its
