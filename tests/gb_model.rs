@@ -255,9 +255,9 @@ fn common_checks(id: &str, s: &Stats, limits: Limits) -> Vec<String> {
     // The weights themselves: gb-model's information against the Fisher
     // information of the predicted beams (the stated covariance, rescaled by
     // the residuals, does not show weights off by a constant factor). Measured
-    // 0.86–1.07 per entry at every station but demo S8 (0.50 in heading, 0.68
-    // in y: returns the registration gates out), so 0.45–1.3: weights 2× too
-    // high give ≥ 1.3 wherever they are ≥ 0.65 now.
+    // 0.86–1.07 per entry at every station but demo S8 (y 0.68–0.80, heading
+    // 0.50–0.63: returns the registration gates out), so 0.45–1.3: weights 2×
+    // too high give ≥ 1.3 wherever they are ≥ 0.65 now.
     for (i, r) in s.information_ratio.iter().enumerate() {
         if !(0.45..=1.3).contains(r) {
             failures.push(format!("{id} axis {i}: information / Fisher = {r:.3}"));
