@@ -468,3 +468,87 @@ fn a_model_kept_to_the_lidars_reach_localizes_as_the_whole_sites() {
     assert!((a.pose.translation.vector - b.pose.translation.vector).norm() < 1e-9);
     assert!(wrap_angle(a.pose.rotation.angle() - b.pose.rotation.angle()).abs() < 1e-12);
 }
+
+/// The Cramér–Rao bound every Monte Carlo here is held to, against an
+/// independent calculation: a corner of two long walls (x = 4 m, y = 3 m),
+/// whose ranges have a closed form (the nearer of (4 − x)/cos a and
+/// (3 − y)/sin a), differentiated numerically in x, y and θ: FIM = Σ JJᵀ/σ².
+#[test]
+fn the_wall_crlb_matches_finite_differences_of_closed_form_ranges() {
+    use plansight::geom::pose;
+    use plansight::lidar::LidarModel;
+    use plansight::plan::{Geometry, Source, Wall};
+    use plansight::sequence::Scene;
+    let wall = |id: &str, a: (f64, f64), b: (f64, f64)| Wall {
+        id: id.into(),
+        source: Source {
+            layer: "WALLS".into(),
+            handle: String::new(),
+        },
+        geometry: Geometry::Polyline {
+            points: vec![
+                plansight::geom::Point::new(a.0, a.1),
+                plansight::geom::Point::new(b.0, b.1),
+            ],
+            closed: false,
+        },
+    };
+    let scene = Scene {
+        task_index: 0,
+        fixed: Vec::new(),
+        reflectors: Vec::new(),
+        walls: vec![
+            wall("X", (4.0, -200.0), (4.0, 200.0)),
+            wall("Y", (-200.0, 3.0), (200.0, 3.0)),
+        ],
+    };
+    let caster = SceneCaster::new(&scene);
+    let lidar = LidarModel::default();
+    let truth = pose(0.5, -0.2, 0.4);
+    let fim = wall_fisher_information(&scene, &caster, &truth, &lidar, false);
+    let range = |x: f64, y: f64, th: f64, i: usize| -> Option<f64> {
+        let a = th + lidar.beam_angle(i);
+        let (c, s) = (a.cos(), a.sin());
+        let tx = (c > 1e-6).then(|| (4.0 - x) / c);
+        let ty = (s > 1e-6).then(|| (3.0 - y) / s);
+        let t = match (tx, ty) {
+            (Some(p), Some(q)) => p.min(q),
+            (p, q) => p.or(q)?,
+        };
+        (t <= lidar.max_range_m).then_some(t)
+    };
+    let (x, y, th) = (
+        truth.translation.x,
+        truth.translation.y,
+        truth.rotation.angle(),
+    );
+    let h = 1e-6;
+    let mut want = nalgebra::Matrix3::<f64>::zeros();
+    let mut beams = 0;
+    for i in 0..lidar.beam_count() {
+        let Some(r) = range(x, y, th, i) else {
+            continue;
+        };
+        let d = |dx: f64, dy: f64, dt: f64| {
+            (range(x + dx, y + dy, th + dt, i).unwrap_or(r)
+                - range(x - dx, y - dy, th - dt, i).unwrap_or(r))
+                / (2.0 * h)
+        };
+        let j = nalgebra::Vector3::new(d(h, 0.0, 0.0), d(0.0, h, 0.0), d(0.0, 0.0, h));
+        want += j * j.transpose() / lidar.range_sigma_m.powi(2);
+        beams += 1;
+    }
+    assert!(beams > 300, "{beams} beams on the corner");
+    let scale = want.abs().max();
+    assert!(
+        (fim - want).abs().max() < 1e-6 * scale,
+        "wall_fisher_information\n{fim}\nfinite differences\n{want}"
+    );
+    let (b, w) = (wall_crlb(&fim).unwrap(), want.try_inverse().unwrap());
+    for i in 0..3 {
+        assert!(
+            (b[(i, i)].sqrt() / w[(i, i)].sqrt() - 1.0).abs() < 1e-5,
+            "axis {i}"
+        );
+    }
+}
