@@ -30,6 +30,19 @@ struct StationErrors {
     condition: u8,
     position: Vec<f64>,
     heading: Vec<f64>,
+    /// Signed errors (x, y metres, drawing frame) of the runs with an estimate.
+    signed: Vec<[f64; 2]>,
+}
+
+/// Per axis: the mean signed error (the bias, metres) and its ratio to the
+/// sample standard deviation.
+fn bias(v: &[[f64; 2]]) -> [(f64, f64); 2] {
+    let n = v.len().max(2) as f64;
+    [0, 1].map(|i| {
+        let m = v.iter().map(|e| e[i]).sum::<f64>() / n;
+        let sd = (v.iter().map(|e| (e[i] - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        (m, m / sd)
+    })
 }
 
 fn quantile(v: &[f64], q: f64) -> f64 {
@@ -51,6 +64,7 @@ fn monte_carlo(
         condition: 0,
         position: Vec::new(),
         heading: Vec::new(),
+        signed: Vec::new(),
     };
     for seed in 0..runs {
         let rec = Runner::new(p, source(), seed).step(k).unwrap();
@@ -59,6 +73,9 @@ fn monte_carlo(
         out.condition = rec.condition;
         out.position.push(t.position_error.unwrap_or(f64::INFINITY));
         out.heading.push(t.heading_error.unwrap_or(f64::INFINITY));
+        if let Some(e) = &rec.estimate {
+            out.signed.push([e.x - t.pose.x, e.y - t.pose.y]);
+        }
     }
     out
 }
@@ -103,15 +120,31 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
             quantile(&s.position, 0.95),
             quantile(&s.heading, 0.5),
         );
+        let b = bias(&s.signed);
         eprintln!(
-            "{name}: {:>6} | {} | {} | {:.3} | {:.3} | {:.4}",
+            "{name}: {:>6} | {} | {} | {:.3} | {:.3} | {:.4} | bias {:.3} {:.3} mm = {:.2} {:.2} σ",
             s.task,
             s.condition,
             s.position.len(),
             median * 1e3,
             p95 * 1e3,
-            heading.to_degrees()
+            heading.to_degrees(),
+            b[0].0 * 1e3,
+            b[1].0 * 1e3,
+            b[0].1,
+            b[1].1
         );
+        // The bias: measured |mean| ≤ 0.27 mm (demo S1, 0.1°) and ≤ 0.63 σ
+        // (seed i, x; elsewhere ≤ 0.40 σ; 100 runs: sampling error 0.1 σ).
+        for (axis, (m, ratio)) in ["x", "y"].iter().zip(b) {
+            if m.abs() > 0.00055 || ratio.abs() > 0.8 {
+                failures.push(format!(
+                    "{}: bias in {axis} {:.3} mm = {ratio:.2} σ",
+                    s.task,
+                    m * 1e3
+                ));
+            }
+        }
         let c = usize::from(s.condition.clamp(1, 3)) - 1;
         if median > limits.median_mm[c] / 1e3 {
             failures.push(format!("{}: median {:.2} mm", s.task, median * 1e3));
