@@ -323,9 +323,10 @@ proptest! {
                 beams: 0..10,
             })
             .collect();
-        // With the truth as prior (gated association) and with a prior 1 m off.
-        for (i, prior) in [truth, pose(1.0, 0.0, 0.0) * truth].into_iter().enumerate() {
-            let f = locate_with_reflectors(&detections, &map, Some(&prior), &LocalizeParams::default());
+        // With the truth as prior (gated association), a prior 1 m off, and a
+        // robot that knows nothing (the global search: a kidnapped robot).
+        for (i, prior) in [Some(truth), Some(pose(1.0, 0.0, 0.0) * truth), None].into_iter().enumerate() {
+            let f = locate_with_reflectors(&detections, &map, prior.as_ref(), &LocalizeParams::default());
             let got = f.pose.expect("a pose from ≥ 3 exact reflectors");
             let (dp, dth) = pose_error(&got, &truth);
             prop_assert_eq!(f.used.len(), refl.len(), "{:?}", f.status);

@@ -329,45 +329,11 @@ fn three_reflectors_left_still_give_a_good_fix() {
     assert!(percentile(&mut eh, 0.5).to_degrees() <= 0.06);
 }
 
-#[test]
-fn a_prior_3_m_and_90_degrees_off_is_recovered_by_global_association() {
-    let map = seed_map();
-    let world = world_of(&map);
-    // The four reflectors form a rectangle, which looks the same turned by
-    // 180°: global association finds both poses, says so, and takes the one
-    // nearer the prior (offset so the true pose is the nearer one).
-    let off = |t: &Pose| {
-        pose(
-            t.translation.x - 3.0,
-            t.translation.y,
-            t.rotation.angle() + std::f64::consts::FRAC_PI_2,
-        )
-    };
-    for (p, h, fix) in run_station_b(&world, &map, off, 30, 51) {
-        assert!(fix.global);
-        assert!(p <= 0.005 && h.to_degrees() <= 0.15, "{p} {h} {fix:?}");
-        assert_eq!(
-            fix.status,
-            FixStatus::Weak(WeakReason::Ambiguous { alternatives: 1 })
-        );
-    }
-    // With a fifth reflector off the symmetry and no prior at all, the pose is
-    // unique.
-    let mut map5 = map.clone();
-    map5.push(reflector("R5", 1.6, 2.9, 0.06));
-    let world5 = world_of(&map5);
-    let lidar = paper_lidar();
-    let mut rng = ChaCha8Rng::seed_from_u64(52);
-    for _ in 0..20 {
-        let truth = jitter(&station_b(), &mut rng);
-        let scan = world5.scan(&truth, &lidar, 0.01, &mut rng);
-        let dets = extract_reflectors(&scan, &params(&lidar));
-        let fix = locate_with_reflectors(&dets, &map5, None, &LocalizeParams::default());
-        assert_eq!(fix.status, FixStatus::Ok, "{fix:?}");
-        let (p, h) = errors(&fix.pose.unwrap(), &truth);
-        assert!(p <= 0.005 && h.to_degrees() <= 0.15, "{p} {h}");
-    }
-}
+// A robot far from where it believes it is (kidnapped): the global
+// association without a prior is a property in tests/properties.rs (exact
+// detections, any layout; symmetric layouts give a WEAK fix naming its
+// alternatives), and end to end in tests/faults.rs (the verdict and the
+// correction) and tests/locate.rs (`--prior` on a real scan).
 
 #[test]
 fn two_reflectors_give_a_weak_fix_and_one_gives_none() {
