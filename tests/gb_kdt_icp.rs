@@ -128,7 +128,18 @@ fn gb_kdt_icp_ends_near_the_truth_at_every_station_it_runs() {
         assert_eq!(pos[k].len(), runs as usize, "{id}: runs without a pose");
         let (mp, mh) = (median(pos[k].clone()), median(head[k].clone()));
         eprintln!("{id}: gb-kdt-icp median {mp:.2} mm, {mh:.3}°");
-        assert!(mp < 8.0 && mh < 0.5, "{id}: median {mp:.2} mm {mh:.3}°");
+        // About 2× the medians measured (e 6.27 mm / 0.423°, g 2.07 / 0.143,
+        // i 2.32 / 0.269, k 3.15 / 0.143), at most the 8 mm / 0.5° this held before.
+        let (bound_mm, bound_deg) = match id.as_str() {
+            "e" => (8.0, 0.5),
+            "g" => (4.2, 0.29),
+            "i" => (4.7, 0.5),
+            _ => (6.3, 0.29),
+        };
+        assert!(
+            mp < bound_mm && mh < bound_deg,
+            "{id}: median {mp:.2} mm {mh:.3}°"
+        );
     }
 }
 
