@@ -30,6 +30,19 @@ struct StationErrors {
     condition: u8,
     position: Vec<f64>,
     heading: Vec<f64>,
+    /// Signed errors (x, y metres, drawing frame) of the runs with an estimate.
+    signed: Vec<[f64; 2]>,
+}
+
+/// Per axis: the mean signed error (the bias, metres) and its ratio to the
+/// sample standard deviation.
+fn bias(v: &[[f64; 2]]) -> [(f64, f64); 2] {
+    let n = v.len().max(2) as f64;
+    [0, 1].map(|i| {
+        let m = v.iter().map(|e| e[i]).sum::<f64>() / n;
+        let sd = (v.iter().map(|e| (e[i] - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        (m, m / sd)
+    })
 }
 
 fn quantile(v: &[f64], q: f64) -> f64 {
@@ -51,6 +64,7 @@ fn monte_carlo(
         condition: 0,
         position: Vec::new(),
         heading: Vec::new(),
+        signed: Vec::new(),
     };
     for seed in 0..runs {
         let rec = Runner::new(p, source(), seed).step(k).unwrap();
@@ -59,13 +73,27 @@ fn monte_carlo(
         out.condition = rec.condition;
         out.position.push(t.position_error.unwrap_or(f64::INFINITY));
         out.heading.push(t.heading_error.unwrap_or(f64::INFINITY));
+        if let Some(e) = &rec.estimate {
+            out.signed.push([e.x - t.pose.x, e.y - t.pose.y]);
+        }
     }
     out
 }
 
-/// Checks the targets at every station and prints the table; with
+/// Per working condition (1 reflectors, 2 both, 3 walls): the bounds on the
+/// median and 95th-percentile position error (mm) and the median heading error
+/// (degrees). The targets are 2 mm, 5 mm and 0.05° (3 mm median at
+/// condition 3); each bound is that or about 2× the worst station measured at
+/// the condition, whichever is tighter (the measured values are with each site).
+struct Limits {
+    median_mm: [f64; 3],
+    p95_mm: [f64; 3],
+    heading_deg: [f64; 3],
+}
+
+/// Checks the targets at every station and prints the table; with
 /// `resolution_deg`, on a lidar of that angular step instead of the site's.
-fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>) {
+fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>, limits: Limits) {
     let mut p = project(name);
     if let Some(d) = resolution_deg {
         p.lidar.angular_resolution_deg = d;
@@ -92,23 +120,39 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
             quantile(&s.position, 0.95),
             quantile(&s.heading, 0.5),
         );
+        let b = bias(&s.signed);
         eprintln!(
-            "{name}: {:>6} | {} | {} | {:.3} | {:.3} | {:.4}",
+            "{name}: {:>6} | {} | {} | {:.3} | {:.3} | {:.4} | bias {:.3} {:.3} mm = {:.2} {:.2} σ",
             s.task,
             s.condition,
             s.position.len(),
             median * 1e3,
             p95 * 1e3,
-            heading.to_degrees()
+            heading.to_degrees(),
+            b[0].0 * 1e3,
+            b[1].0 * 1e3,
+            b[0].1,
+            b[1].1
         );
-        let median_bound = if s.condition == 3 { 0.003 } else { 0.002 };
-        if median > median_bound {
+        // The bias: measured |mean| ≤ 0.27 mm (demo S1, 0.1°) and ≤ 0.63 σ
+        // (seed i, x; elsewhere ≤ 0.40 σ; 100 runs: sampling error 0.1 σ).
+        for (axis, (m, ratio)) in ["x", "y"].iter().zip(b) {
+            if m.abs() > 0.00055 || ratio.abs() > 0.8 {
+                failures.push(format!(
+                    "{}: bias in {axis} {:.3} mm = {ratio:.2} σ",
+                    s.task,
+                    m * 1e3
+                ));
+            }
+        }
+        let c = usize::from(s.condition.clamp(1, 3)) - 1;
+        if median > limits.median_mm[c] / 1e3 {
             failures.push(format!("{}: median {:.2} mm", s.task, median * 1e3));
         }
-        if p95 > 0.005 {
+        if p95 > limits.p95_mm[c] / 1e3 {
             failures.push(format!("{}: p95 {:.2} mm", s.task, p95 * 1e3));
         }
-        if heading > 0.05f64.to_radians() {
+        if heading > limits.heading_deg[c].to_radians() {
             failures.push(format!(
                 "{}: median heading {:.4}°",
                 s.task,
@@ -119,21 +163,42 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
     assert!(failures.is_empty(), "{name}: {failures:#?}");
 }
 
+/// Measured: b (1) 1.48 / 2.99 mm / 0.0258°; c–i (2) ≤ 1.42 / 3.77 mm /
+/// 0.0392°; k (3) 0.43 / 1.37 mm / 0.0323°.
 #[test]
 fn seed_site_fused_is_within_millimetres_at_every_station() {
-    check_site("seed-site", |_| RUNS, None);
+    let limits = Limits {
+        median_mm: [2.0, 2.0, 0.9],
+        p95_mm: [5.0, 5.0, 2.8],
+        heading_deg: [0.05, 0.05, 0.05],
+    };
+    check_site("seed-site", |_| RUNS, None, limits);
 }
 
-/// On the paper's 0.17° lidar (the setting) ...
+/// On the paper's 0.17° lidar (the setting) ... Measured: S1 (1)
+/// 1.36 / 2.84 mm / 0.0033°; condition 2 ≤ 0.72 / 1.80 mm / 0.0015°; S10, S11
+/// (3) ≤ 0.37 / 0.87 mm / 0.0009°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_at_every_station() {
-    check_site("demo-floor", |_| RUNS, Some(0.17));
+    let limits = Limits {
+        median_mm: [2.0, 1.5, 0.75],
+        p95_mm: [5.0, 3.6, 1.8],
+        heading_deg: [0.007, 0.0035, 0.002],
+    };
+    check_site("demo-floor", |_| RUNS, Some(0.17), limits);
 }
 
-/// ... and on the demo floor's own 0.1° lidar.
+/// ... and on the demo floor's own 0.1° lidar. Measured: S1 (1) 1.01 / 2.85 mm
+/// / 0.0032°; condition 2 ≤ 0.64 / 1.48 mm / 0.0014°; S10 (3) 0.28 / 0.66 mm /
+/// 0.0006°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_on_its_own_lidar() {
-    check_site("demo-floor", |_| RUNS, None);
+    let limits = Limits {
+        median_mm: [2.0, 1.3, 0.6],
+        p95_mm: [5.0, 3.0, 1.4],
+        heading_deg: [0.0065, 0.003, 0.0015],
+    };
+    check_site("demo-floor", |_| RUNS, None, limits);
 }
 
 /// A wall built 30 mm off the drawing (moved across its long side) either
