@@ -50,6 +50,49 @@ pub fn write_html_with(
 ) -> std::io::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     let mut h = String::new();
+    write_head(&mut h, report);
+    write_check_strip(&mut h, project);
+    write_verdict_table(&mut h, report);
+    // The pictures go in the page while they are small in total: a single
+    // file to mail. A big site's pictures (hundreds of stations over
+    // thousands of walls: 300 kB each) are linked instead and load as they
+    // scroll into view; a 300 MB page would not open.
+    let (mut pictures, inline_bytes) = write_pictures(
+        dir,
+        project,
+        report,
+        scan_of,
+        inline_max_bytes,
+        &mut written,
+    )?;
+    let inline = inline_bytes <= inline_max_bytes;
+    if !inline {
+        let _ = writeln!(
+            h,
+            "<p class=\"note\">The {} station pictures ({:.0} MB) are linked files beside this page, not part of it.</p>",
+            pictures.len(),
+            inline_bytes as f64 / 1e6
+        );
+    }
+    for (r, (name, svg)) in report.stations.iter().zip(&mut pictures) {
+        let picture = match svg.take() {
+            Some(svg) if inline => svg,
+            _ => format!(
+                "<a href=\"{0}\"><img src=\"{0}\" loading=\"lazy\" width=\"900\" alt=\"station picture {0}\"></a>",
+                esc(name)
+            ),
+        };
+        write_panel(&mut h, r, &picture);
+    }
+    h.push_str("</body></html>\n");
+    let path = dir.join("report.html");
+    std::fs::write(&path, h)?;
+    written.push(path);
+    Ok(written)
+}
+
+/// The page's head (title, style) and the run's summary paragraph.
+fn write_head(h: &mut String, report: &RunReport) {
     let _ = write!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>plansight — {}</title>\n<style>\
@@ -77,7 +120,10 @@ pub fn write_html_with(
         s.degraded,
         s.lost
     );
-    // The pre-construction check (predicted accuracy) as a strip along the sequence.
+}
+
+/// The pre-construction check (predicted accuracy) as a strip along the sequence.
+fn write_check_strip(h: &mut String, project: &Project) {
     let check = crate::check::check_project(project);
     h.push_str("<h2>Predicted accuracy along the sequence</h2>\n<div id=\"check-strip\" style=\"display:flex;gap:2px\">");
     for t in &check.tasks {
@@ -100,6 +146,10 @@ pub fn write_html_with(
         );
     }
     h.push_str("</div>\n");
+}
+
+/// The verdict table: one row per station, its task linked to its panel.
+fn write_verdict_table(h: &mut String, report: &RunReport) {
     h.push_str(
         "<table id=\"verdicts\"><tr><th class=\"l\">task</th><th class=\"l\">station</th><th>condition</th>\
          <th class=\"l\">verdict</th><th>error [mm]</th><th>error [°]</th><th>correction fwd, left [mm], turn [°]</th>\
@@ -145,11 +195,23 @@ pub fn write_html_with(
         );
     }
     h.push_str("</table>\n");
-    // The pictures go in the page while they are small in total: a single
-    // file to mail. A big site's pictures (hundreds of stations over
-    // thousands of walls: 300 kB each) are linked instead and load as they
-    // scroll into view; a 300 MB page would not open.
-    let mut pictures: Vec<(String, Option<String>)> = Vec::with_capacity(report.stations.len());
+}
+
+/// A station picture's file name, and its SVG while it is kept for the page.
+type Picture = (String, Option<String>);
+
+/// Writes every station's SVG file into `dir` (appending its path to
+/// `written`); returns each picture's file name with its SVG while it is
+/// kept for the page, and the pictures' total size in bytes.
+fn write_pictures(
+    dir: &Path,
+    project: &Project,
+    report: &RunReport,
+    scan_of: &dyn Fn(usize) -> Option<Scan>,
+    inline_max_bytes: usize,
+    written: &mut Vec<PathBuf>,
+) -> std::io::Result<(Vec<Picture>, usize)> {
+    let mut pictures: Vec<Picture> = Vec::with_capacity(report.stations.len());
     let mut inline_bytes = 0usize;
     for r in &report.stations {
         let svg = station_svg(project, r, scan_of(r.index).as_ref());
@@ -166,86 +228,74 @@ pub fn write_html_with(
         }
         pictures.push((name, inline.then_some(svg)));
     }
-    let inline = inline_bytes <= inline_max_bytes;
-    if !inline {
+    Ok((pictures, inline_bytes))
+}
+
+/// One station's panel: its heading, `picture` (inline SVG or a link), the
+/// methods' table and the as-built deviations.
+fn write_panel(h: &mut String, r: &StationRecord, picture: &str) {
+    let _ = write!(
+        h,
+        "<section class=\"panel\" id=\"task-{}\"><h2>Task {} — <span class=\"{}\">{}</span></h2>\n{}\n",
+        esc(&r.task),
+        esc(&r.task),
+        r.verdict.name(),
+        r.verdict.name(),
+        picture
+    );
+    h.push_str("<table><tr><th class=\"l\">method</th><th class=\"l\">status</th><th>x [m]</th><th>y [m]</th><th>θ [°]</th><th>time [ms]</th><th>error to truth [mm]</th></tr>\n");
+    for m in &r.methods {
+        let (x, y, t) = m
+            .pose
+            .map(|p| {
+                (
+                    format!("{:.4}", p.x),
+                    format!("{:.4}", p.y),
+                    format!("{:.3}", p.theta.to_degrees()),
+                )
+            })
+            .unwrap_or(("-".into(), "-".into(), "-".into()));
+        let et = m
+            .error_to_truth
+            .map(|e| format!("{:.2}", e[0] * 1000.0))
+            .unwrap_or("-".into());
         let _ = writeln!(
             h,
-            "<p class=\"note\">The {} station pictures ({:.0} MB) are linked files beside this page, not part of it.</p>",
-            pictures.len(),
-            inline_bytes as f64 / 1e6
+            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{x}</td><td>{y}</td><td>{t}</td><td>{:.2}</td><td>{et}</td></tr>",
+            esc(&m.method),
+            esc(&m.status),
+            m.time_ms
         );
     }
-    for (r, (name, svg)) in report.stations.iter().zip(&mut pictures) {
-        let picture = match svg.take() {
-            Some(svg) if inline => svg,
-            _ => format!(
-                "<a href=\"{0}\"><img src=\"{0}\" loading=\"lazy\" width=\"900\" alt=\"station picture {0}\"></a>",
-                esc(name)
-            ),
-        };
-        let _ = write!(
-            h,
-            "<section class=\"panel\" id=\"task-{}\"><h2>Task {} — <span class=\"{}\">{}</span></h2>\n{}\n",
-            esc(&r.task),
-            esc(&r.task),
-            r.verdict.name(),
-            r.verdict.name(),
-            picture
-        );
-        h.push_str("<table><tr><th class=\"l\">method</th><th class=\"l\">status</th><th>x [m]</th><th>y [m]</th><th>θ [°]</th><th>time [ms]</th><th>error to truth [mm]</th></tr>\n");
-        for m in &r.methods {
-            let (x, y, t) = m
-                .pose
-                .map(|p| {
-                    (
-                        format!("{:.4}", p.x),
-                        format!("{:.4}", p.y),
-                        format!("{:.3}", p.theta.to_degrees()),
-                    )
-                })
-                .unwrap_or(("-".into(), "-".into(), "-".into()));
-            let et = m
-                .error_to_truth
-                .map(|e| format!("{:.2}", e[0] * 1000.0))
-                .unwrap_or("-".into());
-            let _ = writeln!(
-                h,
-                "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{x}</td><td>{y}</td><td>{t}</td><td>{:.2}</td><td>{et}</td></tr>",
-                esc(&m.method),
-                esc(&m.status),
-                m.time_ms
-            );
-        }
-        h.push_str("</table>\n");
-        if !r.as_built.is_empty() {
-            h.push_str("<p>As-built: ");
-            let parts: Vec<String> = r
-                .as_built
-                .iter()
-                .map(|d| {
-                    format!(
-                        "wall {} {:+.1} mm, {:+.3}°{}",
-                        esc(&d.wall),
-                        d.offset_m * 1000.0,
-                        d.angle_rad.to_degrees(),
-                        if d.flagged {
-                            " <b>OUT OF TOLERANCE</b>"
-                        } else {
-                            ""
-                        }
-                    )
-                })
-                .collect();
-            h.push_str(&parts.join("; "));
-            h.push_str("</p>\n");
-        }
-        h.push_str("</section>\n");
+    h.push_str("</table>\n");
+    if !r.as_built.is_empty() {
+        h.push_str("<p>As-built: ");
+        h.push_str(&as_built_text(r));
+        h.push_str("</p>\n");
     }
-    h.push_str("</body></html>\n");
-    let path = dir.join("report.html");
-    std::fs::write(&path, h)?;
-    written.push(path);
-    Ok(written)
+    h.push_str("</section>\n");
+}
+
+/// The station's as-built deviations, one per wall, `; `-separated.
+fn as_built_text(r: &StationRecord) -> String {
+    let parts: Vec<String> = r
+        .as_built
+        .iter()
+        .map(|d| {
+            format!(
+                "wall {} {:+.1} mm, {:+.3}°{}",
+                esc(&d.wall),
+                d.offset_m * 1000.0,
+                d.angle_rad.to_degrees(),
+                if d.flagged {
+                    " <b>OUT OF TOLERANCE</b>"
+                } else {
+                    ""
+                }
+            )
+        })
+        .collect();
+    parts.join("; ")
 }
 
 fn sanitize(s: &str) -> String {

@@ -138,17 +138,10 @@ fn picture_area(project: &Project, record: &StationRecord) -> Aabb {
 
 /// The picture of station `record` of `project`, with its scan when known.
 pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan>) -> String {
-    let plan = &project.plan;
     let width = 900.0;
     let area = picture_area(project, record);
     let view = View::new(&area, width);
     let height = view.y(area.min.y) + view.pad + 40.0;
-    let k = record.index;
-    let mut standing = vec![false; plan.walls.len()];
-    for i in project.standing_at(k) {
-        standing[i] = true;
-    }
-    let building = &project.tasks[k].build;
     let mut doc = Document::new()
         .set("viewBox", (0, 0, width, height))
         .set("width", width)
@@ -161,93 +154,18 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
                 .set("height", "100%")
                 .set("fill", "white"),
         );
-    for f in plan
-        .fixed
-        .iter()
-        .filter(|f| f.geometry.aabb().intersects(&area))
-    {
-        doc = doc.add(geometry(
-            &view,
-            &f.geometry,
-            FIXED,
-            &format!("fixed {}", f.id),
-        ));
-    }
-    for (i, w) in plan.walls.iter().enumerate() {
-        if !w.geometry.aabb().intersects(&area) {
-            continue;
-        }
-        let (colour, state) = if standing[i] {
-            (BUILT, "built")
-        } else if building.contains(&i) {
-            (BUILDING, "built at this task")
-        } else {
-            (NOT_YET, "not yet built")
-        };
-        let excluded = record.walls_excluded.iter().any(|e| e.id == w.id);
-        let mut g = geometry(
-            &view,
-            &w.geometry,
-            colour,
-            &format!("wall {} ({}), {state}", w.id, w.source.layer),
-        );
-        if excluded {
-            g = g.set("stroke-dasharray", "4 2").set("opacity", 0.5);
-        }
-        doc = doc.add(g);
-    }
+    doc = add_structures(doc, &view, project, record, &area);
     let size_m = 0.06 * area.size().x.max(area.size().y);
-    for r in plan
+    for r in project
+        .plan
         .reflectors
         .iter()
         .filter(|r| area.contains(&r.center, r.diameter))
     {
-        let seen = record.reflectors_used.contains(&r.id);
-        let predicted = record.reflectors_predicted.contains(&r.id);
-        let state = if seen {
-            "used"
-        } else if predicted {
-            "predicted visible, not used"
-        } else {
-            "hidden"
-        };
-        let rr = (r.diameter / 2.0 * view.scale).max(5.0);
-        doc = doc.add(
-            Group::new()
-                .add(Title::new(format!("reflector {}: {state}", r.id)))
-                .add(
-                    Circle::new()
-                        .set("cx", view.x(r.center.x))
-                        .set("cy", view.y(r.center.y))
-                        .set("r", rr)
-                        .set("fill", if seen { "black" } else { "white" })
-                        .set("stroke", if seen || predicted { "black" } else { BUILT })
-                        .set("stroke-width", 2),
-                )
-                .add(
-                    Text::new(r.id.clone())
-                        .set("x", view.x(r.center.x) + rr + 2.0)
-                        .set("y", view.y(r.center.y) - rr)
-                        .set("font-size", 12)
-                        .set("font-family", "sans-serif"),
-                ),
-        );
+        doc = doc.add(reflector_mark(&view, r, record));
     }
     if let (Some(scan), Some(est)) = (scan, record.estimate) {
-        let pose: Pose = est.into();
-        let mut d = String::new();
-        for (_, p) in scan.points() {
-            let w = pose * p;
-            d.push_str(&format!("M{:.1},{:.1}h0.1", view.x(w.x), view.y(w.y)));
-        }
-        doc = doc.add(
-            Path::new()
-                .set("d", d)
-                .set("stroke", SCAN)
-                .set("stroke-width", 2.5)
-                .set("stroke-linecap", "round")
-                .set("class", "scan"),
-        );
+        doc = doc.add(scan_path(&view, scan, &est.into()));
     }
     doc = doc.add(pose_arrow(
         &view,
@@ -259,6 +177,115 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
     if let Some(e) = record.estimate {
         doc = doc.add(pose_arrow(&view, &e.into(), SCAN, size_m, "estimated pose"));
     }
+    doc = doc.add(caption(project, record, &area, view.pad, height));
+    doc.to_string()
+}
+
+/// `doc` with the fixed structures and the walls within `area`, each wall
+/// coloured by its state at the station's task (excluded walls dashed).
+fn add_structures(
+    mut doc: Document,
+    view: &View,
+    project: &Project,
+    record: &StationRecord,
+    area: &Aabb,
+) -> Document {
+    let plan = &project.plan;
+    let k = record.index;
+    let mut standing = vec![false; plan.walls.len()];
+    for i in project.standing_at(k) {
+        standing[i] = true;
+    }
+    let building = &project.tasks[k].build;
+    for f in plan
+        .fixed
+        .iter()
+        .filter(|f| f.geometry.aabb().intersects(area))
+    {
+        doc = doc.add(geometry(
+            view,
+            &f.geometry,
+            FIXED,
+            &format!("fixed {}", f.id),
+        ));
+    }
+    for (i, w) in plan.walls.iter().enumerate() {
+        if !w.geometry.aabb().intersects(area) {
+            continue;
+        }
+        let (colour, state) = if standing[i] {
+            (BUILT, "built")
+        } else if building.contains(&i) {
+            (BUILDING, "built at this task")
+        } else {
+            (NOT_YET, "not yet built")
+        };
+        let excluded = record.walls_excluded.iter().any(|e| e.id == w.id);
+        let mut g = geometry(
+            view,
+            &w.geometry,
+            colour,
+            &format!("wall {} ({}), {state}", w.id, w.source.layer),
+        );
+        if excluded {
+            g = g.set("stroke-dasharray", "4 2").set("opacity", 0.5);
+        }
+        doc = doc.add(g);
+    }
+    doc
+}
+
+/// Reflector `r` as a labelled circle: filled when used, outlined in red
+/// when neither used nor predicted visible.
+fn reflector_mark(view: &View, r: &crate::plan::Reflector, record: &StationRecord) -> Group {
+    let seen = record.reflectors_used.contains(&r.id);
+    let predicted = record.reflectors_predicted.contains(&r.id);
+    let state = if seen {
+        "used"
+    } else if predicted {
+        "predicted visible, not used"
+    } else {
+        "hidden"
+    };
+    let rr = (r.diameter / 2.0 * view.scale).max(5.0);
+    Group::new()
+        .add(Title::new(format!("reflector {}: {state}", r.id)))
+        .add(
+            Circle::new()
+                .set("cx", view.x(r.center.x))
+                .set("cy", view.y(r.center.y))
+                .set("r", rr)
+                .set("fill", if seen { "black" } else { "white" })
+                .set("stroke", if seen || predicted { "black" } else { BUILT })
+                .set("stroke-width", 2),
+        )
+        .add(
+            Text::new(r.id.clone())
+                .set("x", view.x(r.center.x) + rr + 2.0)
+                .set("y", view.y(r.center.y) - rr)
+                .set("font-size", 12)
+                .set("font-family", "sans-serif"),
+        )
+}
+
+/// The scan's points placed at `pose`, one dot each, as a single path.
+fn scan_path(view: &View, scan: &Scan, pose: &Pose) -> Path {
+    let mut d = String::new();
+    for (_, p) in scan.points() {
+        let w = pose * p;
+        d.push_str(&format!("M{:.1},{:.1}h0.1", view.x(w.x), view.y(w.y)));
+    }
+    Path::new()
+        .set("d", d)
+        .set("stroke", SCAN)
+        .set("stroke-width", 2.5)
+        .set("stroke-linecap", "round")
+        .set("class", "scan")
+}
+
+/// The line under the picture: task, station, condition, verdict (in its
+/// colour), the error to plan and whether the drawing is cut to the range.
+fn caption(project: &Project, record: &StationRecord, area: &Aabb, pad: f64, height: f64) -> Text {
     let colour = match record.verdict {
         Verdict::Pass => BUILDING,
         Verdict::Fail | Verdict::Lost => BUILT,
@@ -274,28 +301,25 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
             )
         })
         .unwrap_or_default();
-    doc = doc.add(
-        Text::new(format!(
-            "task {}  station {}  condition {}  {}{}{}",
-            record.task,
-            record.station.as_deref().unwrap_or("-"),
-            record.condition,
-            record.verdict.name(),
-            err,
-            if area == plan.extents {
-                String::new()
-            } else {
-                format!(
-                    "  (the drawing within the lidar's {} m range)",
-                    project.lidar.max_range_m
-                )
-            }
-        ))
-        .set("x", view.pad)
-        .set("y", height - 15.0)
-        .set("font-size", 16)
-        .set("font-family", "sans-serif")
-        .set("fill", colour),
-    );
-    doc.to_string()
+    Text::new(format!(
+        "task {}  station {}  condition {}  {}{}{}",
+        record.task,
+        record.station.as_deref().unwrap_or("-"),
+        record.condition,
+        record.verdict.name(),
+        err,
+        if *area == project.plan.extents {
+            String::new()
+        } else {
+            format!(
+                "  (the drawing within the lidar's {} m range)",
+                project.lidar.max_range_m
+            )
+        }
+    ))
+    .set("x", pad)
+    .set("y", height - 15.0)
+    .set("font-size", 16)
+    .set("font-family", "sans-serif")
+    .set("fill", colour)
 }
