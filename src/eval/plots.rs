@@ -170,6 +170,20 @@ fn text(s: impl Into<String>, x: f64, y: f64, size: f64) -> Text {
         .set("font-family", "sans-serif")
 }
 
+/// Where things go in a plot: the value axis and the station slots.
+struct Layout {
+    axis: Axis,
+    plot_w: f64,
+    slot: f64,
+}
+
+impl Layout {
+    /// Pixel x of station `k`'s slot centre.
+    fn x_of(&self, k: usize) -> f64 {
+        LEFT + (k as f64 + 0.5) * self.slot
+    }
+}
+
 /// The plot as an SVG document.
 pub fn plot_svg(report: &EvalReport, kind: PlotKind) -> String {
     let stations = &report.tasks;
@@ -183,7 +197,7 @@ pub fn plot_svg(report: &EvalReport, kind: PlotKind) -> String {
     let axis = Axis::new(&values);
     let plot_w = WIDTH - LEFT - RIGHT;
     let slot = plot_w / stations.len().max(1) as f64;
-    let x_of = |k: usize| LEFT + (k as f64 + 0.5) * slot;
+    let layout = Layout { axis, plot_w, slot };
 
     let mut doc = Document::new()
         .set("viewBox", (0, 0, WIDTH, HEIGHT))
@@ -203,8 +217,22 @@ pub fn plot_svg(report: &EvalReport, kind: PlotKind) -> String {
             24.0,
             16.0,
         ));
+    doc = doc.add(grid(report, kind, &layout));
 
-    // Grid and value axis.
+    // One series per method; offset a little within the slot so bars do not hide each other.
+    let n = methods.len().max(1) as f64;
+    for (i, m) in methods.iter().enumerate() {
+        if let Some(g) = series(report, kind, &layout, i, m, n) {
+            doc = doc.add(g);
+        }
+    }
+    doc.to_string()
+}
+
+/// The grid and value axis, the station labels and the frame.
+fn grid(report: &EvalReport, kind: PlotKind, layout: &Layout) -> Group {
+    let axis = &layout.axis;
+    let plot_w = layout.plot_w;
     let mut grid = Group::new().set("class", "axis");
     for t in axis.ticks() {
         let y = axis.y(t);
@@ -230,7 +258,7 @@ pub fn plot_svg(report: &EvalReport, kind: PlotKind) -> String {
             format!("rotate(-90 16 {})", TOP + (HEIGHT - TOP - BOTTOM) / 2.0),
         ),
     );
-    for (k, s) in stations.iter().enumerate() {
+    for (k, s) in report.tasks.iter().enumerate() {
         let cond = report
             .rows
             .iter()
@@ -239,130 +267,152 @@ pub fn plot_svg(report: &EvalReport, kind: PlotKind) -> String {
         grid = grid.add(
             text(
                 format!("{s} (c{cond})"),
-                x_of(k),
+                layout.x_of(k),
                 HEIGHT - BOTTOM + 18.0,
                 12.0,
             )
             .set("text-anchor", "middle"),
         );
     }
-    grid = grid
-        .add(
-            text(
-                "station (working condition)",
-                LEFT + plot_w / 2.0,
-                HEIGHT - 15.0,
-                12.0,
-            )
-            .set("text-anchor", "middle"),
+    grid.add(
+        text(
+            "station (working condition)",
+            LEFT + plot_w / 2.0,
+            HEIGHT - 15.0,
+            12.0,
         )
-        .add(
-            Rectangle::new()
-                .set("x", LEFT)
-                .set("y", TOP)
-                .set("width", plot_w)
-                .set("height", HEIGHT - TOP - BOTTOM)
-                .set("fill", "none")
-                .set("stroke", "#444444"),
-        );
-    doc = doc.add(grid);
+        .set("text-anchor", "middle"),
+    )
+    .add(
+        Rectangle::new()
+            .set("x", LEFT)
+            .set("y", TOP)
+            .set("width", plot_w)
+            .set("height", HEIGHT - TOP - BOTTOM)
+            .set("fill", "none")
+            .set("stroke", "#444444"),
+    )
+}
 
-    // One series per method; offset a little within the slot so bars do not hide each other.
-    let n = methods.len().max(1) as f64;
-    for (i, m) in methods.iter().enumerate() {
-        let c = colour(m);
-        let dx = (i as f64 - (n - 1.0) / 2.0) * slot * 0.8 / n;
-        let mut g = Group::new()
-            .set("class", "series")
-            .set("data-method", m.clone())
-            .add(Title::new(m.clone()));
-        let pts: Vec<(usize, f64, Option<f64>)> = stations
-            .iter()
-            .enumerate()
-            .filter_map(|(k, s)| {
-                let r = report.row(s, m)?;
-                kind.values(r).map(|(v, p)| (k, v, p))
-            })
-            .collect();
-        if pts.is_empty() {
-            continue;
-        }
-        if kind == PlotKind::Time {
-            let w = slot * 0.8 / n;
-            for (k, v, _) in &pts {
-                let y = axis.y(*v);
-                g = g.add(
-                    Rectangle::new()
-                        .set("class", "point")
-                        .set("x", x_of(*k) + dx - w / 2.0)
-                        .set("y", y)
-                        .set("width", w * 0.9)
-                        .set("height", (HEIGHT - BOTTOM - y).max(0.5))
-                        .set("fill", c)
-                        .add(Title::new(format!("{m} at {}: {v:.3} ms", stations[*k]))),
-                );
-            }
-        } else {
-            let line: Vec<String> = pts
-                .iter()
-                .map(|(k, v, _)| format!("{:.1},{:.1}", x_of(*k) + dx, axis.y(*v)))
-                .collect();
-            g = g.add(
-                Polyline::new()
-                    .set("points", line.join(" "))
-                    .set("fill", "none")
-                    .set("stroke", c)
-                    .set("stroke-width", 1.5),
-            );
-            for (k, v, p) in &pts {
-                let (x, y) = (x_of(*k) + dx, axis.y(*v));
-                if let Some(p) = p {
-                    g = g.add(
-                        Line::new()
-                            .set("x1", x)
-                            .set("x2", x)
-                            .set("y1", y)
-                            .set("y2", axis.y(*p))
-                            .set("stroke", c)
-                            .set("stroke-opacity", 0.5)
-                            .set("stroke-width", 3),
-                    );
-                }
-                let tip = match p {
-                    Some(p) => format!(
-                        "{m} at {}: median {v:.3}, p95 {p:.3} {}",
-                        stations[*k],
-                        kind.unit()
-                    ),
-                    None => format!("{m} at {}: {v:.3} {}", stations[*k], kind.unit()),
-                };
-                g = g.add(
-                    Circle::new()
-                        .set("class", "point")
-                        .set("cx", x)
-                        .set("cy", y)
-                        .set("r", 3.5)
-                        .set("fill", c)
-                        .add(Title::new(tip)),
-                );
-            }
-        }
-        // Legend entry.
-        let ly = TOP + 8.0 + i as f64 * 20.0;
-        let lx = WIDTH - RIGHT + 14.0;
-        g = g
-            .add(
-                Rectangle::new()
-                    .set("x", lx)
-                    .set("y", ly)
-                    .set("width", 12)
-                    .set("height", 12)
-                    .set("fill", c),
-            )
-            .add(text(m.clone(), lx + 18.0, ly + 10.0, 12.0));
-        doc = doc.add(g);
+/// Method `m`'s series (the `i`-th of `n`) with its legend entry; `None`
+/// when it gave no value at any station.
+fn series(
+    report: &EvalReport,
+    kind: PlotKind,
+    layout: &Layout,
+    i: usize,
+    m: &str,
+    n: f64,
+) -> Option<Group> {
+    let stations = &report.tasks;
+    let c = colour(m);
+    let dx = (i as f64 - (n - 1.0) / 2.0) * layout.slot * 0.8 / n;
+    let mut g = Group::new()
+        .set("class", "series")
+        .set("data-method", m.to_string())
+        .add(Title::new(m.to_string()));
+    let pts: Vec<(usize, f64, Option<f64>)> = stations
+        .iter()
+        .enumerate()
+        .filter_map(|(k, s)| {
+            let r = report.row(s, m)?;
+            kind.values(r).map(|(v, p)| (k, v, p))
+        })
+        .collect();
+    if pts.is_empty() {
+        return None;
     }
-    doc.to_string()
+    if kind == PlotKind::Time {
+        let w = layout.slot * 0.8 / n;
+        for (k, v, _) in &pts {
+            let y = layout.axis.y(*v);
+            g = g.add(
+                Rectangle::new()
+                    .set("class", "point")
+                    .set("x", layout.x_of(*k) + dx - w / 2.0)
+                    .set("y", y)
+                    .set("width", w * 0.9)
+                    .set("height", (HEIGHT - BOTTOM - y).max(0.5))
+                    .set("fill", c)
+                    .add(Title::new(format!("{m} at {}: {v:.3} ms", stations[*k]))),
+            );
+        }
+    } else {
+        g = error_line(g, stations, kind, layout, &pts, m, dx);
+    }
+    // Legend entry.
+    let ly = TOP + 8.0 + i as f64 * 20.0;
+    let lx = WIDTH - RIGHT + 14.0;
+    Some(
+        g.add(
+            Rectangle::new()
+                .set("x", lx)
+                .set("y", ly)
+                .set("width", 12)
+                .set("height", 12)
+                .set("fill", c),
+        )
+        .add(text(m.to_string(), lx + 18.0, ly + 10.0, 12.0)),
+    )
+}
+
+/// `g` with method `m`'s error line through `pts` (station, median, p95),
+/// a bar to each p95 and a dot at each median, shifted by `dx`.
+fn error_line(
+    mut g: Group,
+    stations: &[String],
+    kind: PlotKind,
+    layout: &Layout,
+    pts: &[(usize, f64, Option<f64>)],
+    m: &str,
+    dx: f64,
+) -> Group {
+    let c = colour(m);
+    let axis = &layout.axis;
+    let line: Vec<String> = pts
+        .iter()
+        .map(|(k, v, _)| format!("{:.1},{:.1}", layout.x_of(*k) + dx, axis.y(*v)))
+        .collect();
+    g = g.add(
+        Polyline::new()
+            .set("points", line.join(" "))
+            .set("fill", "none")
+            .set("stroke", c)
+            .set("stroke-width", 1.5),
+    );
+    for (k, v, p) in pts {
+        let (x, y) = (layout.x_of(*k) + dx, axis.y(*v));
+        if let Some(p) = p {
+            g = g.add(
+                Line::new()
+                    .set("x1", x)
+                    .set("x2", x)
+                    .set("y1", y)
+                    .set("y2", axis.y(*p))
+                    .set("stroke", c)
+                    .set("stroke-opacity", 0.5)
+                    .set("stroke-width", 3),
+            );
+        }
+        let tip = match p {
+            Some(p) => format!(
+                "{m} at {}: median {v:.3}, p95 {p:.3} {}",
+                stations[*k],
+                kind.unit()
+            ),
+            None => format!("{m} at {}: {v:.3} {}", stations[*k], kind.unit()),
+        };
+        g = g.add(
+            Circle::new()
+                .set("class", "point")
+                .set("cx", x)
+                .set("cy", y)
+                .set("r", 3.5)
+                .set("fill", c)
+                .add(Title::new(tip)),
+        );
+    }
+    g
 }
 
 #[cfg(test)]
