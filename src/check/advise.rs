@@ -20,6 +20,7 @@ use crate::geom::Point;
 use crate::landmarks::nominal_diameter;
 use crate::plan::PlanError;
 use crate::sequence::Project;
+use crate::verify::Tolerance;
 use nalgebra::Matrix3;
 
 /// Tuning of `advise`.
@@ -77,27 +78,7 @@ pub enum AdviseError {
 
 /// Advises up to `params.add` reflector positions for `project`.
 pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, AdviseError> {
-    let diameter = nominal_diameter(&project.plan.reflectors)
-        .ok_or_else(|| AdviseError::BadParameter("the drawing has no reflector".into()))?;
-    let spacing = params
-        .spacing_m
-        .unwrap_or_else(|| default_spacing(&project.plan));
-    if !(spacing.is_finite() && spacing > 0.0) {
-        return Err(AdviseError::BadParameter(format!(
-            "--spacing must be a positive number of metres, got {spacing}"
-        )));
-    }
-    for (v, k) in [
-        (params.wall_clearance_m, "wall clearance"),
-        (params.fixed_gap_m, "fixed-structure gap"),
-        (params.station_clearance_m, "station clearance"),
-    ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(AdviseError::BadParameter(format!(
-                "{k} must be >= 0 metres, got {v}"
-            )));
-        }
-    }
+    let (diameter, spacing) = diameter_and_spacing(project, params)?;
     let radius = diameter / 2.0;
     let stations: Vec<StationModel> = (0..project.tasks.len())
         .map(|k| StationModel::new(project, k))
@@ -108,20 +89,7 @@ pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, Advise
         .map(|t| Point::from(t.planned.translation.vector))
         .collect();
     let mut cands = candidate_positions(&project.plan, &positions, radius, spacing, params)?;
-    let min_cos = grazing_cap(project);
-    // Per candidate: the (task, information) of every station that sees it.
-    let mut seen: Vec<Vec<(usize, Matrix3<f64>)>> = cands
-        .iter()
-        .map(|c| {
-            stations
-                .iter()
-                .filter_map(|s| {
-                    candidate_information(s, c, radius, &project.lidar, min_cos)
-                        .map(|i| (s.task, i))
-                })
-                .collect()
-        })
-        .collect();
+    let mut seen = seen_by(project, &stations, &cands, radius);
     let n_candidates = cands.len();
 
     let tol = &project.tolerance;
@@ -129,23 +97,8 @@ pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, Advise
         .iter()
         .map(|s| s.reflector_info + s.wall_info)
         .collect();
-    let uses = |info: &[Matrix3<f64>]| -> Vec<f64> {
-        info.iter()
-            .map(|i| Accuracy::from_information(i).tolerance_use(tol))
-            .collect()
-    };
-    let verdicts = |u: &[f64]| -> Vec<TaskVerdict> {
-        u.iter()
-            .zip(&project.tasks)
-            .map(|(&u, t)| TaskVerdict {
-                task: t.id.clone(),
-                verdict: verdict_of(u),
-                tolerance_use: u.is_finite().then_some(u),
-            })
-            .collect()
-    };
-    let mut current = uses(&info);
-    let before = verdicts(&current);
+    let mut current = tolerance_uses(&info, tol);
+    let before = task_verdicts(project, &current);
     let mut chosen: Vec<AdvisedPosition> = Vec::new();
     let mut taken_ids: Vec<String> = project
         .plan
@@ -154,22 +107,9 @@ pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, Advise
         .map(|r| r.id.clone())
         .collect();
     while chosen.len() < params.add && current.iter().any(|&u| u > 1.0) {
-        let mut best: Option<(usize, Vec<f64>, Vec<f64>)> = None;
-        for (ci, s) in seen.iter().enumerate() {
-            if s.is_empty() {
-                continue;
-            }
-            let mut trial = current.clone();
-            for (k, add) in s {
-                trial[*k] = Accuracy::from_information(&(info[*k] + add)).tolerance_use(tol);
-            }
-            // The stations not yet OK decide; the others break ties.
-            let key = [worst_first(&pick(&trial, &current)), worst_first(&trial)].concat();
-            if best.as_ref().is_none_or(|b| lex_less(&key, &b.1)) {
-                best = Some((ci, key, trial));
-            }
-        }
-        let Some((ci, _, trial)) = best else { break };
+        let Some((ci, _, trial)) = best_candidate(&seen, &current, &info, tol) else {
+            break;
+        };
         if !lex_less(
             &worst_first(&pick(&trial, &current)),
             &worst_first(&pick(&current, &current)),
@@ -209,7 +149,7 @@ pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, Advise
         }
     }
     cands.clear();
-    let after = verdicts(&current);
+    let after = task_verdicts(project, &current);
     Ok(Advice {
         diameter_m: diameter,
         spacing_m: spacing,
@@ -219,6 +159,103 @@ pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, Advise
         positions: chosen,
         after,
     })
+}
+
+/// The reflector diameter (the drawing's nominal one) and the candidate
+/// grid spacing, with the parameters checked.
+fn diameter_and_spacing(
+    project: &Project,
+    params: &AdviseParams,
+) -> Result<(f64, f64), AdviseError> {
+    let diameter = nominal_diameter(&project.plan.reflectors)
+        .ok_or_else(|| AdviseError::BadParameter("the drawing has no reflector".into()))?;
+    let spacing = params
+        .spacing_m
+        .unwrap_or_else(|| default_spacing(&project.plan));
+    if !(spacing.is_finite() && spacing > 0.0) {
+        return Err(AdviseError::BadParameter(format!(
+            "--spacing must be a positive number of metres, got {spacing}"
+        )));
+    }
+    for (v, k) in [
+        (params.wall_clearance_m, "wall clearance"),
+        (params.fixed_gap_m, "fixed-structure gap"),
+        (params.station_clearance_m, "station clearance"),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(AdviseError::BadParameter(format!(
+                "{k} must be >= 0 metres, got {v}"
+            )));
+        }
+    }
+    Ok((diameter, spacing))
+}
+
+/// Per candidate: the (task, information) of every station that sees it.
+fn seen_by(
+    project: &Project,
+    stations: &[StationModel],
+    cands: &[Point],
+    radius: f64,
+) -> Vec<Vec<(usize, Matrix3<f64>)>> {
+    let min_cos = grazing_cap(project);
+    cands
+        .iter()
+        .map(|c| {
+            stations
+                .iter()
+                .filter_map(|s| {
+                    candidate_information(s, c, radius, &project.lidar, min_cos)
+                        .map(|i| (s.task, i))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Each station's tolerance use with information `info`.
+fn tolerance_uses(info: &[Matrix3<f64>], tol: &Tolerance) -> Vec<f64> {
+    info.iter()
+        .map(|i| Accuracy::from_information(i).tolerance_use(tol))
+        .collect()
+}
+
+/// Each task's verdict at tolerance uses `u`.
+fn task_verdicts(project: &Project, u: &[f64]) -> Vec<TaskVerdict> {
+    u.iter()
+        .zip(&project.tasks)
+        .map(|(&u, t)| TaskVerdict {
+            task: t.id.clone(),
+            verdict: verdict_of(u),
+            tolerance_use: u.is_finite().then_some(u),
+        })
+        .collect()
+}
+
+/// The candidate whose addition gives the lexicographically least tolerance
+/// uses, worst first: (its index, its key, the stations' uses with it).
+fn best_candidate(
+    seen: &[Vec<(usize, Matrix3<f64>)>],
+    current: &[f64],
+    info: &[Matrix3<f64>],
+    tol: &Tolerance,
+) -> Option<(usize, Vec<f64>, Vec<f64>)> {
+    let mut best: Option<(usize, Vec<f64>, Vec<f64>)> = None;
+    for (ci, s) in seen.iter().enumerate() {
+        if s.is_empty() {
+            continue;
+        }
+        let mut trial = current.to_vec();
+        for (k, add) in s {
+            trial[*k] = Accuracy::from_information(&(info[*k] + add)).tolerance_use(tol);
+        }
+        // The stations not yet OK decide; the others break ties.
+        let key = [worst_first(&pick(&trial, current)), worst_first(&trial)].concat();
+        if best.as_ref().is_none_or(|b| lex_less(&key, &b.1)) {
+            best = Some((ci, key, trial));
+        }
+    }
+    best
 }
 
 fn verdict_of(u: f64) -> Verdict {

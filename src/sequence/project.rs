@@ -81,33 +81,9 @@ impl Project {
         text: &str,
         load_plan: impl FnOnce(&Path, &ImportOptions) -> Result<SitePlan, K>,
     ) -> Result<Project, SequenceError> {
-        let at = |offset: usize, kind| {
-            SequenceError::new(path, Some(Location::of_offset(text, offset)), kind)
-        };
-        let file: TaskFile = toml::from_str(text).map_err(|e| {
-            let location = e.span().map(|s| Location::of_offset(text, s.start));
-            SequenceError::new(path, location, K::Toml(e.message().trim().to_string()))
-        })?;
-
-        let in_section = |section: &str, m: String| {
-            let location = key_offset(text, section, &m).map(|o| Location::of_offset(text, o));
-            SequenceError::new(path, location, K::BadValue(m))
-        };
-        file.layers
-            .validate()
-            .map_err(|m| in_section("layers", m))?;
-        file.lidar.validate().map_err(|m| in_section("lidar", m))?;
-        file.tolerance
-            .validate()
-            .map_err(|m| in_section("tolerance", m))?;
-        let units_override = match &file.plan.units {
-            Some(u) => Some(
-                u.get_ref()
-                    .parse::<Units>()
-                    .map_err(|m| at(u.span().start, K::BadValue(format!("[plan] units: {m}"))))?,
-            ),
-            None => None,
-        };
+        let reader = Reader { path, text };
+        let file = reader.parse()?;
+        let units_override = reader.units_override(&file)?;
 
         let base = path.parent().unwrap_or(Path::new("."));
         let plan_path = base.join(file.plan.file.get_ref());
@@ -115,106 +91,13 @@ impl Project {
             units_override,
             roles: file.layers.clone(),
         };
-        let plan = load_plan(&plan_path, &opts).map_err(|k| at(file.plan.file.span().start, k))?;
-        if plan.reflectors.is_empty() {
-            return Err(at(file.plan.file.span().start, K::NoReflectors(plan_path)));
-        }
-        // Wrong units give a plan 1000× too large or small that loads fine and
-        // then localizes nowhere (every station LOST for no stated reason).
-        if let Some(m) = plan.units_implausible() {
-            let offset = file
-                .plan
-                .units
-                .as_ref()
-                .map_or(file.plan.file.span().start, |u| u.span().start);
-            return Err(at(offset, K::BadValue(format!("[plan] {m}"))));
-        }
+        let plan =
+            load_plan(&plan_path, &opts).map_err(|k| reader.at(file.plan.file.span().start, k))?;
+        reader.check_plan(&file, &plan, plan_path)?;
         if file.tasks.is_empty() {
             return Err(SequenceError::new(path, None, K::NoTasks));
         }
-
-        let walls = WallIndex::new(&plan);
-        let mut first_line: HashMap<String, usize> = HashMap::new();
-        let mut built_by: Vec<Option<usize>> = vec![None; plan.walls.len()];
-        let mut tasks: Vec<Task> = Vec::with_capacity(file.tasks.len());
-        for entry in &file.tasks {
-            let t = entry.get_ref();
-            let id = t.id.get_ref().clone();
-            let id_at = t.id.span().start;
-            if let Some(&line) = first_line.get(&id) {
-                return Err(at(
-                    id_at,
-                    K::DuplicateTask {
-                        id,
-                        first_line: line,
-                    },
-                ));
-            }
-            first_line.insert(id.clone(), Location::of_offset(text, id_at).line);
-
-            let planned = planned_pose(&plan, t, &id)
-                .map_err(|(off, k)| at(off.unwrap_or(entry.span().start), *k))?;
-            let p = Point::new(planned.translation.x, planned.translation.y);
-            // A station off the drawing is almost always a units mistake.
-            let margin = 1e-3 + 1e-6 * plan.extents.size().norm();
-            if !plan.extents.contains(&p, margin) {
-                let e = &plan.extents;
-                return Err(at(
-                    t.station
-                        .as_ref()
-                        .map_or(entry.span().start, |s| s.span().start),
-                    K::StationOutsideExtents {
-                        task: id,
-                        x: p.x,
-                        y: p.y,
-                        min_x: e.min.x,
-                        min_y: e.min.y,
-                        max_x: e.max.x,
-                        max_y: e.max.y,
-                    },
-                ));
-            }
-
-            let mut build = Vec::new();
-            for r in &t.build {
-                let found = walls.resolve(r.get_ref()).ok_or_else(|| {
-                    at(
-                        r.span().start,
-                        K::UnknownWall {
-                            task: id.clone(),
-                            reference: r.get_ref().clone(),
-                            suggestions: walls.suggest(r.get_ref()),
-                        },
-                    )
-                })?;
-                for w in found {
-                    if let Some(first) = built_by[w] {
-                        let first_task = if first == tasks.len() {
-                            id.clone()
-                        } else {
-                            tasks[first].id.clone()
-                        };
-                        return Err(at(
-                            r.span().start,
-                            K::WallBuiltTwice {
-                                task: id.clone(),
-                                wall: plan.walls[w].id.clone(),
-                                reference: r.get_ref().clone(),
-                                first_task,
-                            },
-                        ));
-                    }
-                    built_by[w] = Some(tasks.len());
-                    build.push(w);
-                }
-            }
-            tasks.push(Task {
-                id,
-                station: t.station.as_ref().map(|s| s.get_ref().clone()),
-                planned,
-                build,
-            });
-        }
+        let tasks = reader.tasks(&file, &plan)?;
 
         Ok(Project {
             task_file: path.to_path_buf(),
@@ -244,6 +127,196 @@ impl Project {
     /// The index of the task with this id.
     pub fn task_index(&self, id: &str) -> Option<usize> {
         self.tasks.iter().position(|t| t.id == id)
+    }
+}
+
+/// A task file's text being read: errors point into it.
+struct Reader<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl Reader<'_> {
+    /// An error of `kind` at byte `offset` of the text.
+    fn at(&self, offset: usize, kind: K) -> SequenceError {
+        SequenceError::new(
+            self.path,
+            Some(Location::of_offset(self.text, offset)),
+            kind,
+        )
+    }
+
+    /// The text parsed, with its `[layers]`, `[lidar]` and `[tolerance]`
+    /// sections validated (an error at the offending key when found).
+    fn parse(&self) -> Result<TaskFile, SequenceError> {
+        let (path, text) = (self.path, self.text);
+        let file: TaskFile = toml::from_str(text).map_err(|e| {
+            let location = e.span().map(|s| Location::of_offset(text, s.start));
+            SequenceError::new(path, location, K::Toml(e.message().trim().to_string()))
+        })?;
+
+        let in_section = |section: &str, m: String| {
+            let location = key_offset(text, section, &m).map(|o| Location::of_offset(text, o));
+            SequenceError::new(path, location, K::BadValue(m))
+        };
+        file.layers
+            .validate()
+            .map_err(|m| in_section("layers", m))?;
+        file.lidar.validate().map_err(|m| in_section("lidar", m))?;
+        file.tolerance
+            .validate()
+            .map_err(|m| in_section("tolerance", m))?;
+        Ok(file)
+    }
+
+    /// The `[plan] units` the file asks for, if any.
+    fn units_override(&self, file: &TaskFile) -> Result<Option<Units>, SequenceError> {
+        Ok(match &file.plan.units {
+            Some(u) => {
+                Some(u.get_ref().parse::<Units>().map_err(|m| {
+                    self.at(u.span().start, K::BadValue(format!("[plan] units: {m}")))
+                })?)
+            }
+            None => None,
+        })
+    }
+
+    /// The loaded drawing has reflectors and plausible units.
+    fn check_plan(
+        &self,
+        file: &TaskFile,
+        plan: &SitePlan,
+        plan_path: PathBuf,
+    ) -> Result<(), SequenceError> {
+        if plan.reflectors.is_empty() {
+            return Err(self.at(file.plan.file.span().start, K::NoReflectors(plan_path)));
+        }
+        // Wrong units give a plan 1000× too large or small that loads fine and
+        // then localizes nowhere (every station LOST for no stated reason).
+        if let Some(m) = plan.units_implausible() {
+            let offset = file
+                .plan
+                .units
+                .as_ref()
+                .map_or(file.plan.file.span().start, |u| u.span().start);
+            return Err(self.at(offset, K::BadValue(format!("[plan] {m}"))));
+        }
+        Ok(())
+    }
+
+    /// The file's tasks checked against `plan`, in order: ids unique, planned
+    /// poses on the drawing, every wall built once.
+    fn tasks(&self, file: &TaskFile, plan: &SitePlan) -> Result<Vec<Task>, SequenceError> {
+        let walls = WallIndex::new(plan);
+        let mut first_line: HashMap<String, usize> = HashMap::new();
+        let mut built_by: Vec<Option<usize>> = vec![None; plan.walls.len()];
+        let mut tasks: Vec<Task> = Vec::with_capacity(file.tasks.len());
+        for entry in &file.tasks {
+            let t = entry.get_ref();
+            let id = t.id.get_ref().clone();
+            let id_at = t.id.span().start;
+            if let Some(&line) = first_line.get(&id) {
+                return Err(self.at(
+                    id_at,
+                    K::DuplicateTask {
+                        id,
+                        first_line: line,
+                    },
+                ));
+            }
+            first_line.insert(id.clone(), Location::of_offset(self.text, id_at).line);
+
+            let planned = planned_pose(plan, t, &id)
+                .map_err(|(off, k)| self.at(off.unwrap_or(entry.span().start), *k))?;
+            self.check_on_drawing(plan, entry, &id, &planned)?;
+            let build = self.build(plan, &walls, t, &id, &tasks, &mut built_by)?;
+            tasks.push(Task {
+                id,
+                station: t.station.as_ref().map(|s| s.get_ref().clone()),
+                planned,
+                build,
+            });
+        }
+        Ok(tasks)
+    }
+
+    /// Task `id`'s planned pose lies on the drawing.
+    fn check_on_drawing(
+        &self,
+        plan: &SitePlan,
+        entry: &toml::Spanned<super::task_file::TaskEntry>,
+        id: &str,
+        planned: &Pose,
+    ) -> Result<(), SequenceError> {
+        let t = entry.get_ref();
+        let p = Point::new(planned.translation.x, planned.translation.y);
+        // A station off the drawing is almost always a units mistake.
+        let margin = 1e-3 + 1e-6 * plan.extents.size().norm();
+        if !plan.extents.contains(&p, margin) {
+            let e = &plan.extents;
+            return Err(self.at(
+                t.station
+                    .as_ref()
+                    .map_or(entry.span().start, |s| s.span().start),
+                K::StationOutsideExtents {
+                    task: id.to_string(),
+                    x: p.x,
+                    y: p.y,
+                    min_x: e.min.x,
+                    min_y: e.min.y,
+                    max_x: e.max.x,
+                    max_y: e.max.y,
+                },
+            ));
+        }
+        Ok(())
+    }
+
+    /// The walls task `t` (id `id`, the next after `tasks`) builds, as
+    /// indices into `plan.walls`; `built_by` records which task built each.
+    fn build(
+        &self,
+        plan: &SitePlan,
+        walls: &WallIndex,
+        t: &super::task_file::TaskEntry,
+        id: &str,
+        tasks: &[Task],
+        built_by: &mut [Option<usize>],
+    ) -> Result<Vec<usize>, SequenceError> {
+        let mut build = Vec::new();
+        for r in &t.build {
+            let found = walls.resolve(r.get_ref()).ok_or_else(|| {
+                self.at(
+                    r.span().start,
+                    K::UnknownWall {
+                        task: id.to_string(),
+                        reference: r.get_ref().clone(),
+                        suggestions: walls.suggest(r.get_ref()),
+                    },
+                )
+            })?;
+            for w in found {
+                if let Some(first) = built_by[w] {
+                    let first_task = if first == tasks.len() {
+                        id.to_string()
+                    } else {
+                        tasks[first].id.clone()
+                    };
+                    return Err(self.at(
+                        r.span().start,
+                        K::WallBuiltTwice {
+                            task: id.to_string(),
+                            wall: plan.walls[w].id.clone(),
+                            reference: r.get_ref().clone(),
+                            first_task,
+                        },
+                    ));
+                }
+                built_by[w] = Some(tasks.len());
+                build.push(w);
+            }
+        }
+        Ok(build)
     }
 }
 
