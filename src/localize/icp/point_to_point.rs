@@ -143,7 +143,21 @@ enum Search<'a> {
     Tree(ImmutableKdTree<f64, 2>, &'a [Point]),
 }
 
-impl Search<'_> {
+impl<'a> Search<'a> {
+    /// The search over `target` that `kind` names.
+    fn new(target: &'a [Point], kind: NeighbourSearch) -> Result<Search<'a>, PointIcpError> {
+        Ok(match kind {
+            NeighbourSearch::BruteForce => Search::Brute(target),
+            NeighbourSearch::KdTree => {
+                let flat: Vec<[f64; 2]> = target.iter().map(|p| [p.x, p.y]).collect();
+                let tree = ImmutableKdTree::new_from_slice(&flat).map_err(|_| {
+                    PointIcpError::BadInput("cannot build a kd-tree over the target")
+                })?;
+                Search::Tree(tree, target)
+            }
+        })
+    }
+
     /// The nearest target point within `sqrt(max_d2)` of `p`: its index and
     /// squared distance. With `bounded` the tree search stops at the gate: a
     /// point with no partner near (structure the other scan never saw) is
@@ -205,33 +219,12 @@ pub fn register_points_to_points(
     if !(x.is_finite() && y.is_finite() && th.is_finite()) {
         return Err(PointIcpError::BadInput("the prior pose is not finite"));
     }
-    let (source_kept, target_kept);
-    let source = if params.source_voxel_m > 0.0 {
-        source_kept = first_per_voxel(source, params.source_voxel_m);
-        &source_kept[..]
-    } else {
-        source
-    };
-    let target = if params.target_voxel_m > 0.0 {
-        target_kept = voxel_centroids(target, params.target_voxel_m);
-        &target_kept[..]
-    } else {
-        target
-    };
-    let search = match params.search {
-        NeighbourSearch::BruteForce => Search::Brute(target),
-        NeighbourSearch::KdTree => {
-            let flat: Vec<[f64; 2]> = target.iter().map(|p| [p.x, p.y]).collect();
-            let tree = ImmutableKdTree::new_from_slice(&flat)
-                .map_err(|_| PointIcpError::BadInput("cannot build a kd-tree over the target"))?;
-            Search::Tree(tree, target)
-        }
-    };
+    let source = downsampled(source, params.source_voxel_m, first_per_voxel);
+    let target = downsampled(target, params.target_voxel_m, voxel_centroids);
+    let (source, target) = (&source[..], &target[..]);
+    let search = Search::new(target, params.search)?;
     let mut max_d2 = params.max_pair_distance_m.powi(2);
-    let mut pairs: Vec<(Point, Point)> = Vec::with_capacity(source.len());
-    let mut paired: Vec<usize> = Vec::with_capacity(source.len());
-    let mut d2s: Vec<f64> = Vec::with_capacity(source.len());
-    let mut unpaired = vec![true; source.len()];
+    let mut pairing = Pairing::new(source.len());
     let mut anderson = Anderson::new(source);
     // After a jump: the plain step's state and error, to fall back on.
     let mut fallback: Option<([f64; 3], f64)> = None;
@@ -241,40 +234,18 @@ pub fn register_points_to_points(
     loop {
         searches += 1;
         let cur = pose(x, y, th);
-        pairs.clear();
-        paired.clear();
-        d2s.clear();
-        for (k, s) in source.iter().enumerate() {
-            let w = cur * s;
-            // A point unpaired last time (or at the start, from a prior that
-            // may be far off) is searched within the gate only.
-            let found = search.nearest_within(&w, max_d2, unpaired[k]);
-            unpaired[k] = found.is_none();
-            if let Some((i, d2)) = found {
-                pairs.push((*s, search.point(i)));
-                paired.push(i);
-                d2s.push(d2);
-            }
-        }
+        pairing.pass(source, &search, &cur, max_d2);
         if let Some((plain, e_plain)) = fallback.take()
-            && gated_error(d2s.iter().copied(), source.len(), max_d2) > e_plain
+            && gated_error(pairing.d2s.iter().copied(), source.len(), max_d2) > e_plain
         {
             // The jump did worse than the plain step would have: take that.
             [x, y, th] = plain;
             anderson.reset();
             continue;
         }
-        // The gate follows the pairs (Zhang's adaptive threshold): points of
-        // structure the other scan never saw — a wall built since — stop
-        // pulling once the matched pairs have come close.
+        let pairs = &pairing.pairs;
         if pairs.len() >= 3 {
-            let mid = d2s.len() / 2;
-            let med = *d2s.select_nth_unstable_by(mid, f64::total_cmp).1;
-            let gate =
-                (3.0 * med.sqrt()).clamp(params.min_pair_distance_m, params.max_pair_distance_m);
-            max_d2 = max_d2
-                .min(gate * gate)
-                .max(params.min_pair_distance_m.powi(2));
+            max_d2 = adapted_gate(&mut pairing.d2s, max_d2, params);
         }
         if pairs.len() < 3 {
             return Err(PointIcpError::TooFewPairs(pairs.len()));
@@ -282,7 +253,7 @@ pub fn register_points_to_points(
         if converged || iterations == params.max_iterations {
             break;
         }
-        let (r, t) = closed_form_step(&pairs);
+        let (r, t) = closed_form_step(pairs);
         iterations += 1;
         let new_th = r.angle();
         let (dx, dy, dth) = (t.x - x, t.y - y, wrap_angle(new_th - th));
@@ -303,13 +274,54 @@ pub fn register_points_to_points(
             }
         }
     }
-    let cur = pose(x, y, th);
+    Ok(registration(
+        &pairing,
+        (source, target),
+        pose(x, y, th),
+        (iterations, converged, searches),
+    ))
+}
+
+/// `points` downsampled by `keep` at voxels of `voxel_m` (0: every point).
+fn downsampled(
+    points: &[Point],
+    voxel_m: f64,
+    keep: fn(&[Point], f64) -> Vec<Point>,
+) -> std::borrow::Cow<'_, [Point]> {
+    if voxel_m > 0.0 {
+        std::borrow::Cow::Owned(keep(points, voxel_m))
+    } else {
+        std::borrow::Cow::Borrowed(points)
+    }
+}
+
+/// The gate following the pairs (Zhang's adaptive threshold): points of
+/// structure the other scan never saw — a wall built since — stop pulling
+/// once the matched pairs have come close. Reorders `d2s`.
+fn adapted_gate(d2s: &mut [f64], max_d2: f64, params: &PointToPointParams) -> f64 {
+    let mid = d2s.len() / 2;
+    let med = *d2s.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let gate = (3.0 * med.sqrt()).clamp(params.min_pair_distance_m, params.max_pair_distance_m);
+    max_d2
+        .min(gate * gate)
+        .max(params.min_pair_distance_m.powi(2))
+}
+
+/// The result at pose `cur` from the final pairing; `counts` are
+/// (iterations, converged, searches).
+fn registration(
+    pairing: &Pairing,
+    (source, target): (&[Point], &[Point]),
+    cur: Pose,
+    (iterations, converged, searches): (usize, bool, usize),
+) -> PointRegistration {
+    let pairs = &pairing.pairs;
     let dists: Vec<f64> = pairs.iter().map(|(s, q)| (cur * s - q).norm()).collect();
     let n = dists.len() as f64;
     let mean = dists.iter().sum::<f64>() / n;
     let rms = (dists.iter().map(|d| d * d).sum::<f64>() / n).sqrt();
-    let (covariance, degenerate) = surface_covariance(&pairs, &paired, target, &cur);
-    Ok(PointRegistration {
+    let (covariance, degenerate) = surface_covariance(pairs, &pairing.paired, target, &cur);
+    PointRegistration {
         pose: cur,
         iterations,
         converged,
@@ -320,7 +332,49 @@ pub fn register_points_to_points(
         kept: (source.len(), target.len()),
         covariance,
         degenerate,
-    })
+    }
+}
+
+/// One nearest-neighbour pass's pairs, and which source points found none.
+struct Pairing {
+    /// (source point, its target partner).
+    pairs: Vec<(Point, Point)>,
+    /// The partner's index in the target, per pair.
+    paired: Vec<usize>,
+    /// The squared pair distance, per pair.
+    d2s: Vec<f64>,
+    /// Per source point: no partner in the last pass.
+    unpaired: Vec<bool>,
+}
+
+impl Pairing {
+    fn new(n: usize) -> Pairing {
+        Pairing {
+            pairs: Vec::with_capacity(n),
+            paired: Vec::with_capacity(n),
+            d2s: Vec::with_capacity(n),
+            unpaired: vec![true; n],
+        }
+    }
+
+    /// Pairs every source point, placed at `cur`, within `sqrt(max_d2)`.
+    fn pass(&mut self, source: &[Point], search: &Search<'_>, cur: &Pose, max_d2: f64) {
+        self.pairs.clear();
+        self.paired.clear();
+        self.d2s.clear();
+        for (k, s) in source.iter().enumerate() {
+            let w = cur * s;
+            // A point unpaired last time (or at the start, from a prior that
+            // may be far off) is searched within the gate only.
+            let found = search.nearest_within(&w, max_d2, self.unpaired[k]);
+            self.unpaired[k] = found.is_none();
+            if let Some((i, d2)) = found {
+                self.pairs.push((*s, search.point(i)));
+                self.paired.push(i);
+                self.d2s.push(d2);
+            }
+        }
+    }
 }
 
 /// The voxel of side `size` holding `p`.

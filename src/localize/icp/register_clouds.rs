@@ -213,102 +213,15 @@ pub fn register_cloud_files(
     let source = read_cloud_csv(&req.source)?;
     let repeat = req.repeat.max(1);
     let mut times = Vec::with_capacity(repeat);
-    let timed = |times: &mut Vec<f64>, f: &mut dyn FnMut()| {
-        for _ in 0..repeat {
-            let t0 = Instant::now();
-            f();
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-        }
-    };
-    let (est, (iterations, passes), converged, prep_ms, target_items, kept) = match method {
-        CloudMethod::PointToLine => {
-            let path = req
-                .segments
-                .as_ref()
-                .ok_or(CloudRegistrationError::Missing {
-                    method: method.name(),
-                    what: "--segments SEGMENTS.csv",
-                })?;
-            let segs = read_segments_csv(path)?;
-            let params = PointToLineParams {
-                initial_gate_m: req.max_correspondence_m.unwrap_or(0.3),
-                max_iterations: req.max_iterations.unwrap_or(30),
-                ..Default::default()
-            };
-            let t0 = Instant::now();
-            // Thin two-sided faces: a bare segment file says nothing about sides.
-            let grid = SegmentGrid::new(
-                segs.iter().enumerate().map(|(i, s)| (*s, i)),
-                params.initial_gate_m,
-                0.05,
-            );
-            let prep = t0.elapsed().as_secs_f64() * 1e3;
-            let mut out = Err(IcpError::BadPrior);
-            timed(&mut times, &mut || {
-                out = register_points_to_lines(&source, &grid, &req.init, &params);
-            });
-            let r = out?;
-            (
-                r.pose,
-                (r.iterations, r.associations),
-                r.converged,
-                prep,
-                segs.len(),
-                None,
-            )
-        }
+    let run = match method {
+        CloudMethod::PointToLine => run_point_to_line(req, method, &source, repeat, &mut times)?,
         CloudMethod::AllIcp | CloudMethod::AllKdtIcp => {
-            let path = req.target.as_ref().ok_or(CloudRegistrationError::Missing {
-                method: method.name(),
-                what: "a TARGET.csv",
-            })?;
-            let target: Vec<Point> = read_cloud_csv(path)?;
-            let defaults = PointToPointParams::default();
-            let params = PointToPointParams {
-                max_pair_distance_m: req
-                    .max_correspondence_m
-                    .unwrap_or(defaults.max_pair_distance_m),
-                max_iterations: req.max_iterations.unwrap_or(defaults.max_iterations),
-                accelerate: req.accelerate,
-                source_voxel_m: if req.downsample {
-                    defaults.source_voxel_m
-                } else {
-                    0.0
-                },
-                target_voxel_m: if req.downsample {
-                    defaults.target_voxel_m
-                } else {
-                    0.0
-                },
-                search: if method == CloudMethod::AllIcp {
-                    NeighbourSearch::BruteForce
-                } else {
-                    NeighbourSearch::KdTree
-                },
-                ..defaults
-            };
-            let mut out = Err(PointIcpError::BadInput("not run"));
-            timed(&mut times, &mut || {
-                out = register_points_to_points(&source, &target, &req.init, &params);
-            });
-            let r = out?;
-            (
-                r.pose,
-                (r.iterations, r.searches),
-                r.converged,
-                0.0,
-                target.len(),
-                Some(r.kept),
-            )
+            run_point_to_point(req, method, &source, repeat, &mut times)?
         }
     };
-    times.sort_by(f64::total_cmp);
-    let n = times.len();
-    let median_ms = if n % 2 == 1 {
-        times[n / 2]
-    } else {
-        0.5 * (times[n / 2 - 1] + times[n / 2])
-    };
+    let est = run.pose;
+    let (iterations, passes) = run.counts;
+    let median_ms = median(&mut times);
     Ok(CloudRegistrationReport {
         method: method.name(),
         x: est.translation.x,
@@ -316,13 +229,143 @@ pub fn register_cloud_files(
         theta: est.rotation.angle(),
         iterations,
         passes,
-        converged,
+        converged: run.converged,
         median_ms,
-        prep_ms,
+        prep_ms: run.prep_ms,
         repeats: repeat,
         source_points: source.len(),
-        target_items,
-        kept,
+        target_items: run.target_items,
+        kept: run.kept,
+    })
+}
+
+/// What one method's registration gave.
+struct MethodRun {
+    pose: Pose,
+    /// (iterations, association passes).
+    counts: (usize, usize),
+    converged: bool,
+    /// Time to prepare the target outside the timed call, ms.
+    prep_ms: f64,
+    /// Segments or points in the target file.
+    target_items: usize,
+    /// Source and target points after downsampling, when downsampled.
+    kept: Option<(usize, usize)>,
+}
+
+/// Runs `f` `repeat` times, pushing each run's time (ms) onto `times`.
+fn timed(repeat: usize, times: &mut Vec<f64>, f: &mut dyn FnMut()) {
+    for _ in 0..repeat {
+        let t0 = Instant::now();
+        f();
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+}
+
+/// The median of `times` (sorts them).
+fn median(times: &mut [f64]) -> f64 {
+    times.sort_by(f64::total_cmp);
+    let n = times.len();
+    if n % 2 == 1 {
+        times[n / 2]
+    } else {
+        0.5 * (times[n / 2 - 1] + times[n / 2])
+    }
+}
+
+/// gb-model: `source` against the `--segments` file, timed `repeat` times.
+fn run_point_to_line(
+    req: &CloudRegistration,
+    method: CloudMethod,
+    source: &[Point],
+    repeat: usize,
+    times: &mut Vec<f64>,
+) -> Result<MethodRun, CloudRegistrationError> {
+    let path = req
+        .segments
+        .as_ref()
+        .ok_or(CloudRegistrationError::Missing {
+            method: method.name(),
+            what: "--segments SEGMENTS.csv",
+        })?;
+    let segs = read_segments_csv(path)?;
+    let params = PointToLineParams {
+        initial_gate_m: req.max_correspondence_m.unwrap_or(0.3),
+        max_iterations: req.max_iterations.unwrap_or(30),
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    // Thin two-sided faces: a bare segment file says nothing about sides.
+    let grid = SegmentGrid::new(
+        segs.iter().enumerate().map(|(i, s)| (*s, i)),
+        params.initial_gate_m,
+        0.05,
+    );
+    let prep = t0.elapsed().as_secs_f64() * 1e3;
+    let mut out = Err(IcpError::BadPrior);
+    timed(repeat, times, &mut || {
+        out = register_points_to_lines(source, &grid, &req.init, &params);
+    });
+    let r = out?;
+    Ok(MethodRun {
+        pose: r.pose,
+        counts: (r.iterations, r.associations),
+        converged: r.converged,
+        prep_ms: prep,
+        target_items: segs.len(),
+        kept: None,
+    })
+}
+
+/// all-icp / all-kdt-icp: `source` against the TARGET file, timed `repeat` times.
+fn run_point_to_point(
+    req: &CloudRegistration,
+    method: CloudMethod,
+    source: &[Point],
+    repeat: usize,
+    times: &mut Vec<f64>,
+) -> Result<MethodRun, CloudRegistrationError> {
+    let path = req.target.as_ref().ok_or(CloudRegistrationError::Missing {
+        method: method.name(),
+        what: "a TARGET.csv",
+    })?;
+    let target: Vec<Point> = read_cloud_csv(path)?;
+    let defaults = PointToPointParams::default();
+    let params = PointToPointParams {
+        max_pair_distance_m: req
+            .max_correspondence_m
+            .unwrap_or(defaults.max_pair_distance_m),
+        max_iterations: req.max_iterations.unwrap_or(defaults.max_iterations),
+        accelerate: req.accelerate,
+        source_voxel_m: if req.downsample {
+            defaults.source_voxel_m
+        } else {
+            0.0
+        },
+        target_voxel_m: if req.downsample {
+            defaults.target_voxel_m
+        } else {
+            0.0
+        },
+        search: if method == CloudMethod::AllIcp {
+            NeighbourSearch::BruteForce
+        } else {
+            NeighbourSearch::KdTree
+        },
+        ..defaults
+    };
+    let mut out = Err(PointIcpError::BadInput("not run"));
+    timed(repeat, times, &mut || {
+        out = register_points_to_points(source, &target, &req.init, &params);
+    });
+    let r = out?;
+    Ok(MethodRun {
+        pose: r.pose,
+        counts: (r.iterations, r.searches),
+        converged: r.converged,
+        prep_ms: 0.0,
+        target_items: target.len(),
+        kept: Some(r.kept),
     })
 }
 
