@@ -61,9 +61,36 @@ pub(crate) fn surface_visibility(
         let circle = matches!(items[i].1, Geometry::Circle { .. });
         Some((i, h.part, h.param, circle))
     };
-    let mut hits = vec![0usize; items.len()];
-    let mut raw: Vec<Raw> = Vec::new();
+    let (hits, mut raw) = runs(scan, items.len(), &on);
     let n = scan.len();
+    // A 360° scan: the last and first beams are neighbours too.
+    if let (true, Some((i, p, t0, c)), Some((j, q, t1, _))) =
+        (wraps && n > 1, on(&scan[0]), on(&scan[n - 1]))
+    {
+        let (lo, hi) = (t0.min(t1), t0.max(t1));
+        if (i, p) == (j, q) && c && hi - lo > 0.5 {
+            raw.push((i, p, hi, 1.0));
+            raw.push((i, p, 0.0, lo));
+        } else if (i, p) == (j, q) {
+            raw.push((i, p, lo, hi));
+        }
+    }
+    raw.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
+    summaries(&items, &hits, merge(raw))
+}
+
+/// A beam's return on the surfaces summarised: (item, segment, param, is circle).
+type OnSurface = Option<(usize, usize, f64, bool)>;
+
+/// Hits per item (of `n_items`) and one raw interval per run of consecutive
+/// beams returning from the same segment, in beam order.
+fn runs(
+    scan: &[Option<Hit>],
+    n_items: usize,
+    on: &impl Fn(&Option<Hit>) -> OnSurface,
+) -> (Vec<usize>, Vec<Raw>) {
+    let mut hits = vec![0usize; n_items];
+    let mut raw: Vec<Raw> = Vec::new();
     // A run: consecutive beams returning from the same segment (key = item, part).
     // Each run is one interval; a run of one beam is a zero-length interval.
     let mut run: Option<((usize, usize), f64, f64, f64)> = None; // key, lo, hi, last t
@@ -94,21 +121,15 @@ pub(crate) fn surface_visibility(
     if let Some((key, lo, hi, _)) = run {
         raw.push((key.0, key.1, lo, hi));
     }
-    // A 360° scan: the last and first beams are neighbours too.
-    if let (true, Some((i, p, t0, c)), Some((j, q, t1, _))) =
-        (wraps && n > 1, on(&scan[0]), on(&scan[n - 1]))
-    {
-        let (lo, hi) = (t0.min(t1), t0.max(t1));
-        if (i, p) == (j, q) && c && hi - lo > 0.5 {
-            raw.push((i, p, hi, 1.0));
-            raw.push((i, p, 0.0, lo));
-        } else if (i, p) == (j, q) {
-            raw.push((i, p, lo, hi));
-        }
-    }
-    raw.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
-    let merged = merge(raw);
+    (hits, raw)
+}
 
+/// One summary per item from its hits and its merged intervals (sorted by item).
+fn summaries(
+    items: &[(&str, &Geometry)],
+    hits: &[usize],
+    merged: Vec<Raw>,
+) -> Vec<SurfaceVisibility> {
     let mut out: Vec<SurfaceVisibility> = items
         .iter()
         .enumerate()

@@ -25,20 +25,6 @@ impl<'a> Converter<'a> {
             return;
         };
         let cells = insert_cells(ins);
-        let base = &block.base_point;
-        let cell_xf = |col: f64, row: f64| {
-            frame
-                .xf
-                .then_after(&ocs_of(&ins.extrusion_direction))
-                .then_after(&Xf::translate(ins.location.x, ins.location.y))
-                .then_after(&Xf::rotate(ins.rotation.to_radians()))
-                .then_after(&Xf::translate(
-                    col * ins.column_spacing,
-                    row * ins.row_spacing,
-                ))
-                .then_after(&Xf::scale_xy(ins.x_scale_factor, ins.y_scale_factor))
-                .then_after(&Xf::translate(-base.x, -base.y))
-        };
         match role {
             Some(Role::Station) | Some(Role::Reflector) if cells.len() > 1 => {
                 self.skip(
@@ -47,27 +33,15 @@ impl<'a> Converter<'a> {
                     "is a MINSERT array; a station or reflector must be a single INSERT",
                 );
             }
-            Some(Role::Station) => {
-                let xf = cell_xf(0.0, 0.0);
-                let position = xf.apply(base.x, base.y);
-                // Heading = direction of the block's +x axis in the drawing,
-                // so mirroring and OCS flips turn it as they turn the symbol.
-                let dir = xf.apply_vec(Vec2::new(1.0, 0.0));
-                let heading = dir.y.atan2(dir.x);
-                if !(position.x.is_finite() && position.y.is_finite() && heading.is_finite()) {
-                    self.skip("INSERT", &source, "has non-finite position or rotation");
-                    return;
-                }
-                self.out.extents.extend(&position);
-                let id = self.unique_id(attribute_id(ins).unwrap_or_else(|| source.handle.clone()));
-                self.out.stations.push(Station {
-                    id,
-                    source,
-                    position,
-                    heading: Some(crate::geom::wrap_angle(heading)),
-                });
+            Some(Role::Station) => self.station_insert(
+                ins,
+                &block.base_point,
+                source,
+                &cell_xf(frame, ins, block, 0.0, 0.0),
+            ),
+            Some(Role::Reflector) => {
+                self.reflector_insert(ins, block, source, &cell_xf(frame, ins, block, 0.0, 0.0))
             }
-            Some(Role::Reflector) => self.reflector_insert(ins, block, source, &cell_xf(0.0, 0.0)),
             _ => {
                 if frame.blocks.len() >= MAX_DEPTH {
                     self.skip(
@@ -89,35 +63,69 @@ impl<'a> Converter<'a> {
                     );
                     return;
                 }
-                let multi = cells.len() > 1;
-                for (row, col) in cells {
-                    let cell = if multi {
-                        format!("@{row},{col}")
-                    } else {
-                        String::new()
-                    };
-                    let mut blocks = frame.blocks.clone();
-                    blocks.push(block.name.clone());
-                    let inner = Frame {
-                        xf: cell_xf(col as f64, row as f64),
-                        layer: Some(source.layer.clone()),
-                        prefix: format!("{}{cell}/", source.handle),
-                        blocks,
-                    };
-                    let ids = self
-                        .block_ids
-                        .get(&block.name.to_ascii_uppercase())
-                        .cloned()
-                        .unwrap_or_default();
-                    for (e, own) in block.entities.iter().zip(&ids) {
-                        self.expanded += 1;
-                        if self.expanded > MAX_EXPANDED {
-                            self.warnings.add("limit", format!("Stopped expanding blocks after {MAX_EXPANDED} entities; the rest of the drawing's block content is missing."));
-                            return;
-                        }
-                        self.visit(e, own, &inner);
-                    }
+                self.expand_insert(ins, block, &source, frame, cells);
+            }
+        }
+    }
+
+    /// A station drawn as a block, at the block's base point placed by `xf`.
+    fn station_insert(&mut self, ins: &Insert, base: &dxf::Point, source: Source, xf: &Xf) {
+        let position = xf.apply(base.x, base.y);
+        // Heading = direction of the block's +x axis in the drawing,
+        // so mirroring and OCS flips turn it as they turn the symbol.
+        let dir = xf.apply_vec(Vec2::new(1.0, 0.0));
+        let heading = dir.y.atan2(dir.x);
+        if !(position.x.is_finite() && position.y.is_finite() && heading.is_finite()) {
+            self.skip("INSERT", &source, "has non-finite position or rotation");
+            return;
+        }
+        self.out.extents.extend(&position);
+        let id = self.unique_id(attribute_id(ins).unwrap_or_else(|| source.handle.clone()));
+        self.out.stations.push(Station {
+            id,
+            source,
+            position,
+            heading: Some(crate::geom::wrap_angle(heading)),
+        });
+    }
+
+    /// Everything else in the block, once per cell of the (M)INSERT, until
+    /// the expansion limit.
+    fn expand_insert(
+        &mut self,
+        ins: &Insert,
+        block: &'a dxf::Block,
+        source: &Source,
+        frame: &Frame,
+        cells: Vec<(usize, usize)>,
+    ) {
+        let multi = cells.len() > 1;
+        for (row, col) in cells {
+            let cell = if multi {
+                format!("@{row},{col}")
+            } else {
+                String::new()
+            };
+            let mut blocks = frame.blocks.clone();
+            blocks.push(block.name.clone());
+            let inner = Frame {
+                xf: cell_xf(frame, ins, block, col as f64, row as f64),
+                layer: Some(source.layer.clone()),
+                prefix: format!("{}{cell}/", source.handle),
+                blocks,
+            };
+            let ids = self
+                .block_ids
+                .get(&block.name.to_ascii_uppercase())
+                .cloned()
+                .unwrap_or_default();
+            for (e, own) in block.entities.iter().zip(&ids) {
+                self.expanded += 1;
+                if self.expanded > MAX_EXPANDED {
+                    self.warnings.add("limit", format!("Stopped expanding blocks after {MAX_EXPANDED} entities; the rest of the drawing's block content is missing."));
+                    return;
                 }
+                self.visit(e, own, &inner);
             }
         }
     }
@@ -161,6 +169,23 @@ impl<'a> Converter<'a> {
             self.out.reflectors[before].id = id;
         }
     }
+}
+
+/// The transform of the copy at (`col`, `row`) of `ins` in `frame`: block
+/// coordinates (from its base point) to drawing coordinates.
+fn cell_xf(frame: &Frame, ins: &Insert, block: &dxf::Block, col: f64, row: f64) -> Xf {
+    let base = &block.base_point;
+    frame
+        .xf
+        .then_after(&ocs_of(&ins.extrusion_direction))
+        .then_after(&Xf::translate(ins.location.x, ins.location.y))
+        .then_after(&Xf::rotate(ins.rotation.to_radians()))
+        .then_after(&Xf::translate(
+            col * ins.column_spacing,
+            row * ins.row_spacing,
+        ))
+        .then_after(&Xf::scale_xy(ins.x_scale_factor, ins.y_scale_factor))
+        .then_after(&Xf::translate(-base.x, -base.y))
 }
 
 /// (row, column) of every copy: one for an INSERT, rows × columns for a MINSERT.
