@@ -79,25 +79,8 @@ pub fn fit_circle_known_radius(
     let mut current = cost(&c);
     for it in 1..=MAX_ITERATIONS {
         iterations = it;
-        info = Matrix2::zeros();
-        let mut curvature = Matrix2::zeros();
-        let mut grad = Vec2::zeros();
-        for p in points {
-            let (e, g, h) = residual(p, &c, radius, min_cos);
-            info += g * g.transpose();
-            curvature += h * e;
-            grad += g * e;
-        }
-        // Newton with the residual curvature: the range residual bends
-        // sharply sideways, and plain Gauss–Newton then zig-zags laterally,
-        // converging only linearly. Gauss–Newton when Newton is not convex.
-        let newton = info + curvature;
-        let hess = if newton.determinant() > 0.0 && newton.trace() > 0.0 {
-            newton
-        } else {
-            info
-        };
-        let mut step = -hess.try_inverse()? * grad;
+        let (gn_info, mut step) = newton_step(points, &c, radius, min_cos)?;
+        info = gn_info;
         // Step halving guards the first iterations, when the start is off by
         // a good part of the radius.
         let before = current;
@@ -139,6 +122,35 @@ pub fn fit_circle_known_radius(
         covariance: info.try_inverse()?,
         iterations,
     })
+}
+
+/// The Gauss–Newton information Σ gᵢgᵢᵀ at centre `c` (unscaled by σ²) and
+/// the step from `c`; `None` when the normal equations are singular.
+fn newton_step(
+    points: &[Point],
+    c: &Vec2,
+    radius: f64,
+    min_cos: f64,
+) -> Option<(Matrix2<f64>, Vec2)> {
+    let mut info = Matrix2::zeros();
+    let mut curvature = Matrix2::zeros();
+    let mut grad = Vec2::zeros();
+    for p in points {
+        let (e, g, h) = residual(p, c, radius, min_cos);
+        info += g * g.transpose();
+        curvature += h * e;
+        grad += g * e;
+    }
+    // Newton with the residual curvature: the range residual bends
+    // sharply sideways, and plain Gauss–Newton then zig-zags laterally,
+    // converging only linearly. Gauss–Newton when Newton is not convex.
+    let newton = info + curvature;
+    let hess = if newton.determinant() > 0.0 && newton.trace() > 0.0 {
+        newton
+    } else {
+        info
+    };
+    Some((info, -hess.try_inverse()? * grad))
 }
 
 /// Residual of one point (seen from the origin) against the circle (centre

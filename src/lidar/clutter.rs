@@ -403,6 +403,25 @@ pub fn site_clutter(project: &Project, params: &ClutterParams) -> SiteClutter {
         out.fence = Some(fence.clone());
     }
 
+    let keepouts = keepouts(project, params);
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let inner = (
+        Point::new(lo.x + params.clearance_m, lo.y + params.clearance_m),
+        Point::new(hi.x - params.clearance_m, hi.y - params.clearance_m),
+    );
+    for _ in 0..params.items {
+        let kind = ClutterKind::draw(&mut rng);
+        let shape = kind.footprint(&mut rng);
+        if let Some(outline) = place(&mut rng, &shape, inner, &keepouts, &out.items, params) {
+            out.items.push(ClutterItem { kind, outline });
+        }
+    }
+    out
+}
+
+/// What clutter must keep clear of: walls, fixed structures, reflectors,
+/// stations and the lines of sight to the reflectors each task sees.
+fn keepouts(project: &Project, params: &ClutterParams) -> Vec<Keepout> {
     let plan = &project.plan;
     let mut keepouts: Vec<Keepout> = Vec::new();
     keepouts.extend(
@@ -445,46 +464,49 @@ pub fn site_clutter(project: &Project, params: &ClutterParams) -> SiteClutter {
             }
         }
     }
+    keepouts
+}
 
-    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
-    let inner = (
-        Point::new(lo.x + params.clearance_m, lo.y + params.clearance_m),
-        Point::new(hi.x - params.clearance_m, hi.y - params.clearance_m),
-    );
-    for _ in 0..params.items {
-        let kind = ClutterKind::draw(&mut rng);
-        let shape = kind.footprint(&mut rng);
-        for _ in 0..params.attempts_per_item {
-            let c = Vec2::new(
-                rng.random_range(inner.0.x..=inner.1.x),
-                rng.random_range(inner.0.y..=inner.1.y),
-            );
-            let (s, co) = rng.random_range(0.0..std::f64::consts::PI).sin_cos();
-            let outline: Vec<Point> = shape
-                .iter()
-                .map(|p| Point::new(co * p.x - s * p.y + c.x, s * p.x + co * p.y + c.y))
-                .collect();
-            let in_site = outline.iter().all(|p| {
-                (inner.0.x..=inner.1.x).contains(&p.x) && (inner.0.y..=inner.1.y).contains(&p.y)
+/// Up to `params.attempts_per_item` random placements of `shape` within
+/// `inner` (corners lo, hi); the first outline clear of `keepouts` and of the
+/// items placed so far, if any.
+fn place(
+    rng: &mut ChaCha8Rng,
+    shape: &[Point],
+    inner: (Point, Point),
+    keepouts: &[Keepout],
+    items: &[ClutterItem],
+    params: &ClutterParams,
+) -> Option<Vec<Point>> {
+    for _ in 0..params.attempts_per_item {
+        let c = Vec2::new(
+            rng.random_range(inner.0.x..=inner.1.x),
+            rng.random_range(inner.0.y..=inner.1.y),
+        );
+        let (s, co) = rng.random_range(0.0..std::f64::consts::PI).sin_cos();
+        let outline: Vec<Point> = shape
+            .iter()
+            .map(|p| Point::new(co * p.x - s * p.y + c.x, s * p.x + co * p.y + c.y))
+            .collect();
+        let in_site = outline.iter().all(|p| {
+            (inner.0.x..=inner.1.x).contains(&p.x) && (inner.0.y..=inner.1.y).contains(&p.y)
+        });
+        let clear = in_site
+            && keepouts.iter().all(|k| k.clear_of(&outline))
+            && items.iter().all(|o| {
+                Keepout {
+                    segments: edges(&o.outline).collect(),
+                    region: Some(o.outline.clone()),
+                    disc: None,
+                    clearance: params.clearance_m,
+                }
+                .clear_of(&outline)
             });
-            let clear = in_site
-                && keepouts.iter().all(|k| k.clear_of(&outline))
-                && out.items.iter().all(|o| {
-                    Keepout {
-                        segments: edges(&o.outline).collect(),
-                        region: Some(o.outline.clone()),
-                        disc: None,
-                        clearance: params.clearance_m,
-                    }
-                    .clear_of(&outline)
-                });
-            if clear {
-                out.items.push(ClutterItem { kind, outline });
-                break;
-            }
+        if clear {
+            return Some(outline);
         }
     }
-    out
+    None
 }
 
 #[cfg(test)]
