@@ -332,9 +332,10 @@ fn bad_requests_are_errors_that_say_what_is_wrong() {
     assert_eq!(v["status"], "LOST");
     assert_eq!(v["placement"]["verdict"], "LOST");
     assert!(v["pose"].is_null());
-    // (Unlike `run`, which says the scan has no returns.)
+    // The per-scan estimator's reasons, as `run` gives them.
     assert_eq!(
-        v["reason"], "neither the reflectors nor the walls gave a usable pose",
+        v["reason"],
+        "the scan has no returns: all 2118 beams are empty (sensor blocked, dirty or disconnected?); neither the reflectors nor the walls gave a usable pose",
         "{v}"
     );
 }

@@ -154,6 +154,12 @@ pub fn locate_with_reflectors(
     let gated_n = gated.as_ref().map_or(0, |s| s.inliers.len());
     let need_global = nd >= 3 && (prior.is_none() || gated_n < 3 || 2 * gated_n < nd);
     if !need_global {
+        if gated.is_none()
+            && let Some(p) = prior
+            && let Some(s) = pair_solution(detections, map, p, params)
+        {
+            return finish(detections, map, Some(s), None, true);
+        }
         return finish(detections, map, gated, None, false);
     }
     let mut cands = global_candidates(detections, map, params);
@@ -165,7 +171,8 @@ pub fn locate_with_reflectors(
     // Most inliers, then least total chi-square.
     let key = |s: &Solution| (s.inliers.len(), -s.fit.chi2.iter().sum::<f64>());
     let Some(top) = cands.iter().map(|s| s.inliers.len()).max() else {
-        return finish(detections, map, None, None, true);
+        let pairs = prior.and_then(|p| pair_solution(detections, map, p, params));
+        return finish(detections, map, pairs, None, true);
     };
     cands.retain(|s| s.inliers.len() == top);
     let pick = match prior {
@@ -212,6 +219,65 @@ fn global_candidates(
         }
     }
     out
+}
+
+/// How far from the prior a pose found by [`pair_solution`] may lie: a stop
+/// off its mark, not a robot elsewhere (two reflectors cannot tell that).
+const PAIR_PRIOR_M: f64 = 1.0;
+const PAIR_PRIOR_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// Detections that the gate around the prior could not pair consistently (a
+/// heading error moves far reflectors beyond the gate: 1.5° at 11 m is
+/// 0.29 m): pose hypotheses from one pair of detections whose distance
+/// matches a drawn pair's, in both orders, each then gating all detections
+/// and fitted. The most inliers win; the prior only breaks ties (and keeps
+/// out poses more than [`PAIR_PRIOR_M`] or [`PAIR_PRIOR_RAD`] from it).
+fn pair_solution(
+    detections: &[Detection],
+    map: &[Reflector],
+    prior: &Pose,
+    params: &LocalizeParams,
+) -> Option<Solution> {
+    let g = &params.global;
+    let plausible = |h: &Pose| {
+        (h.translation.vector - prior.translation.vector).norm() <= PAIR_PRIOR_M
+            && wrap_angle(h.rotation.angle() - prior.rotation.angle()).abs() <= PAIR_PRIOR_RAD
+    };
+    let mut cands: Vec<Solution> = Vec::new();
+    for (i, di) in detections.iter().enumerate() {
+        for dj in &detections[i + 1..] {
+            let seen = (di.center - dj.center).norm();
+            let sigma =
+                (di.covariance.trace() + dj.covariance.trace() + 2.0 * g.map_sigma_m.powi(2))
+                    .sqrt();
+            let tolerance = g.tolerance_floor_m + g.sigma_factor * sigma;
+            for (a, ra) in map.iter().enumerate() {
+                for (b, rb) in map.iter().enumerate() {
+                    if a == b || ((ra.center - rb.center).norm() - seen).abs() > tolerance {
+                        continue;
+                    }
+                    let Some(h) =
+                        rigid_from_pairs(&[(di.center, ra.center), (dj.center, rb.center)])
+                    else {
+                        continue;
+                    };
+                    if !plausible(&h) {
+                        continue;
+                    }
+                    let m = associate_gated(detections, map, &h, params.gate_m);
+                    if let Some(s) = solve(detections, map, m, params)
+                        && !cands.iter().any(|c| close(&c.fit.pose, &s.fit.pose))
+                    {
+                        cands.push(s);
+                    }
+                }
+            }
+        }
+    }
+    let top = cands.iter().map(|s| s.inliers.len()).max()?;
+    cands.retain(|s| s.inliers.len() == top);
+    let pick = nearest_index(&cands, prior);
+    Some(cands.swap_remove(pick))
 }
 
 /// Fits the pose to `pairs`, dropping the worst pair while it is inconsistent
