@@ -205,43 +205,7 @@ impl SegmentGrid {
                 }
             }
         }
-        let mut starts = vec![0u32; nx * ny + 1];
-        for &(ci, _) in &pairs {
-            starts[ci as usize + 1] += 1;
-        }
-        for ci in 0..nx * ny {
-            starts[ci + 1] += starts[ci];
-        }
-        let mut fill = starts.clone();
-        let mut sorted = vec![0u32; pairs.len()];
-        // Pairs come segment by segment, so each cell's list stays in segment order.
-        for &(ci, i) in &pairs {
-            sorted[fill[ci as usize] as usize] = i;
-            fill[ci as usize] += 1;
-        }
-        drop(pairs);
-        // Prune each cell to the segments that can be nearest for some point of it:
-        // a segment farther from the centre than (nearest + diagonal) never wins.
-        let mut items = Vec::with_capacity(sorted.len());
-        let mut kept = Vec::with_capacity(nx * ny + 1);
-        kept.push(0u32);
-        for ci in 0..nx * ny {
-            let list = &sorted[starts[ci] as usize..starts[ci + 1] as usize];
-            if list.len() > 1 {
-                let c = centre(ci % nx, ci / nx);
-                let best = list
-                    .iter()
-                    .map(|&i| segments[i as usize].segment.distance(&c))
-                    .fold(f64::INFINITY, f64::min);
-                items.extend(list.iter().copied().filter(|&i| {
-                    segments[i as usize].segment.distance(&c) <= best + 2.0 * half_diag + 1e-12
-                }));
-            } else {
-                items.extend_from_slice(list);
-            }
-            kept.push(items.len() as u32);
-        }
-        let starts = kept;
+        let (starts, items) = prune_cells(csr(pairs, nx * ny), &segments, nx, centre, half_diag);
         let hot = segments
             .iter()
             .map(|s| {
@@ -380,6 +344,58 @@ impl SegmentGrid {
         let t = ((p - h.a).dot(&h.d) * h.inv_l2).clamp(0.0, 1.0);
         ((h.a + h.d * t) - p).norm_squared()
     }
+}
+
+/// Counting sort of (cell, segment) pairs into CSR: `starts` (one more than
+/// the cells) and the segments of each cell in pair order.
+fn csr(pairs: Vec<(u32, u32)>, cells: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut starts = vec![0u32; cells + 1];
+    for &(ci, _) in &pairs {
+        starts[ci as usize + 1] += 1;
+    }
+    for ci in 0..cells {
+        starts[ci + 1] += starts[ci];
+    }
+    let mut fill = starts.clone();
+    let mut sorted = vec![0u32; pairs.len()];
+    // Pairs come segment by segment, so each cell's list stays in segment order.
+    for &(ci, i) in &pairs {
+        sorted[fill[ci as usize] as usize] = i;
+        fill[ci as usize] += 1;
+    }
+    (starts, sorted)
+}
+
+/// Prunes each cell to the segments that can be nearest for some point of it:
+/// a segment farther from the centre than (nearest + diagonal) never wins.
+fn prune_cells(
+    (starts, sorted): (Vec<u32>, Vec<u32>),
+    segments: &[ModelSegment],
+    nx: usize,
+    centre: impl Fn(usize, usize) -> Point,
+    half_diag: f64,
+) -> (Vec<u32>, Vec<u32>) {
+    let cells = starts.len() - 1;
+    let mut items = Vec::with_capacity(sorted.len());
+    let mut kept = Vec::with_capacity(cells + 1);
+    kept.push(0u32);
+    for ci in 0..cells {
+        let list = &sorted[starts[ci] as usize..starts[ci + 1] as usize];
+        if list.len() > 1 {
+            let c = centre(ci % nx, ci / nx);
+            let best = list
+                .iter()
+                .map(|&i| segments[i as usize].segment.distance(&c))
+                .fold(f64::INFINITY, f64::min);
+            items.extend(list.iter().copied().filter(|&i| {
+                segments[i as usize].segment.distance(&c) <= best + 2.0 * half_diag + 1e-12
+            }));
+        } else {
+            items.extend_from_slice(list);
+        }
+        kept.push(items.len() as u32);
+    }
+    (kept, items)
 }
 
 #[cfg(test)]

@@ -261,12 +261,12 @@ pub fn register_points_to_lines(
     prior: &Pose,
     params: &PointToLineParams,
 ) -> Result<Registration, IcpError> {
-    let (mut x, mut y, mut th) = (
+    let start = (
         prior.translation.x,
         prior.translation.y,
         prior.rotation.angle(),
     );
-    if !(x.is_finite() && y.is_finite() && th.is_finite()) {
+    if !(start.0.is_finite() && start.1.is_finite() && start.2.is_finite()) {
         return Err(IcpError::BadPrior);
     }
     // ±5σ: a straight run then has a scatter ratio of ~3σ²/(5σ)² ≈ 0.12, under the 0.25 cut;
@@ -290,16 +290,16 @@ pub fn register_points_to_lines(
     );
     let (scan, matches, facing, abs) = (&*scan, matches, facing, abs);
     let mean_range = (range_sum / points.len().max(1) as f64).max(0.5);
-    let mut gate = params.initial_gate_m;
-    let mut iterations = 0;
-    let mut associations = 0;
-    let mut full_passes = 0;
-    let mut lookups = (0, 0);
-    let mut converged = false;
-    let motion = |a: (f64, f64, f64), b: (f64, f64, f64)| {
-        Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
-    };
+    let (mut associations, mut full_passes, mut lookups, mut converged) = (0, 0, (0, 0), false);
     let still = REASSOCIATE_SIGMA * params.sigma_m;
+    let mut solver = Solver {
+        pose: start,
+        gate: params.initial_gate_m,
+        iterations: 0,
+        mean_range,
+        still,
+        params,
+    };
     // Coarse to fine: passes on every `stride`-th point until one is still,
     // then passes on all of them. The coarse passes walk the pose from the prior to
     // within the noise of the optimum at a quarter of the cost; the full passes
@@ -312,7 +312,7 @@ pub fn register_points_to_lines(
             scan,
             stride,
             grid,
-            (x, y, th),
+            solver.pose,
             params,
             facing,
             matches,
@@ -320,46 +320,12 @@ pub fn register_points_to_lines(
         );
         associations += 1;
         full_passes += usize::from(stride == 1);
-        let assoc_start = (x, y, th);
-        let mut reweights = 0;
-        // Reweight (gate, Huber) and solve on this association until the weights settle.
-        let (m, inliers, settled, gate_settled) = loop {
-            let inliers = reweight(matches, &pose_vector(x, y, th), gate, params);
-            if inliers < MIN_MATCHES {
-                if stride > 1 {
-                    // The subset is too thin here: decide on every point.
-                    break (moments(matches), inliers, false, false);
-                }
-                return Err(IcpError::TooFewMatches {
-                    matched: inliers,
-                    needed: MIN_MATCHES,
-                });
-            }
-            let m = moments(matches);
-            let start = (x, y, th);
-            let settled = gauss_newton(
-                &m,
-                (&mut x, &mut y, &mut th),
-                gate,
-                mean_range,
-                params,
-                &mut iterations,
-            );
-            // Adaptive gate: a robust scale of the residuals at the new pose,
-            // never below min_gate.
-            let new_gate = robust_gate(matches, &pose_vector(x, y, th), params, abs);
-            let gate_settled = (new_gate - gate).abs() <= 0.1 * gate;
-            gate = new_gate;
-            reweights += 1;
-            if (settled && gate_settled && motion(start, (x, y, th)) < still)
-                || iterations >= params.max_iterations
-                || reweights >= MAX_REWEIGHTS
-            {
-                break (m, inliers, settled, gate_settled);
-            }
-        };
-        let still_pass = settled && gate_settled && motion(assoc_start, (x, y, th)) < still;
-        let out_of_budget = iterations >= params.max_iterations || associations >= MAX_PASSES;
+        let assoc_start = solver.pose;
+        let (m, inliers, settled, gate_settled) = solver.settle(matches, abs, stride > 1)?;
+        let moved = motion(assoc_start, solver.pose, mean_range);
+        let still_pass = settled && gate_settled && moved < still;
+        let out_of_budget =
+            solver.iterations >= params.max_iterations || associations >= MAX_PASSES;
         if stride > 1 {
             if inliers < MIN_MATCHES || still_pass || out_of_budget {
                 // The answer always comes from a pass on every point.
@@ -377,22 +343,119 @@ pub fn register_points_to_lines(
         }
     };
 
+    let result = finish(
+        solver.pose,
+        &m,
+        matches,
+        inliers,
+        points.len(),
+        mean_range,
+        (solver.iterations, associations, full_passes, converged),
+        lookups,
+    );
+    buffers.give_back();
+    Ok(result)
+}
+
+/// How far a pose moved, metres: the translation plus the heading change
+/// times the scan's mean range (what it moves a typical point by).
+fn motion(a: (f64, f64, f64), b: (f64, f64, f64), mean_range: f64) -> f64 {
+    Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
+}
+
+/// The state one association's reweighting works on.
+struct Solver<'a> {
+    pose: (f64, f64, f64),
+    gate: f64,
+    iterations: usize,
+    mean_range: f64,
+    /// A pose that moves less than this is still, metres.
+    still: f64,
+    params: &'a PointToLineParams,
+}
+
+impl Solver<'_> {
+    /// Reweights (gate, Huber) and solves on this association until the
+    /// weights settle: the moments, the inliers, and whether the step and the
+    /// gate settled. On a `coarse` subset too few inliers end the pass (the
+    /// next decides on every point); on every point they are an error.
+    #[inline]
+    fn settle(
+        &mut self,
+        matches: &mut [Match],
+        abs: &mut Vec<f64>,
+        coarse: bool,
+    ) -> Result<([[f64; 5]; 5], usize, bool, bool), IcpError> {
+        let params = self.params;
+        let mut reweights = 0;
+        loop {
+            let (x, y, th) = self.pose;
+            let inliers = reweight(matches, &pose_vector(x, y, th), self.gate, params);
+            if inliers < MIN_MATCHES {
+                if coarse {
+                    return Ok((moments(matches), inliers, false, false));
+                }
+                return Err(IcpError::TooFewMatches {
+                    matched: inliers,
+                    needed: MIN_MATCHES,
+                });
+            }
+            let m = moments(matches);
+            let start = self.pose;
+            let (mut x, mut y, mut th) = self.pose;
+            let settled = gauss_newton(
+                &m,
+                (&mut x, &mut y, &mut th),
+                self.gate,
+                self.mean_range,
+                params,
+                &mut self.iterations,
+            );
+            self.pose = (x, y, th);
+            // Adaptive gate: a robust scale of the residuals at the new pose,
+            // never below min_gate.
+            let new_gate = robust_gate(matches, &pose_vector(x, y, th), params, abs);
+            let gate_settled = (new_gate - self.gate).abs() <= 0.1 * self.gate;
+            self.gate = new_gate;
+            reweights += 1;
+            if (settled && gate_settled && motion(start, self.pose, self.mean_range) < self.still)
+                || self.iterations >= params.max_iterations
+                || reweights >= MAX_REWEIGHTS
+            {
+                return Ok((m, inliers, settled, gate_settled));
+            }
+        }
+    }
+}
+
+/// The registration at the final pose: covariance, degeneracy and the
+/// per-structure residuals of the last association.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    (x, y, th): (f64, f64, f64),
+    m: &[[f64; 5]; 5],
+    matches: &[Match],
+    inliers: usize,
+    offered: usize,
+    mean_range: f64,
+    (iterations, associations, full_passes, converged): (usize, usize, usize, bool),
+    lookups: (usize, usize),
+) -> Registration {
     // Residual scale: the reduced chi-square of the weighted residuals, never
     // below 1 so that model error can only widen the covariance.
     let v = pose_vector(x, y, th);
-    let (h, _) = normal_equations(&m, x, y, th);
+    let (h, _) = normal_equations(m, x, y, th);
     let n = inliers as f64;
-    let chi2 = quadratic(&m, &v).max(0.0);
+    let chi2 = quadratic(m, &v).max(0.0);
     let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
     let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
     let per_owner = owner_stats(matches, &v);
-    buffers.give_back();
     let sum2: f64 = per_owner
         .iter()
         .map(|o| o.rms * o.rms * o.points as f64)
         .sum();
     let rms = (sum2 / n).sqrt();
-    Ok(Registration {
+    Registration {
         pose: pose(x, y, th),
         covariance: cov,
         information: h,
@@ -404,10 +467,10 @@ pub fn register_points_to_lines(
         converged,
         rms_residual: rms,
         inliers,
-        inlier_ratio: n / points.len().max(1) as f64,
+        inlier_ratio: n / offered.max(1) as f64,
         degenerate,
         per_owner,
-    })
+    }
 }
 
 /// Gauss–Newton on fixed weights from the moments, to the step tolerances (true)
