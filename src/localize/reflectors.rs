@@ -230,8 +230,9 @@ const PAIR_PRIOR_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// heading error moves far reflectors beyond the gate: 1.5° at 11 m is
 /// 0.29 m): pose hypotheses from one pair of detections whose distance
 /// matches a drawn pair's, in both orders, each then gating all detections
-/// and fitted. The most inliers win; the prior only breaks ties (and keeps
-/// out poses more than [`PAIR_PRIOR_M`] or [`PAIR_PRIOR_RAD`] from it).
+/// and fitted. The most inliers win, if they are at least half of the
+/// detections; the prior only breaks ties (and keeps out poses more than
+/// [`PAIR_PRIOR_M`] or [`PAIR_PRIOR_RAD`] from it).
 fn pair_solution(
     detections: &[Detection],
     map: &[Reflector],
@@ -274,7 +275,13 @@ fn pair_solution(
             }
         }
     }
+    // A pair that explains fewer than half of the bright detections is as
+    // likely a coincidence among shiny things (an office bag's 17 detections
+    // hold pairs at almost any distance) as the robot's reflectors.
     let top = cands.iter().map(|s| s.inliers.len()).max()?;
+    if 2 * top < detections.len() {
+        return None;
+    }
     cands.retain(|s| s.inliers.len() == top);
     let pick = nearest_index(&cands, prior);
     Some(cands.swap_remove(pick))
