@@ -51,7 +51,9 @@ use plansight::localize::icp::{
     locate_on_walls, register_points_to_points,
 };
 use plansight::localize::{LocalizeParams, locate_with_reflectors};
-use plansight::pipeline::{ClutterParams, FACE_SEEN_POINTS, SiteClutter, site_clutter};
+use plansight::pipeline::{
+    ClutterParams, FACE_SEEN_POINTS, SiteClutter, StationParams, estimate_scan, site_clutter,
+};
 use plansight::sequence::{Project, Scene};
 use plansight::visibility::SceneCaster;
 use std::hint::black_box;
@@ -440,6 +442,39 @@ fn bench(c: &mut Criterion<CpuTime>) {
     bench_scan_to_scan(c, &seed, &demo);
     bench_scan_to_scan_clutter(c, &seed, &demo);
     bench_model_build(c, &seed, &demo);
+    bench_estimate_scan(c, &seed, &demo);
+}
+
+/// The per-scan estimator that run, locate and eval call: reflectors, the
+/// station's lookup grid, gb-model, the fusion and the scan check.
+fn bench_estimate_scan(c: &mut Criterion<CpuTime>, seed: &Project, demo: &Project) {
+    let mut g = c.benchmark_group("estimate_scan");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    for (name, p, id) in [
+        ("seed_e", seed, "e"),
+        ("seed_g", seed, "g"),
+        ("demo_S8", demo, "S8"),
+    ] {
+        let s = station(p, id, 7);
+        let params = StationParams::new(&p.lidar, &p.tolerance);
+        let est = estimate_scan(&s.scene, &[], &s.scan, &s.planned, &p.lidar, &params);
+        eprintln!("estimate_scan/{name}: {:?}, {:?}", est.status, est.concerns);
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                estimate_scan(
+                    &s.scene,
+                    &[],
+                    black_box(&s.scan),
+                    &s.planned,
+                    &p.lidar,
+                    &params,
+                )
+            })
+        });
+    }
+    g.finish();
 }
 
 criterion_group! {

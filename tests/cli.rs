@@ -319,8 +319,8 @@ fn advise_adds_one_reflector_that_makes_the_hidden_corner_ok() {
     assert!((adv.center.x - x).abs() < 1e-6 && (adv.center.y - y).abs() < 1e-6);
 
     // Candidates along the fixed structures cannot help T3: none is advised,
-    // and the text says T3 is still not OK.
-    let text = expect(&["advise", &t, "--candidates", "fixed", "--add", "2"], 0);
+    // the text says T3 is still not OK, and the exit code says the check failed.
+    let text = expect(&["advise", &t, "--candidates", "fixed", "--add", "2"], 1);
     assert!(
         text.contains("No candidate position improves any station."),
         "{text}"

@@ -41,5 +41,6 @@ pub fn run(a: Args) -> Result<Outcome> {
         plansight::check::write_advice_dxf(&project, &advice, out)?;
     }
     print_report(&advice, a.json, |r| r.render_text())?;
-    Ok(Outcome::Ok)
+    // A station still not OK with every advised reflector: the check failed.
+    Ok(Outcome::passed(advice.all_ok))
 }

@@ -363,6 +363,10 @@ fn motion(a: (f64, f64, f64), b: (f64, f64, f64), mean_range: f64) -> f64 {
     Vec2::new(b.0 - a.0, b.1 - a.1).norm() + mean_range * wrap_angle(b.2 - a.2).abs()
 }
 
+/// One association settled: its moments, inliers, and whether the step and
+/// the gate settled.
+type Settled = ([[f64; 5]; 5], usize, bool, bool);
+
 /// The state one association's reweighting works on.
 struct Solver<'a> {
     pose: (f64, f64, f64),
@@ -385,7 +389,7 @@ impl Solver<'_> {
         matches: &mut [Match],
         abs: &mut Vec<f64>,
         coarse: bool,
-    ) -> Result<([[f64; 5]; 5], usize, bool, bool), IcpError> {
+    ) -> Result<Settled, IcpError> {
         let params = self.params;
         let mut reweights = 0;
         loop {
