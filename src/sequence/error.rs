@@ -49,9 +49,10 @@ pub enum SequenceErrorKind {
     /// The file has no `[[task]]`.
     #[error("the task file has no [[task]] entries")]
     NoTasks,
-    /// The drawing has no reflector.
+    /// The drawing has no reflector, and the task file does not say
+    /// `[layers] reflectors = []` (a site localized on its walls alone).
     #[error(
-        "the drawing {0} has no reflectors (no CIRCLE or reflector block on a layer matching the [layers] reflectors patterns)"
+        "the drawing {0} has no reflectors (no CIRCLE or reflector block on a layer matching the [layers] reflectors patterns); for a site localized on its walls alone, set [layers] reflectors = []"
     )]
     NoReflectors(PathBuf),
     /// Two tasks share an id.

@@ -91,9 +91,16 @@ impl Project {
             units_override,
             roles: file.layers.clone(),
         };
-        let plan =
+        let mut plan =
             load_plan(&plan_path, &opts).map_err(|k| reader.at(file.plan.file.span().start, k))?;
         reader.check_plan(&file, &plan, plan_path)?;
+        if plan.reflectors.is_empty() {
+            // Only reachable with `[layers] reflectors = []` (check_plan).
+            plan.warnings.push(
+                "[layers] reflectors = []: the site has no reflectors; every station is localized on its walls alone."
+                    .to_string(),
+            );
+        }
         if file.tasks.is_empty() {
             return Err(SequenceError::new(path, None, K::NoTasks));
         }
@@ -181,14 +188,17 @@ impl Reader<'_> {
         })
     }
 
-    /// The loaded drawing has reflectors and plausible units.
+    /// The loaded drawing has reflectors (unless `[layers] reflectors = []`
+    /// says the site has none) and plausible units.
     fn check_plan(
         &self,
         file: &TaskFile,
         plan: &SitePlan,
         plan_path: PathBuf,
     ) -> Result<(), SequenceError> {
-        if plan.reflectors.is_empty() {
+        // Patterns that match nothing are almost always a typo; an explicitly
+        // empty list is a walls-only site.
+        if plan.reflectors.is_empty() && !file.layers.reflectors.is_empty() {
             return Err(self.at(file.plan.file.span().start, K::NoReflectors(plan_path)));
         }
         // Wrong units give a plan 1000× too large or small that loads fine and
