@@ -217,6 +217,38 @@ impl SitePlan {
         self.stations.iter().find(|s| s.id == id)
     }
 
+    /// A sentence when the extents are absurd for a site in the units the
+    /// drawing was read in (see [`SITE_SIZE_RANGE_M`]); `None` for an empty
+    /// drawing.
+    pub fn extents_implausible(&self) -> Option<String> {
+        if self.extents.is_empty() {
+            return None;
+        }
+        let size = self.extents.size();
+        let across = size.x.max(size.y);
+        let (lo, hi) = SITE_SIZE_RANGE_M;
+        if (lo..=hi).contains(&across) {
+            return None;
+        }
+        Some(format!(
+            "The drawing measures {:.3} × {:.3} m read as {}{}: {} for a site (under {lo} m or over {} km across); its units are probably wrong. Set [plan] units in the task file (`plansight inspect --units`).",
+            size.x,
+            size.y,
+            self.units,
+            if self.units_overridden {
+                " (from the task file)"
+            } else {
+                " (from $INSUNITS)"
+            },
+            if across < lo {
+                "too small"
+            } else {
+                "too large"
+            },
+            hi / 1000.0,
+        ))
+    }
+
     /// A sentence when the drawing's scale is implausible for a site, which
     /// almost always means wrong units (a millimetre drawing read as metres
     /// gives 100 m reflectors; metres read as millimetres, 0.1 mm ones).
@@ -249,6 +281,11 @@ impl SitePlan {
         ))
     }
 }
+
+/// Sizes a site plausibly has, metres, across its larger side: a drawing
+/// smaller than 1 m or larger than 10 km is almost always read in the wrong
+/// units (inches read as millimetres give a 25 m house 0.98 m wide).
+pub const SITE_SIZE_RANGE_M: (f64, f64) = (1.0, 10_000.0);
 
 /// Diameters a reflector column plausibly has, metres: 10 mm film strips to
 /// 1 m drums. Wrong units scale them by 25.4 (inches), 100 or 1000 and land

@@ -113,9 +113,20 @@ impl<'a> Converter<'a> {
                 self.outline(kind, source, role, Ok(chain));
             }
             EntityType::LwPolyline(lw) => {
+                let width = lw.vertices.iter().fold(lw.constant_width.abs(), |w, v| {
+                    w.max(v.starting_width.abs()).max(v.ending_width.abs())
+                });
+                self.width_ignored(kind, &source, role, width);
                 self.outline(kind, source, role, Ok(shapes::lwpolyline(lw, xf)));
             }
             EntityType::Polyline(pl) => {
+                let width = pl.vertices().fold(
+                    pl.default_starting_width
+                        .abs()
+                        .max(pl.default_ending_width.abs()),
+                    |w, v| w.max(v.starting_width.abs()).max(v.ending_width.abs()),
+                );
+                self.width_ignored(kind, &source, role, width);
                 let chain = match shapes::polyline_kind(pl) {
                     PolylineKind::Flat => Ok(shapes::polyline(pl, xf)),
                     PolylineKind::Skipped(what) => Err(what),
@@ -280,6 +291,21 @@ impl<'a> Converter<'a> {
             }
             n += 1;
         }
+    }
+
+    /// A wall or fixed polyline drawn with a width: only its centre line is
+    /// read, so its faces are not where the width draws them.
+    fn width_ignored(&mut self, kind: &str, source: &Source, role: Option<Role>, width: f64) {
+        if !matches!(role, Some(Role::Wall | Role::Fixed)) || !(width > 0.0) {
+            return;
+        }
+        self.warnings.add(
+            &format!("width {kind}"),
+            format!(
+                "Read {kind} {} on layer `{}` as its centre line: its width ({width} drawing units) is ignored, so the faces the width draws are not in the model; draw a wall's faces as lines or a closed outline.",
+                source.handle, source.layer
+            ),
+        );
     }
 
     pub(super) fn skip(&mut self, kind: &str, source: &Source, why: &str) {

@@ -96,7 +96,10 @@ pub(super) fn from_bytes(
         .ascii
         .as_ref()
         .map(raw_scan::AsciiScan::modelspace_counts);
-    let entity_counts = merge_counts(read_counts, raw_counts, &mut warnings);
+    let entity_counts = merge_counts(&read_counts, raw_counts, &mut warnings);
+    if let Some(a) = raw.ascii.as_ref() {
+        warnings.extend(dropped_on_roles(a, &read_counts, &opts.roles));
+    }
     warnings.extend(conv.warnings.into_sentences());
     let out = conv.out;
 
@@ -117,6 +120,9 @@ pub(super) fn from_bytes(
     };
     // `inspect` shows it; a task file refuses such a plan (sequence::Project).
     if let Some(w) = plan.units_implausible() {
+        plan.warnings.push(w);
+    }
+    if let Some(w) = plan.extents_implausible() {
         plan.warnings.push(w);
     }
     Ok(plan)
@@ -172,11 +178,11 @@ fn units_of(d: &dxf::Drawing, opts: &ImportOptions, warnings: &mut Vec<String>) 
 /// Counts for the report: the reader's for the geometry types (that is what was
 /// converted), the raw ENTITIES scan's for the rest, which the reader partly drops.
 fn merge_counts(
-    read: BTreeMap<String, usize>,
+    read: &BTreeMap<String, usize>,
     raw: Option<BTreeMap<String, usize>>,
     warnings: &mut Vec<String>,
 ) -> BTreeMap<String, usize> {
-    let Some(raw) = raw else { return read };
+    let Some(raw) = raw else { return read.clone() };
     let mut merged = raw.clone();
     for (name, &n_raw) in &raw {
         let n_read = read.get(name).copied().unwrap_or(0);
@@ -192,10 +198,44 @@ fn merge_counts(
             None => merged.remove(name),
         };
     }
-    for (name, n) in read {
-        merged.entry(name).or_insert(n);
+    for (name, &n) in read {
+        merged.entry(name.clone()).or_insert(n);
     }
     merged
+}
+
+/// One sentence per entity type the reader dropped (HATCH above all) that
+/// stands on wall or fixed layers: a hatch fills a wall, and the wall is only
+/// in the model if its faces are also drawn as lines or an outline.
+fn dropped_on_roles(
+    raw: &raw_scan::AsciiScan,
+    read: &BTreeMap<String, usize>,
+    roles: &LayerRoles,
+) -> Vec<String> {
+    let raw_counts = raw.modelspace_counts();
+    let mut by_kind: BTreeMap<&str, BTreeMap<&str, usize>> = BTreeMap::new();
+    for e in raw.entities.iter().filter(|e| !e.paper) {
+        let dropped = read.get(&e.kind).copied().unwrap_or(0) < raw_counts[&e.kind];
+        let layer = e.layer.as_deref().unwrap_or("0");
+        if dropped && matches!(roles.role_of(layer), Some(Role::Wall | Role::Fixed)) {
+            *by_kind
+                .entry(e.kind.as_str())
+                .or_default()
+                .entry(layer)
+                .or_default() += 1;
+        }
+    }
+    by_kind
+        .into_iter()
+        .map(|(kind, layers)| {
+            let n: usize = layers.values().sum();
+            let names: Vec<String> = layers.keys().map(|l| format!("`{l}`")).collect();
+            format!(
+                "{n} {kind} entities on wall or fixed layers ({}) are ignored: plansight takes a wall from the lines, polylines, arcs and circles of its faces, never from a fill; a wall drawn only as a {kind} is missing from the model.",
+                names.join(", ")
+            )
+        })
+        .collect()
 }
 
 fn layer_infos(layers: BTreeMap<String, usize>, roles: &LayerRoles) -> Vec<LayerInfo> {

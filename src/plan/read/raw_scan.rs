@@ -17,6 +17,8 @@ pub(super) struct RawEntity {
     pub handle: Option<String>,
     /// In paper space (67/1).
     pub paper: bool,
+    /// Layer (group code 8), as written; `None` when the file gives none.
+    pub layer: Option<String>,
 }
 
 /// What the scan found.
@@ -84,6 +86,7 @@ pub(super) fn scan_ascii(bytes: &[u8]) -> AsciiScan {
                                 kind: name.to_string(),
                                 handle: None,
                                 paper: false,
+                                layer: None,
                             });
                             open = true;
                         }
@@ -113,6 +116,13 @@ pub(super) fn scan_ascii(bytes: &[u8]) -> AsciiScan {
                     && e.handle.is_none()
                 {
                     e.handle = Some(value.to_ascii_uppercase());
+                }
+            }
+            "8" if open => {
+                if let Some(e) = list.and_then(|l| l.last_mut())
+                    && e.layer.is_none()
+                {
+                    e.layer = Some(value.to_string());
                 }
             }
             "67" if open => {
@@ -161,6 +171,8 @@ mod tests {
         assert!(!c.contains_key("VERTEX"));
         assert_eq!(s.entities[0].handle, None);
         assert_eq!(s.entities[1].handle.as_deref(), Some("A1"));
+        assert_eq!(s.entities[0].layer.as_deref(), Some("0"));
+        assert_eq!(s.entities[1].layer, None);
     }
 
     #[test]
