@@ -249,14 +249,14 @@ fn run_site(site: &Site) {
     .unwrap();
     let screen = Project::load(&screen_path).unwrap();
     let mut chosen = vec![candidates[0]];
-    for k in 1..screen.tasks.len() {
+    for (k, candidate) in candidates.iter().enumerate().skip(1) {
         if chosen.len() > site.stations {
             break;
         }
         let m = StationModel::new(&screen, k);
         let returns = m.prediction.returns as f64 / m.prediction.beams as f64;
         if returns >= MIN_RETURNS && m.walls().verdict(&screen.tolerance) == Verdict::Ok {
-            chosen.push(candidates[k]);
+            chosen.push(*candidate);
         }
     }
     assert_eq!(

@@ -296,7 +296,7 @@ impl<'a> Converter<'a> {
     /// A wall or fixed polyline drawn with a width: only its centre line is
     /// read, so its faces are not where the width draws them.
     fn width_ignored(&mut self, kind: &str, source: &Source, role: Option<Role>, width: f64) {
-        if !matches!(role, Some(Role::Wall | Role::Fixed)) || !(width > 0.0) {
+        if !matches!(role, Some(Role::Wall | Role::Fixed)) || width.is_nan() || width <= 0.0 {
             return;
         }
         self.warnings.add(

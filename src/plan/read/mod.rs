@@ -258,3 +258,92 @@ fn role_key(r: Role) -> &'static str {
         Role::Fixed => "fixed",
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An entities-only ASCII DXF in metres: `body` is code/value lines.
+    fn drawing(body: &str) -> Vec<u8> {
+        format!(
+            "0\nSECTION\n2\nHEADER\n9\n$INSUNITS\n70\n6\n0\nENDSEC\n0\nSECTION\n2\nENTITIES\n{body}0\nENDSEC\n0\nEOF\n"
+        )
+        .into_bytes()
+    }
+
+    fn load(bytes: &[u8]) -> SitePlan {
+        from_bytes("t.dxf".into(), bytes, &ImportOptions::default()).unwrap()
+    }
+
+    const LINE: &str = "0\nLINE\n5\n10\n8\nA-WALL\n10\n0.0\n20\n0.0\n11\n5.0\n21\n0.0\n";
+
+    #[test]
+    fn wall_polyline_width_is_named_as_ignored() {
+        let lw = "0\nLWPOLYLINE\n5\n11\n100\nAcDbEntity\n8\nA-WALL\n100\nAcDbPolyline\n90\n2\n70\n0\n43\n0.24\n10\n0.0\n20\n3.0\n10\n5.0\n20\n3.0\n";
+        let plan = load(&drawing(&format!("{LINE}{lw}")));
+        assert_eq!(plan.walls.len(), 2);
+        assert!(
+            plan.warnings
+                .iter()
+                .any(|w| w.contains("LWPOLYLINE 11") && w.contains("width (0.24")),
+            "{:?}",
+            plan.warnings
+        );
+        // The same polyline on a layer without a role says nothing.
+        let plan = load(&drawing(&format!(
+            "{LINE}{}",
+            lw.replace("A-WALL", "A-NOTE")
+        )));
+        assert!(
+            !plan.warnings.iter().any(|w| w.contains("width")),
+            "{:?}",
+            plan.warnings
+        );
+    }
+
+    #[test]
+    fn hatch_on_a_wall_layer_is_named_as_ignored() {
+        let hatch = "0\nHATCH\n5\n12\n8\nA-WALL\n0\nHATCH\n5\n13\n8\nA-HATCH\n";
+        let plan = load(&drawing(&format!("{LINE}{hatch}")));
+        let w: Vec<&String> = plan
+            .warnings
+            .iter()
+            .filter(|w| w.contains("wall or fixed layers"))
+            .collect();
+        assert_eq!(w.len(), 1, "{:?}", plan.warnings);
+        assert!(
+            w[0].starts_with("1 HATCH") && w[0].contains("`A-WALL`"),
+            "{}",
+            w[0]
+        );
+    }
+
+    #[test]
+    fn absurd_extents_are_warned_naming_the_units() {
+        let plan = load(&drawing(LINE));
+        assert_eq!(plan.extents_implausible(), None);
+        let opts = ImportOptions {
+            units_override: Some(Units::Mm),
+            ..ImportOptions::default()
+        };
+        let plan = from_bytes("t.dxf".into(), &drawing(LINE), &opts).unwrap();
+        let w = plan
+            .warnings
+            .iter()
+            .find(|w| w.contains("too small for a site"));
+        assert!(
+            w.is_some_and(|w| w.contains("read as mm (from the task file)")),
+            "{:?}",
+            plan.warnings
+        );
+        let far = LINE.replace("5.0\n21", "20000.0\n21");
+        let plan = load(&drawing(&far));
+        assert!(
+            plan.warnings
+                .iter()
+                .any(|w| w.contains("too large for a site")),
+            "{:?}",
+            plan.warnings
+        );
+    }
+}
