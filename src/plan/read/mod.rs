@@ -92,11 +92,7 @@ pub(super) fn from_bytes(
         *layers.entry(e.common.layer.clone()).or_default() += 1;
         conv.visit(e, id, &root);
     }
-    let raw_counts = raw
-        .ascii
-        .as_ref()
-        .map(raw_scan::AsciiScan::modelspace_counts);
-    let entity_counts = merge_counts(&read_counts, raw_counts, &mut warnings);
+    let entity_counts = merge_counts(&read_counts, raw.ascii.as_ref(), &mut warnings);
     if let Some(a) = raw.ascii.as_ref() {
         warnings.extend(dropped_on_roles(a, &read_counts, &opts.roles));
     }
@@ -179,16 +175,33 @@ fn units_of(d: &dxf::Drawing, opts: &ImportOptions, warnings: &mut Vec<String>) 
 /// converted), the raw ENTITIES scan's for the rest, which the reader partly drops.
 fn merge_counts(
     read: &BTreeMap<String, usize>,
-    raw: Option<BTreeMap<String, usize>>,
+    scan: Option<&raw_scan::AsciiScan>,
     warnings: &mut Vec<String>,
 ) -> BTreeMap<String, usize> {
-    let Some(raw) = raw else { return read.clone() };
+    let Some(scan) = scan else {
+        return read.clone();
+    };
+    let raw = scan.modelspace_counts();
     let mut merged = raw.clone();
     for (name, &n_raw) in &raw {
         let n_read = read.get(name).copied().unwrap_or(0);
         if n_read < n_raw {
+            let mut layers: Vec<&str> = scan
+                .entities
+                .iter()
+                .filter(|e| !e.paper && &e.kind == name)
+                .map(|e| e.layer.as_deref().unwrap_or("0"))
+                .collect();
+            layers.sort_unstable();
+            layers.dedup();
+            let shown: Vec<String> = layers.iter().take(5).map(|l| format!("`{l}`")).collect();
+            let more = match layers.len().saturating_sub(5) {
+                0 => String::new(),
+                n => format!(" and {n} more"),
+            };
             warnings.push(format!(
-                "The DXF reader read {n_read} of the {n_raw} {name} entities in modelspace; the others are not used."
+                "The DXF reader read {n_read} of the {n_raw} {name} entities in modelspace; the others are not used (on layers {}{more}).",
+                shown.join(", ")
             ));
         }
     }
