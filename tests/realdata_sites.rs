@@ -337,6 +337,9 @@ fn run_site(site: &Site) {
         site.seeds,
         errors_mm.len()
     );
+    for w in &project.plan.warnings {
+        eprintln!("  import: {w}");
+    }
     let not_ok: Vec<_> = statuses.iter().filter(|s| s.2 != ScanStatus::Ok).collect();
     for (id, seed, st, c) in &not_ok {
         let t = project.tasks.iter().find(|t| &t.id == id).unwrap();
@@ -372,6 +375,9 @@ fn run_site(site: &Site) {
     );
 }
 
+/// Barcelona Pavilion (QCAD, metres, true): `Walls` 60 LINEs as walls, the
+/// cruciform steel columns on `Columns` (96 LINEs) as fixed. Left out: glass
+/// (`Crystal`), doors, furniture, flooring, `Cancel`, `Projection`.
 #[test]
 fn barcelona_pavilion() {
     run_site(&Site {
@@ -391,6 +397,12 @@ fn barcelona_pavilion() {
     });
 }
 
+/// US house plan, `$INSUNITS` mm but drawn in inches: the bound-xref layer
+/// `xref-Bishop-Overland-08$0$A-WALL` matched by its last part `A-WALL` (170
+/// LINEs, 7 LWPOLYLINEs of which 6 closed; 2 zero-length LINEs skipped).
+/// Left out: `S-STEM-WALL` and `S-FOOTER` (the foundation, below the floor),
+/// openings, headers, casework, dimensions and notes (13 HATCHes on `A-DIMS-1`,
+/// which the reader drops).
 #[test]
 fn bjnortier_house_with_xref_wall_layers() {
     run_site(&Site {
@@ -407,6 +419,9 @@ fn bjnortier_house_with_xref_wall_layers() {
     });
 }
 
+/// Rawseeds Bicocca building map, `$INSUNITS` mm but drawn in metres: layer `M`
+/// (8887 LINEs and 29 two-vertex POLYLINEs), every one a thin face. Left out:
+/// `valid_area` (the mapped area's outline).
 #[test]
 fn bicocca_university_building() {
     run_site(&Site {
@@ -423,6 +438,9 @@ fn bicocca_university_building() {
     });
 }
 
+/// Tübingen "Sand" building, unitless (metres): `walls` (731 LINEs, 81 ARCs;
+/// 3 zero-length LINEs skipped). Left out: doors, windows (56 INSERTs),
+/// stairs, objects, `valid_area`.
 #[test]
 fn tuebingen_sand_building() {
     run_site(&Site {
@@ -439,6 +457,9 @@ fn tuebingen_sand_building() {
     });
 }
 
+/// Ceco.NET architecture plan, metres: `wall high` and `wall low` (191
+/// LINEs, 2 ARCs). Left out: doors and windows, topography, projection,
+/// texture and plants (INSERTs), 4 HATCHes on `Ceco.NET 53` (dropped by the reader).
 #[test]
 fn ceco_architecture_plan() {
     run_site(&Site {
