@@ -92,11 +92,10 @@ pub(super) fn from_bytes(
         *layers.entry(e.common.layer.clone()).or_default() += 1;
         conv.visit(e, id, &root);
     }
-    let raw_counts = raw
-        .ascii
-        .as_ref()
-        .map(raw_scan::AsciiScan::modelspace_counts);
-    let entity_counts = merge_counts(read_counts, raw_counts, &mut warnings);
+    let entity_counts = merge_counts(&read_counts, raw.ascii.as_ref(), &mut warnings);
+    if let Some(a) = raw.ascii.as_ref() {
+        warnings.extend(dropped_on_roles(a, &read_counts, &opts.roles));
+    }
     warnings.extend(conv.warnings.into_sentences());
     let out = conv.out;
 
@@ -117,6 +116,9 @@ pub(super) fn from_bytes(
     };
     // `inspect` shows it; a task file refuses such a plan (sequence::Project).
     if let Some(w) = plan.units_implausible() {
+        plan.warnings.push(w);
+    }
+    if let Some(w) = plan.extents_implausible() {
         plan.warnings.push(w);
     }
     Ok(plan)
@@ -172,17 +174,34 @@ fn units_of(d: &dxf::Drawing, opts: &ImportOptions, warnings: &mut Vec<String>) 
 /// Counts for the report: the reader's for the geometry types (that is what was
 /// converted), the raw ENTITIES scan's for the rest, which the reader partly drops.
 fn merge_counts(
-    read: BTreeMap<String, usize>,
-    raw: Option<BTreeMap<String, usize>>,
+    read: &BTreeMap<String, usize>,
+    scan: Option<&raw_scan::AsciiScan>,
     warnings: &mut Vec<String>,
 ) -> BTreeMap<String, usize> {
-    let Some(raw) = raw else { return read };
+    let Some(scan) = scan else {
+        return read.clone();
+    };
+    let raw = scan.modelspace_counts();
     let mut merged = raw.clone();
     for (name, &n_raw) in &raw {
         let n_read = read.get(name).copied().unwrap_or(0);
         if n_read < n_raw {
+            let mut layers: Vec<&str> = scan
+                .entities
+                .iter()
+                .filter(|e| !e.paper && &e.kind == name)
+                .map(|e| e.layer.as_deref().unwrap_or("0"))
+                .collect();
+            layers.sort_unstable();
+            layers.dedup();
+            let shown: Vec<String> = layers.iter().take(5).map(|l| format!("`{l}`")).collect();
+            let more = match layers.len().saturating_sub(5) {
+                0 => String::new(),
+                n => format!(" and {n} more"),
+            };
             warnings.push(format!(
-                "The DXF reader read {n_read} of the {n_raw} {name} entities in modelspace; the others are not used."
+                "The DXF reader read {n_read} of the {n_raw} {name} entities in modelspace; the others are not used (on layers {}{more}).",
+                shown.join(", ")
             ));
         }
     }
@@ -192,10 +211,44 @@ fn merge_counts(
             None => merged.remove(name),
         };
     }
-    for (name, n) in read {
-        merged.entry(name).or_insert(n);
+    for (name, &n) in read {
+        merged.entry(name.clone()).or_insert(n);
     }
     merged
+}
+
+/// One sentence per entity type the reader dropped (HATCH above all) that
+/// stands on wall or fixed layers: a hatch fills a wall, and the wall is only
+/// in the model if its faces are also drawn as lines or an outline.
+fn dropped_on_roles(
+    raw: &raw_scan::AsciiScan,
+    read: &BTreeMap<String, usize>,
+    roles: &LayerRoles,
+) -> Vec<String> {
+    let raw_counts = raw.modelspace_counts();
+    let mut by_kind: BTreeMap<&str, BTreeMap<&str, usize>> = BTreeMap::new();
+    for e in raw.entities.iter().filter(|e| !e.paper) {
+        let dropped = read.get(&e.kind).copied().unwrap_or(0) < raw_counts[&e.kind];
+        let layer = e.layer.as_deref().unwrap_or("0");
+        if dropped && matches!(roles.role_of(layer), Some(Role::Wall | Role::Fixed)) {
+            *by_kind
+                .entry(e.kind.as_str())
+                .or_default()
+                .entry(layer)
+                .or_default() += 1;
+        }
+    }
+    by_kind
+        .into_iter()
+        .map(|(kind, layers)| {
+            let n: usize = layers.values().sum();
+            let names: Vec<String> = layers.keys().map(|l| format!("`{l}`")).collect();
+            format!(
+                "{n} {kind} entities on wall or fixed layers ({}) are ignored: plansight takes a wall from the lines, polylines, arcs and circles of its faces, never from a fill; a wall drawn only as a {kind} is missing from the model.",
+                names.join(", ")
+            )
+        })
+        .collect()
 }
 
 fn layer_infos(layers: BTreeMap<String, usize>, roles: &LayerRoles) -> Vec<LayerInfo> {
@@ -216,5 +269,94 @@ fn role_key(r: Role) -> &'static str {
         Role::Reflector => "reflector",
         Role::Station => "station",
         Role::Fixed => "fixed",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An entities-only ASCII DXF in metres: `body` is code/value lines.
+    fn drawing(body: &str) -> Vec<u8> {
+        format!(
+            "0\nSECTION\n2\nHEADER\n9\n$INSUNITS\n70\n6\n0\nENDSEC\n0\nSECTION\n2\nENTITIES\n{body}0\nENDSEC\n0\nEOF\n"
+        )
+        .into_bytes()
+    }
+
+    fn load(bytes: &[u8]) -> SitePlan {
+        from_bytes("t.dxf".into(), bytes, &ImportOptions::default()).unwrap()
+    }
+
+    const LINE: &str = "0\nLINE\n5\n10\n8\nA-WALL\n10\n0.0\n20\n0.0\n11\n5.0\n21\n0.0\n";
+
+    #[test]
+    fn wall_polyline_width_is_named_as_ignored() {
+        let lw = "0\nLWPOLYLINE\n5\n11\n100\nAcDbEntity\n8\nA-WALL\n100\nAcDbPolyline\n90\n2\n70\n0\n43\n0.24\n10\n0.0\n20\n3.0\n10\n5.0\n20\n3.0\n";
+        let plan = load(&drawing(&format!("{LINE}{lw}")));
+        assert_eq!(plan.walls.len(), 2);
+        assert!(
+            plan.warnings
+                .iter()
+                .any(|w| w.contains("LWPOLYLINE 11") && w.contains("width (0.24")),
+            "{:?}",
+            plan.warnings
+        );
+        // The same polyline on a layer without a role says nothing.
+        let plan = load(&drawing(&format!(
+            "{LINE}{}",
+            lw.replace("A-WALL", "A-NOTE")
+        )));
+        assert!(
+            !plan.warnings.iter().any(|w| w.contains("width")),
+            "{:?}",
+            plan.warnings
+        );
+    }
+
+    #[test]
+    fn hatch_on_a_wall_layer_is_named_as_ignored() {
+        let hatch = "0\nHATCH\n5\n12\n8\nA-WALL\n0\nHATCH\n5\n13\n8\nA-HATCH\n";
+        let plan = load(&drawing(&format!("{LINE}{hatch}")));
+        let w: Vec<&String> = plan
+            .warnings
+            .iter()
+            .filter(|w| w.contains("wall or fixed layers"))
+            .collect();
+        assert_eq!(w.len(), 1, "{:?}", plan.warnings);
+        assert!(
+            w[0].starts_with("1 HATCH") && w[0].contains("`A-WALL`"),
+            "{}",
+            w[0]
+        );
+    }
+
+    #[test]
+    fn absurd_extents_are_warned_naming_the_units() {
+        let plan = load(&drawing(LINE));
+        assert_eq!(plan.extents_implausible(), None);
+        let opts = ImportOptions {
+            units_override: Some(Units::Mm),
+            ..ImportOptions::default()
+        };
+        let plan = from_bytes("t.dxf".into(), &drawing(LINE), &opts).unwrap();
+        let w = plan
+            .warnings
+            .iter()
+            .find(|w| w.contains("too small for a site"));
+        assert!(
+            w.is_some_and(|w| w.contains("read as mm (from the task file)")),
+            "{:?}",
+            plan.warnings
+        );
+        let far = LINE.replace("5.0\n21", "20000.0\n21");
+        let plan = load(&drawing(&far));
+        assert!(
+            plan.warnings
+                .iter()
+                .any(|w| w.contains("too large for a site")),
+            "{:?}",
+            plan.warnings
+        );
     }
 }
