@@ -27,6 +27,19 @@ pub fn wrap_angle(a: f64) -> f64 {
     w
 }
 
+/// True when `p` lies inside the closed polygon `poly` (even-odd rule).
+pub fn polygon_contains(poly: &[Point], p: &Point) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
 /// A pose as plain numbers, for reports and files: metres and radians.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PoseXYT {

@@ -237,18 +237,7 @@ fn reported(
     let m = (fix.methods.iter())
         .find(|m| m.method == name)
         .cloned()
-        .unwrap_or_else(|| MethodResult {
-            method: name.into(),
-            status: MethodStatus::Failed("not run".into()),
-            pose: None,
-            covariance: None,
-            iterations: None,
-            passes: None,
-            residual_m: None,
-            used: None,
-            time_ms: 0.0,
-            error_to_truth: None,
-        });
+        .unwrap_or_else(|| MethodResult::new(name, MethodStatus::Failed("not run".into()), 0.0));
     if req.method == Method::Fused {
         let est = &fix.scan;
         let pose = est.estimate.as_ref().map(|e| PoseXYT::from(&e.pose));

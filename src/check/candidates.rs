@@ -178,23 +178,10 @@ fn clears(g: &Geometry, p: &Point, d: f64) -> bool {
         Geometry::Polyline { points, closed } => {
             let segs = g.segments();
             let near = segs.iter().any(|s: &Segment| s.distance(p) < d);
-            let inside = *closed && points.len() > 2 && contains(points, p);
+            let inside = *closed && points.len() > 2 && crate::geom::polygon_contains(points, p);
             !(near || inside)
         }
     }
-}
-
-/// Even-odd point-in-polygon.
-fn contains(poly: &[Point], p: &Point) -> bool {
-    let mut inside = false;
-    let n = poly.len();
-    for i in 0..n {
-        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
-        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
-            inside = !inside;
-        }
-    }
-    inside
 }
 
 /// The pose information a reflector of `radius` at `c` adds at station `s`,

@@ -39,6 +39,24 @@ pub struct MethodResult {
     pub error_to_truth: Option<[f64; 2]>,
 }
 
+impl MethodResult {
+    /// A method's record with its status and time, and nothing else yet.
+    pub fn new(method: &str, status: MethodStatus, time_ms: f64) -> MethodResult {
+        MethodResult {
+            method: method.into(),
+            status,
+            pose: None,
+            covariance: None,
+            iterations: None,
+            passes: None,
+            residual_m: None,
+            used: None,
+            time_ms,
+            error_to_truth: None,
+        }
+    }
+}
+
 /// The simulator's ground truth for a station (simulated runs only).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Truth {

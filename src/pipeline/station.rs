@@ -83,18 +83,7 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 /// A method's record with its status and time, and nothing else yet.
 fn method(name: &str, status: &MethodStatus, time_ms: f64) -> MethodResult {
-    MethodResult {
-        method: name.into(),
-        status: status.clone(),
-        pose: None,
-        covariance: None,
-        iterations: None,
-        passes: None,
-        residual_m: None,
-        used: None,
-        time_ms,
-        error_to_truth: None,
-    }
+    MethodResult::new(name, status.clone(), time_ms)
 }
 
 /// Localizes at one station with every method: the scan against `drawing`

@@ -69,18 +69,7 @@ impl ModelSegment {
     }
 }
 
-/// True when `p` lies inside the closed polygon `poly` (even-odd rule).
-pub fn polygon_contains(poly: &[Point], p: &Point) -> bool {
-    let mut inside = false;
-    let n = poly.len();
-    for i in 0..n {
-        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
-        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
-            inside = !inside;
-        }
-    }
-    inside
-}
+pub use crate::geom::polygon_contains;
 
 /// The grid. Cells hold indices into `segments`.
 #[derive(Clone, Debug)]
