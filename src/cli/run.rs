@@ -6,11 +6,13 @@ use anyhow::{Context, Result, bail};
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
 use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
-    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with,
+    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with, write_mcap,
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
+use std::fs::File;
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
@@ -33,6 +35,10 @@ pub struct Args {
     /// Output directory (default out/<task-file-stem>/).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Write the Foxglove MCAP of the run here (default: run.mcap in the
+    /// output directory); open it in Foxglove with docs/foxglove-layout.json.
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
     /// Seed of the simulator.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -71,6 +77,11 @@ pub fn run(a: Args) -> Result<Outcome> {
     };
     let project = Project::load(&tasks)?;
     let source = scan_source(&a, &project)?;
+    // Opened before the run: a path that cannot be written fails now, not
+    // after the last station.
+    let mcap_path = a.mcap.clone().unwrap_or_else(|| out.join("run.mcap"));
+    let mcap_file = File::create(&mcap_path)
+        .with_context(|| format!("creating the MCAP file {}", mcap_path.display()))?;
     let header = RunHeader {
         plansight_run: 1,
         task_file: tasks.display().to_string(),
@@ -96,6 +107,18 @@ pub fn run(a: Args) -> Result<Outcome> {
         stations: records,
     };
     write_reports(&a, &out, &project, &runner, &report)?;
+    // Each station's scan is fetched again from its source, as for the pictures.
+    let (w, _) = write_mcap(BufWriter::new(mcap_file), &project, &report, &|k| {
+        runner.scan_at(k).ok().map(|s| s.0)
+    })
+    .with_context(|| format!("writing {}", mcap_path.display()))?;
+    let _file: File = w
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .with_context(|| format!("writing {}", mcap_path.display()))?;
+    if !a.json {
+        println!("foxglove: {}", mcap_path.display());
+    }
     Ok(Outcome::passed(
         report.stations.iter().all(|r| r.verdict == Verdict::Pass),
     ))

@@ -1,11 +1,13 @@
 //! `report`: what a site engineer reads — the JSON report, the terminal table,
 //! and the HTML page with one SVG picture per station.
 
+mod foxglove;
 mod html;
 mod locate;
 mod log;
 mod svg;
 
+pub use foxglove::{McapCounts, McapError, write_mcap};
 pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
 pub use log::{LogError, RunHeader, RunLog, read_log};
 pub use svg::station_svg;
