@@ -27,7 +27,10 @@ fn python_reader() -> Result<(), String> {
         Ok(o) if !o.status.success() => Err(format!(
             "python3 lacks the MCAP reader packages (pip install mcap==1.6.0 \
              foxglove-schemas-protobuf==0.4.0 protobuf): {}",
-            String::from_utf8_lossy(&o.stderr).trim()
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
         )),
         Ok(_) => Ok(()),
     }
@@ -157,5 +160,59 @@ fn shipped_layout_shows_map_and_the_verdicts() {
     let placed = layout["layout"].to_string();
     for id in panels.keys() {
         assert!(placed.contains(id.as_str()), "{id} not in the layout tree");
+    }
+}
+
+#[test]
+fn bag_run_mcap_is_on_the_scans_clock() {
+    let Some(bag) = common::realdata("lidar/ros2/tim781s_scan_mcap") else {
+        return;
+    };
+    if let Err(reason) = python_reader() {
+        common::skip(&reason);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // Six stations one second apart on the bag's clock (as in run_pipeline.rs).
+    let rows: String = "bcegik"
+        .chars()
+        .enumerate()
+        .map(|(i, t)| format!("{t},{}\n", 37596.0 + i as f64))
+        .collect();
+    let stations = dir.path().join("stations.csv");
+    std::fs::write(&stations, format!("task_id,time\n{rows}")).unwrap();
+    let tasks = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tasks/seed-site.toml");
+    let out = dir.path().join("o");
+    let run = plansight(&[
+        "run",
+        tasks.to_str().unwrap(),
+        "--bag",
+        bag.to_str().unwrap(),
+        "--stations",
+        stations.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    // An office bag, not the seed site: every station LOST (exit 1), no /pose.
+    assert_eq!(
+        run.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let counts = check(&out.join("run.mcap"), &out.join("report.json"));
+    let counts: serde_json::Value = serde_json::from_str(&counts).unwrap();
+    assert_eq!(counts["/pose"][1], 0);
+    assert_eq!(counts["/scan"][1], 6);
+    // The scans' stamps, near the stations' times, not the 1 s clock from 0.
+    let times: Vec<f64> = counts["station_times_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_f64().unwrap())
+        .collect();
+    for (i, t) in times.iter().enumerate() {
+        assert!((t - (37596.0 + i as f64)).abs() < 0.5, "{times:?}");
     }
 }

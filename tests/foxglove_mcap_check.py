@@ -5,7 +5,8 @@ Python `mcap` package and Foxglove's own protobuf classes
 
 usage: foxglove_mcap_check.py RUN.mcap REPORT.json
 
-Exit 0 and a JSON line of {topic: [schema, count]} when every check holds;
+Exit 0 and a JSON line of {topic: [schema, count]} (and "station_times_s",
+the log time of each station's messages) when every check holds;
 exit 77 when a package is missing; exit 1 with the failed check otherwise.
 """
 
@@ -81,7 +82,6 @@ def main(mcap_path, report_path):
             check(schema.encoding == "protobuf", f"{ch.topic}: schema encoding {schema.encoding}")
             check(ch.message_encoding == "protobuf", f"{ch.topic}: encoding {ch.message_encoding}")
         topics = {ch.topic for ch in summary.channels.values()}
-        check(topics == set(SCHEMAS), f"channels {sorted(topics)}, want {sorted(SCHEMAS)}")
         # File order: the order a player sees them in.
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             cls = SCHEMAS[channel.topic][1]
@@ -101,6 +101,10 @@ def main(mcap_path, report_path):
         "/verdict": n,
         "/plan": n,
     }
+    # A channel appears with its first message: /pose is absent when every
+    # station is LOST.
+    want_topics = {t for t, c in want_counts.items() if c > 0}
+    check(want_topics <= topics <= set(SCHEMAS), f"channels {sorted(topics)}, want {sorted(want_topics)}")
     for topic, count in want_counts.items():
         check(len(msgs[topic]) == count, f"{topic}: {len(msgs[topic])} messages, want {count}")
 
@@ -168,7 +172,9 @@ def main(mcap_path, report_path):
                 for _, up in msgs["/drawing"]]
     check(standing[-1] > standing[0], f"no wall gets built: {standing}")
 
-    print(json.dumps({t: [SCHEMAS[t][0], len(msgs[t])] for t in SCHEMAS}))
+    counts = {t: [SCHEMAS[t][0], len(msgs[t])] for t in SCHEMAS}
+    counts["station_times_s"] = [t / 1e9 for t in station_times]
+    print(json.dumps(counts))
 
 
 if __name__ == "__main__":
