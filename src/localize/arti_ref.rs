@@ -24,12 +24,80 @@ pub struct ReflectorStage {
     pub fix: ReflectorFix,
 }
 
+/// Adds the beam quantization to a detection's centre covariance, across the
+/// beam: the centre fit takes the beams' bearings as exact, but where the
+/// bright run starts and ends on the column is only known to one beam
+/// spacing s (at the range r: r·s), each edge uniformly within it (variance
+/// (r·s)²/12). The run's middle, which sets the centre's bearing, is the mean
+/// of the two edges: variance (r·s)²/24. Without it, detections from three to
+/// six beams had 1–2.6 % of their centre errors beyond the 99.9 % chi-square
+/// quantile (tests/random_sites.rs, 0.25° lidar), all across the beam: good
+/// reflectors were rejected as inconsistent. With it, none of 5600.
+fn add_beam_quantization(d: &mut Detection, spacing_rad: f64) {
+    let r = d.center.coords.norm();
+    if !(r > 0.0 && spacing_rad.is_finite()) {
+        return;
+    }
+    let u = d.center.coords / r;
+    let t = nalgebra::Vector2::new(-u.y, u.x);
+    d.covariance += t * t.transpose() * ((r * spacing_rad).powi(2) / 24.0);
+}
+
+/// True when a beam next to the detection's bright run returned from
+/// something nearer than the column (a reflector or a wall edge in front of
+/// it): the run then ends where the column is hidden, not where its visible
+/// arc ends.
+fn edge_occluded(scan: &Scan, d: &Detection, diameter: f64, wraps: bool) -> bool {
+    let n = scan.ranges.len();
+    if n == 0 {
+        return false;
+    }
+    let beam = |i: i64| -> Option<f64> {
+        let i = if wraps {
+            i.rem_euclid(n as i64)
+        } else if (0..n as i64).contains(&i) {
+            i
+        } else {
+            return None;
+        };
+        Some(scan.ranges[i as usize]).filter(|r| r.is_finite())
+    };
+    let (first, last) = (d.beams.start as i64, d.beams.end as i64);
+    [first - 1, last]
+        .into_iter()
+        .filter_map(beam)
+        .any(|r| r < d.range - diameter)
+}
+
+/// A column partly hidden at an edge of its bright run: the known-radius fit
+/// puts the centre as if the run spanned the visible arc, but the hidden part
+/// may hold any share of it, so across the beam the centre is only known to
+/// the column's radius (variance r²). Its range along the beam stays good.
+/// Measured: a column behind another, two beams seen, fitted 64 mm across the
+/// beam and rejected as inconsistent (χ² = 41) while it stood where drawn.
+fn add_partial_view(d: &mut Detection, diameter: f64) {
+    let r = d.center.coords.norm();
+    if r <= 0.0 {
+        return;
+    }
+    let u = d.center.coords / r;
+    let t = nalgebra::Vector2::new(-u.y, u.x);
+    d.covariance += t * t.transpose() * (0.5 * diameter).powi(2);
+}
+
 impl ReflectorStage {
     /// Extracts the reflectors from `scan` and localizes on `reflectors`,
     /// associating around `prior` (the global search when that fails).
     pub fn run(scan: &Scan, reflectors: &[Reflector], prior: &Pose, lidar: &LidarModel) -> Self {
         let diameter = nominal_diameter(reflectors).unwrap_or(DEFAULT_DIAMETER_M);
-        let detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
+        let mut detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
+        let spacing = lidar.angular_resolution_deg.to_radians();
+        for d in &mut detections {
+            add_beam_quantization(d, spacing);
+            if edge_occluded(scan, d, diameter, lidar.fov_deg >= 360.0 - 1e-6) {
+                add_partial_view(d, diameter);
+            }
+        }
         let fix = locate_with_reflectors(
             &detections,
             reflectors,
