@@ -156,13 +156,19 @@ fn site(rng: &mut ChaCha8Rng, k: usize) -> (Scene, Pose) {
         });
         !near_station && !outside_enc && !touches
     };
-    let solids = rng.random_range(1..=5);
+    // One site in four is rich in columns: short faces and corners.
+    let columns = k % 4 == 1;
+    let solids = if columns {
+        rng.random_range(6..=14)
+    } else {
+        rng.random_range(1..=5)
+    };
     let thin = rng.random_range(1..=5);
     for i in 0..solids + thin {
         for _ in 0..20 {
             let c = around(rng, 2.0, 11.0);
             let w = if i < solids {
-                let pts = match rng.random_range(0..3) {
+                let pts = match if columns { 0 } else { rng.random_range(0..3) } {
                     // A column.
                     0 => {
                         let s = rng.random_range(0.2..0.6);
@@ -359,15 +365,6 @@ fn station(k: usize, lidar: &LidarModel) -> Station {
         d2,
     ];
     let inv = truth.inverse();
-    if std::env::var("DBG").ok() == Some(k.to_string()) {
-        for d in &fix.reflectors.detections {
-            eprintln!("DBG det {:?} pts {} range {:.3} rms {:.4} cov {:?} beams {:?}", d.center, d.points, d.range, d.rms_residual, d.covariance, d.beams);
-        }
-        for r in &scene.reflectors {
-            eprintln!("DBG refl {} at robot {:?} clearance {:.3}", r.id, inv * r.center, clearance(&r.center, &scene.walls));
-        }
-        eprintln!("DBG fix {:?}", fix.reflectors.fix);
-    }
     let detections = (fix.reflectors.detections.iter())
         .filter_map(|d| {
             let r = scene.reflectors.iter().min_by(|a, b| {

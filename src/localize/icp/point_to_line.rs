@@ -174,6 +174,8 @@ struct Match {
     /// ML × Huber at the current weighting; 0 outside the gate.
     weight: f64,
     owner: usize,
+    /// The matched segment (a face): its points share its model error.
+    face: usize,
 }
 
 impl Match {
@@ -453,6 +455,7 @@ fn finish(
     let chi2 = quadratic(m, &v).max(0.0);
     let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
     let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
+    let cov = cov + face_bias_covariance(matches, &h, (x, y, th), mean_range);
     let per_owner = owner_stats(matches, &v);
     let sum2: f64 = per_owner
         .iter()
@@ -475,6 +478,73 @@ fn finish(
         degenerate,
         per_owner,
     }
+}
+
+/// Points' worth of σ each matched face's model error is taken to be (see
+/// [`face_bias_covariance`]). Measured on tests/random_sites.rs: with 1, 0.5 %
+/// of the column-rich sites' gb-model poses fell outside the 99.7 % ellipse;
+/// with 2 none, but the NEES fell to 2.3 there (pessimistic); 1.5 between.
+const FACE_END_POINTS: f64 = 1.5;
+
+/// The covariance a per-face model error adds: the points of one face do not
+/// err independently where the face ends (a corner's points matched to the
+/// neighbouring face, a short face's ends, the beams that graze it), they
+/// share an offset b_f along its normal. Its size does not shrink with the
+/// face's length: about c points' worth of σ at the ends, so the face's mean
+/// is off by b_f ≈ c σ_f / N_f (σ_f the face's mean residual σ, N_f its
+/// points). Through the least squares, δ = H⁻¹ Σ_f g_f b_f with
+/// g_f = Σ_{i∈f} wᵢ Jᵢ, so the pose gains H⁻¹ (Σ_f g_f g_fᵀ E[b_f²]) H⁻¹ —
+/// negligible for a long wall (N_f in the thousands), a fifth or more of the
+/// noise's share for a column's 20-point face. Without it, sites with many
+/// columns had 1.1 % of gb-model poses outside the 99.7 % ellipse
+/// (tests/random_sites.rs).
+fn face_bias_covariance(
+    matches: &[Match],
+    h: &Matrix3<f64>,
+    (_, _, th): (f64, f64, f64),
+    length: f64,
+) -> Matrix3<f64> {
+    let c = FACE_END_POINTS;
+    let (s, co) = th.sin_cos();
+    // (face, Σ w J, Σ 1/ml (the residual variances), points).
+    let mut per: Vec<(usize, Vector3<f64>, f64, usize)> = Vec::new();
+    let mut inl: Vec<&Match> = matches.iter().filter(|m| m.weight > 0.0).collect();
+    inl.sort_unstable_by_key(|m| m.face);
+    for m in inl {
+        let j = Vector3::new(m.u[2], m.u[3], -s * m.u[0] + co * m.u[1]);
+        match per.last_mut() {
+            Some(f) if f.0 == m.face => {
+                f.1 += j * m.weight;
+                f.2 += 1.0 / m.ml;
+                f.3 += 1;
+            }
+            _ => per.push((m.face, j * m.weight, 1.0 / m.ml, 1)),
+        }
+    }
+    let mut b = Matrix3::zeros();
+    for (_, g, var_sum, n) in per {
+        let n = n as f64;
+        let var_b = c * c * (var_sum / n) / (n * n);
+        b += g * g.transpose() * var_b;
+    }
+    let hp = pseudo_inverse(h, length);
+    hp * b * hp
+}
+
+/// H⁻¹ in the constrained subspace (zero along directions H leaves free).
+fn pseudo_inverse(h: &Matrix3<f64>, length: f64) -> Matrix3<f64> {
+    let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / length));
+    let eig = (d * h * d).symmetric_eigen();
+    let max = eig.eigenvalues.max().max(f64::MIN_POSITIVE);
+    let mut p = Matrix3::zeros();
+    for i in 0..3 {
+        let l = eig.eigenvalues[i];
+        if l > max * 1e-9 {
+            let v: Vector3<f64> = eig.eigenvectors.column(i).into();
+            p += v * v.transpose() / l;
+        }
+    }
+    d * p * d
 }
 
 /// Gauss–Newton on fixed weights from the moments, to the step tolerances (true)
@@ -815,6 +885,7 @@ fn collect_matches(
             beyond2: (d2 - r * r).max(0.0),
             weight: 0.0,
             owner: seg.owner,
+            face: k,
         });
     }
 }
