@@ -366,14 +366,17 @@ fn station(k: usize, lidar: &LidarModel) -> Station {
     ];
     let inv = truth.inverse();
     let detections = (fix.reflectors.detections.iter())
-        .filter_map(|d| {
+        .zip(&fix.reflectors.centre_extra)
+        .filter_map(|(d, extra)| {
             let r = scene.reflectors.iter().min_by(|a, b| {
                 ((inv * a.center) - d.center)
                     .norm()
                     .total_cmp(&((inv * b.center) - d.center).norm())
             })?;
             let e = d.center - inv * r.center;
-            let c = d.covariance + nalgebra::Matrix2::identity() * 1e-6;
+            // As the fit sees it: the centre fit's covariance, what it leaves
+            // out, and the drawing's 1 mm.
+            let c = d.covariance + extra + nalgebra::Matrix2::identity() * 1e-6;
             let n2 = (e.transpose() * c.try_inverse()? * e)[(0, 0)];
             // Across the beam, in units of its σ.
             let t = Vec2::new(-d.center.y, d.center.x) / d.range;

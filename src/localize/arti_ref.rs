@@ -11,6 +11,7 @@ use crate::geom::{Point, Pose};
 use crate::landmarks::{Detection, ExtractParams, extract_reflectors, nominal_diameter};
 use crate::lidar::{LidarModel, Scan};
 use crate::plan::Reflector;
+use nalgebra::Matrix2;
 
 /// The diameter assumed when the drawing's reflectors give none, metres.
 const DEFAULT_DIAMETER_M: f64 = 0.06;
@@ -22,10 +23,12 @@ pub struct ReflectorStage {
     pub detections: Vec<Detection>,
     /// The fix: association, trilateration, the detections left out.
     pub fix: ReflectorFix,
+    /// Per detection, the covariance its centre gains in the fit beyond the
+    /// centre fit's own (beam quantization, a partly hidden column).
+    pub centre_extra: Vec<Matrix2<f64>>,
 }
 
-/// Adds the beam quantization to a detection's centre covariance, across the
-/// beam: the centre fit takes the beams' bearings as exact, but where the
+/// The beam quantization of a detection's centre, across the beam: the centre fit takes the beams' bearings as exact, but where the
 /// bright run starts and ends on the column is only known to one beam
 /// spacing s (at the range r: r·s), each edge uniformly within it (variance
 /// (r·s)²/12). The run's middle, which sets the centre's bearing, is the mean
@@ -33,14 +36,18 @@ pub struct ReflectorStage {
 /// six beams had 1–2.6 % of their centre errors beyond the 99.9 % chi-square
 /// quantile (tests/random_sites.rs, 0.25° lidar), all across the beam: good
 /// reflectors were rejected as inconsistent. With it, none of 5600.
-fn add_beam_quantization(d: &mut Detection, spacing_rad: f64) {
+fn beam_quantization(d: &Detection, spacing_rad: f64) -> Matrix2<f64> {
+    across_beam(d, (d.center.coords.norm() * spacing_rad).powi(2) / 24.0)
+}
+
+/// `var` across the detection's beam (m²), as a covariance.
+fn across_beam(d: &Detection, var: f64) -> Matrix2<f64> {
     let r = d.center.coords.norm();
-    if !(r > 0.0 && spacing_rad.is_finite()) {
-        return;
+    if !(r > 0.0 && var.is_finite()) {
+        return Matrix2::zeros();
     }
-    let u = d.center.coords / r;
-    let t = nalgebra::Vector2::new(-u.y, u.x);
-    d.covariance += t * t.transpose() * ((r * spacing_rad).powi(2) / 24.0);
+    let t = nalgebra::Vector2::new(-d.center.y, d.center.x) / r;
+    t * t.transpose() * var
 }
 
 /// True when a beam next to the detection's bright run returned from
@@ -75,14 +82,8 @@ fn edge_occluded(scan: &Scan, d: &Detection, diameter: f64, wraps: bool) -> bool
 /// the column's radius (variance r²). Its range along the beam stays good.
 /// Measured: a column behind another, two beams seen, fitted 64 mm across the
 /// beam and rejected as inconsistent (χ² = 41) while it stood where drawn.
-fn add_partial_view(d: &mut Detection, diameter: f64) {
-    let r = d.center.coords.norm();
-    if r <= 0.0 {
-        return;
-    }
-    let u = d.center.coords / r;
-    let t = nalgebra::Vector2::new(-u.y, u.x);
-    d.covariance += t * t.transpose() * (0.5 * diameter).powi(2);
+fn partial_view(d: &Detection, diameter: f64) -> Matrix2<f64> {
+    across_beam(d, (0.5 * diameter).powi(2))
 }
 
 impl ReflectorStage {
@@ -90,21 +91,37 @@ impl ReflectorStage {
     /// associating around `prior` (the global search when that fails).
     pub fn run(scan: &Scan, reflectors: &[Reflector], prior: &Pose, lidar: &LidarModel) -> Self {
         let diameter = nominal_diameter(reflectors).unwrap_or(DEFAULT_DIAMETER_M);
-        let mut detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
+        let detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
         let spacing = lidar.angular_resolution_deg.to_radians();
-        for d in &mut detections {
-            add_beam_quantization(d, spacing);
-            if edge_occluded(scan, d, diameter, lidar.fov_deg >= 360.0 - 1e-6) {
-                add_partial_view(d, diameter);
-            }
+        let wraps = lidar.fov_deg >= 360.0 - 1e-6;
+        let centre_extra = (detections.iter())
+            .map(|d| {
+                let mut extra = beam_quantization(d, spacing);
+                if edge_occluded(scan, d, diameter, wraps) {
+                    extra += partial_view(d, diameter);
+                }
+                extra
+            })
+            .collect();
+        let params = LocalizeParams {
+            centre_extra,
+            ..LocalizeParams::default()
+        };
+        let fix = locate_with_reflectors(&detections, reflectors, Some(prior), &params);
+        ReflectorStage {
+            detections,
+            fix,
+            centre_extra: params.centre_extra,
         }
-        let fix = locate_with_reflectors(
-            &detections,
-            reflectors,
-            Some(prior),
-            &LocalizeParams::default(),
-        );
-        ReflectorStage { detections, fix }
+    }
+
+    /// The reflector fit's settings for this scan's detections: the defaults,
+    /// with [`ReflectorStage::centre_extra`].
+    pub fn params(&self) -> LocalizeParams {
+        LocalizeParams {
+            centre_extra: self.centre_extra.clone(),
+            ..LocalizeParams::default()
+        }
     }
 
     /// The fix as Arti-Ref-M reports it.

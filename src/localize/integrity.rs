@@ -10,7 +10,7 @@ use super::fusion::{Fusion, PoseEstimate, fuse_information, pose_difference};
 use super::icp::WallModel;
 use super::status::Excluded;
 use super::walls::{WallFitParams, fit_walls_robust, points_away_from, wall_deviations};
-use super::{FixStatus, LocalizeParams, WeakReason, locate_with_reflectors};
+use super::{FixStatus, WeakReason, locate_with_reflectors};
 use crate::geom::{Point, wrap_angle};
 use crate::lidar::LidarModel;
 use crate::plan::Reflector;
@@ -128,7 +128,7 @@ fn leave_one_reflector_out(walls: &PoseEstimate, ev: &Evidence) -> Option<Integr
             &ev.reflectors.detections,
             &map_without(id),
             Some(&walls.pose),
-            &LocalizeParams::default(),
+            &ev.reflectors.params(),
         );
         if let Some(r) = fix_estimate(&f)
             && f.used.len() >= 2

@@ -32,6 +32,11 @@ pub struct LocalizeParams {
     pub max_iterations: usize,
     /// Global association tuning.
     pub global: GlobalParams,
+    /// Covariance added to each detection's centre (by detection index;
+    /// missing: none) in the pose fit and its consistency check, for what the
+    /// centre fit leaves out (the beam quantization, a partly hidden column).
+    /// The association gates keep the centre fit's own covariance.
+    pub centre_extra: Vec<Matrix2<f64>>,
 }
 
 impl Default for LocalizeParams {
@@ -42,6 +47,7 @@ impl Default for LocalizeParams {
             map_sigma_m: 0.001,
             max_iterations: 20,
             global: GlobalParams::default(),
+            centre_extra: Vec::new(),
         }
     }
 }
@@ -307,7 +313,9 @@ fn solve(
         obs.extend(pairs.iter().map(|m| Observation {
             world: map[m.reflector].center,
             robot: detections[m.detection].center,
-            covariance: detections[m.detection].covariance + extra,
+            covariance: detections[m.detection].covariance
+                + extra
+                + (params.centre_extra.get(m.detection)).map_or_else(Matrix2::zeros, |c| *c),
         }));
         let init = multilaterate(&obs).or_else(|| {
             let two: Vec<_> = obs.iter().map(|o| (o.robot, o.world)).collect();
