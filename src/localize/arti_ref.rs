@@ -28,14 +28,16 @@ pub struct ReflectorStage {
     pub centre_extra: Vec<Matrix2<f64>>,
 }
 
-/// The beam quantization of a detection's centre, across the beam: the centre fit takes the beams' bearings as exact, but where the
-/// bright run starts and ends on the column is only known to one beam
-/// spacing s (at the range r: r·s), each edge uniformly within it (variance
-/// (r·s)²/12). The run's middle, which sets the centre's bearing, is the mean
-/// of the two edges: variance (r·s)²/24. Without it, detections from three to
-/// six beams had 1–2.6 % of their centre errors beyond the 99.9 % chi-square
-/// quantile (tests/random_sites.rs, 0.25° lidar), all across the beam: good
-/// reflectors were rejected as inconsistent. With it, none of 5600.
+/// The beam quantization of a detection's centre, across the beam: the
+/// centre fit takes the beams' bearings as exact, but where the bright run
+/// starts and ends on the column is only known to one beam spacing s (at the
+/// range r: r·s), each edge uniformly within it (variance (r·s)²/12). The
+/// run's middle, which sets the centre's bearing, is the mean of the two
+/// edges: variance (r·s)²/24. Without it, detections from three to seven
+/// beams had 0.3–2.8 % of their centre errors beyond the 99.9 % chi-square
+/// quantile, nearly all across the beam, and good reflectors were rejected
+/// as inconsistent (5 of 400 stops within tolerance, tests/random_sites.rs,
+/// 0.25° lidar); with it, none of 5600 detections.
 fn beam_quantization(d: &Detection, spacing_rad: f64) -> Matrix2<f64> {
     across_beam(d, (d.center.coords.norm() * spacing_rad).powi(2) / 24.0)
 }

@@ -85,7 +85,8 @@ pub struct OwnerResidual {
 pub struct Registration {
     /// Estimated `world_from_robot`.
     pub pose: Pose,
-    /// Covariance of (x, y, θ): metres², radians².
+    /// Covariance of (x, y, θ): metres², radians²; the noise's (scaled by
+    /// the residuals) and the faces' model error's.
     pub covariance: Matrix3<f64>,
     /// Information matrix Σ wᵢ Jᵢᵀ Jᵢ (before residual scaling).
     pub information: Matrix3<f64>,
@@ -481,9 +482,10 @@ fn finish(
 }
 
 /// Points' worth of σ each matched face's model error is taken to be (see
-/// [`face_bias_covariance`]). Measured on tests/random_sites.rs: with 1, 0.5 %
-/// of the column-rich sites' gb-model poses fell outside the 99.7 % ellipse;
-/// with 2 none, but the NEES fell to 2.3 there (pessimistic); 1.5 between.
+/// [`face_bias_covariance`]). Measured on sites rich in columns (short faces,
+/// corners; tests/random_sites.rs): with 1, 0.5 % of the gb-model poses fell
+/// outside the 99.7 % ellipse; with 2 none, but the NEES fell to 2.3
+/// (pessimistic); 1.5 between.
 const FACE_END_POINTS: f64 = 1.5;
 
 /// The covariance a per-face model error adds: the points of one face do not
@@ -493,11 +495,11 @@ const FACE_END_POINTS: f64 = 1.5;
 /// face's length: about c points' worth of σ at the ends, so the face's mean
 /// is off by b_f ≈ c σ_f / N_f (σ_f the face's mean residual σ, N_f its
 /// points). Through the least squares, δ = H⁻¹ Σ_f g_f b_f with
-/// g_f = Σ_{i∈f} wᵢ Jᵢ, so the pose gains H⁻¹ (Σ_f g_f g_fᵀ E[b_f²]) H⁻¹ —
-/// negligible for a long wall (N_f in the thousands), a fifth or more of the
-/// noise's share for a column's 20-point face. Without it, sites with many
-/// columns had 1.1 % of gb-model poses outside the 99.7 % ellipse
-/// (tests/random_sites.rs).
+/// g_f = Σ_{i∈f} wᵢ Jᵢ, so the pose gains H⁻¹ (Σ_f g_f g_fᵀ E[b_f²]) H⁻¹:
+/// about c²/N_f of the face's noise share, negligible for a long wall (N_f
+/// in the thousands), a tenth for a column's 20-point face. Without it,
+/// sites rich in columns had 1.1 % of their gb-model poses outside the
+/// 99.7 % ellipse, all sites 0.67 % (tests/random_sites.rs).
 fn face_bias_covariance(
     matches: &[Match],
     h: &Matrix3<f64>,
