@@ -482,11 +482,12 @@ fn finish(
 }
 
 /// Points' worth of σ each matched face's model error is taken to be (see
-/// [`face_bias_covariance`]). Measured on sites rich in columns (short faces,
-/// corners; tests/random_sites.rs): with 1, 0.5 % of the gb-model poses fell
-/// outside the 99.7 % ellipse; with 2 none, but the NEES fell to 2.3
-/// (pessimistic); 1.5 between.
-const FACE_END_POINTS: f64 = 1.5;
+/// [`face_bias_covariance`]). Measured on tests/random_sites.rs with three
+/// seeds (1200 stations each): with 1.5, 0.25–0.58 % of the fused poses fell
+/// outside the 99.7 % ellipse (NEES 2.66–2.74); with 2, 0.17–0.50 % (NEES
+/// 2.49–2.54). The tail, not the mean, sets it: a few stations' faces are
+/// off by more than the rest.
+const FACE_END_POINTS: f64 = 2.0;
 
 /// The covariance a per-face model error adds: the points of one face do not
 /// err independently where the face ends (a corner's points matched to the
@@ -497,7 +498,7 @@ const FACE_END_POINTS: f64 = 1.5;
 /// points). Through the least squares, δ = H⁻¹ Σ_f g_f b_f with
 /// g_f = Σ_{i∈f} wᵢ Jᵢ, so the pose gains H⁻¹ (Σ_f g_f g_fᵀ E[b_f²]) H⁻¹:
 /// about c²/N_f of the face's noise share, negligible for a long wall (N_f
-/// in the thousands), a tenth for a column's 20-point face. Without it,
+/// in the thousands), a fifth for a column's 20-point face. Without it,
 /// sites rich in columns had 1.1 % of their gb-model poses outside the
 /// 99.7 % ellipse, all sites 0.67 % (tests/random_sites.rs).
 fn face_bias_covariance(
