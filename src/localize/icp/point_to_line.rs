@@ -484,10 +484,12 @@ fn finish(
 /// Points' worth of σ each matched face's model error is taken to be (see
 /// [`face_bias_covariance`]). Measured on tests/random_sites.rs with three
 /// seeds (1200 stations each): with 1.5, 0.25–0.58 % of the fused poses fell
-/// outside the 99.7 % ellipse (NEES 2.66–2.74); with 2, 0.17–0.50 % (NEES
-/// 2.49–2.54). The tail, not the mean, sets it: a few stations' faces are
+/// outside the 99.7 % ellipse (NEES 2.66–2.74); with 1.75, 0.25–0.50 % (NEES
+/// 2.57–2.64); with 2, 0.17–0.50 % (NEES 2.49–2.54), but the demo floor's
+/// stated σ then exceeds its RMSE by more than tests/gb_model.rs allows
+/// (pessimistic). The tail, not the mean, sets it: a few stations' faces are
 /// off by more than the rest.
-const FACE_END_POINTS: f64 = 2.0;
+const FACE_END_POINTS: f64 = 1.75;
 
 /// The covariance a per-face model error adds: the points of one face do not
 /// err independently where the face ends (a corner's points matched to the
@@ -498,7 +500,7 @@ const FACE_END_POINTS: f64 = 2.0;
 /// points). Through the least squares, δ = H⁻¹ Σ_f g_f b_f with
 /// g_f = Σ_{i∈f} wᵢ Jᵢ, so the pose gains H⁻¹ (Σ_f g_f g_fᵀ E[b_f²]) H⁻¹:
 /// about c²/N_f of the face's noise share, negligible for a long wall (N_f
-/// in the thousands), a fifth for a column's 20-point face. Without it,
+/// in the thousands), a sixth for a column's 20-point face. Without it,
 /// sites rich in columns had 1.1 % of their gb-model poses outside the
 /// 99.7 % ellipse, all sites 0.67 % (tests/random_sites.rs).
 fn face_bias_covariance(
