@@ -246,7 +246,9 @@ fn common_checks(id: &str, s: &Stats, limits: Limits) -> Vec<String> {
             failures.push(format!("{id} axis {i}: bias {b:.2} CRLB σ"));
         }
         // The covariance gb-model states (it weights gb-model in the fusion):
-        // RMSE / stated σ measured 0.80–1.21 on every station of both sites.
+        // RMSE / stated σ measured 0.72–1.21 on every station of both sites
+        // (0.72: demo S5 along x, since the stated covariance carries each
+        // face's model error, issue 19; 0.80 before).
         let c = s.rmse[i] / s.stated[i];
         if !(0.7..=1.35).contains(&c) {
             failures.push(format!("{id} axis {i}: RMSE / stated σ = {c:.2}"));
