@@ -88,11 +88,6 @@ fn a_room_drawn_as_one_closed_outline_localizes_the_robot_inside_it() {
             pose(2.0, 6.5, 1.2),
         ] {
             let e = errors(&s, &plan, 9);
-            eprintln!(
-                "MEASURE {plan:?} median {:.3} mm worst {:.3} mm",
-                median(&e) * 1e3,
-                e[e.len() - 1] * 1e3
-            );
             // Measured 0.26–0.41 mm median, 0.99 mm worst of 9.
             assert!(median(&e) <= 0.0008, "{name} {plan:?}: median {e:?}");
             assert!(e[e.len() - 1] <= 0.002, "{name} {plan:?}: worst {e:?}");
