@@ -65,23 +65,11 @@ impl ScanSource {
 
     /// This simulator with these as-built faults (e.g. [`SiteClutter::faults`](super::SiteClutter::faults));
     /// other sources are returned unchanged.
-    pub fn with_faults(self, faults: SimFaults) -> ScanSource {
-        match self {
-            ScanSource::Simulate {
-                params,
-                max_offset_m,
-                max_heading_rad,
-                true_poses,
-                ..
-            } => ScanSource::Simulate {
-                params,
-                max_offset_m,
-                max_heading_rad,
-                true_poses,
-                faults,
-            },
-            other => other,
+    pub fn with_faults(mut self, faults: SimFaults) -> ScanSource {
+        if let ScanSource::Simulate { faults: f, .. } = &mut self {
+            *f = faults;
         }
+        self
     }
 
     /// A short description for reports and the log header.
