@@ -223,6 +223,38 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// A uniform fan (a lidar scan: the caster sweeps it leaf by leaf) hits
+    /// what brute force hits, beam by beam, over a partial or a full turn.
+    #[test]
+    fn fan_sweep_matches_brute_force(s in scene(), o in point(), a0 in -PI..PI, n in 2usize..400, full in any::<bool>(), max in 1.0..40.0f64) {
+        let caster = SceneCaster::new(&s);
+        let step = if full { std::f64::consts::TAU / n as f64 } else { 0.013 };
+        let fan = caster.cast_fan(&o, (0..n).map(|k| a0 + k as f64 * step), max);
+        prop_assert_eq!(fan.len(), n);
+        for (k, got) in fan.into_iter().enumerate() {
+            let a = a0 + k as f64 * step;
+            let d = Vec2::new(a.cos(), a.sin());
+            match (got, brute_cast(&s, o, d, max)) {
+                (None, None) => {}
+                (Some(h), Some((t, target))) => {
+                    prop_assert!((h.range - t).abs() < 1e-9, "beam {k}: range {} vs {t}", h.range);
+                    if h.target != target {
+                        let other = brute_cast_target(&s, o, d, max, h.target);
+                        prop_assert!(other.is_some_and(|u| (u - t).abs() < 1e-9),
+                            "beam {k}: hit {:?} at {} but brute force {target:?} at {t}", h.target, h.range);
+                    }
+                    prop_assert!((h.point - (o + d * h.range)).norm() < 1e-9);
+                }
+                (Some(h), None) => prop_assert!(false, "beam {k}: sweep hit {:?} at {}, brute force missed", h.target, h.range),
+                (None, Some((t, target))) => prop_assert!(false, "beam {k}: sweep missed, brute force hit {target:?} at {t}"),
+            }
+        }
+    }
+}
+
 /// The brute-force range of one particular target (for ties).
 fn brute_cast_target(scene: &Scene, o: Point, d: Vec2, max: f64, target: Target) -> Option<f64> {
     let mut one = Scene {

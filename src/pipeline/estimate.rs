@@ -18,8 +18,10 @@ use crate::localize::walls::{
 };
 use crate::localize::{Excluded, Integrity, MethodStatus, ReflectorStage, fuse_with_integrity};
 use crate::sequence::Scene;
-use crate::verify::{ScanCheck, check_scan};
+use crate::verify::{ScanCheck, check_scan_with};
+use crate::visibility::SceneCaster;
 use serde::Serialize;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Trust in a scan's pose.
@@ -61,6 +63,8 @@ pub struct StageTimes {
     pub walls_ms: f64,
     /// The fusion and its integrity check.
     pub fusion_ms: f64,
+    /// The scan against the drawing at the estimate.
+    pub check_ms: f64,
 }
 
 impl StageTimes {
@@ -102,8 +106,8 @@ pub struct ScanEstimate {
     /// gb-model's registration judged.
     pub wall_estimate: WallEstimate,
     /// The drawing's model of the scene around the station (its walls, and
-    /// its fixed structures when matched).
-    pub model: WallModel,
+    /// its fixed structures when matched), shared with the prepared scene.
+    pub model: Arc<WallModel>,
     /// Reflectors in the estimate.
     pub reflectors_used: Vec<String>,
     /// Reflectors left out, and why.
@@ -127,6 +131,9 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 /// Localizes `scan` against `drawing` (the scene standing when it was taken),
 /// leaving out the walls `off_plan` (found off the drawing earlier), from
 /// `prior` (where the robot should be: the planned pose at a station).
+///
+/// The drawing's model is built around the prior (and the reflector fix) for
+/// this one scan; many scans of one scene state go through [`PreparedScene`].
 pub fn estimate_scan(
     drawing: &Scene,
     off_plan: &[String],
@@ -135,87 +142,188 @@ pub fn estimate_scan(
     lidar: &LidarModel,
     params: &StationParams,
 ) -> ScanEstimate {
-    let mut scene = drawing.clone();
-    scene.walls.retain(|w| !off_plan.contains(&w.id));
+    let scene = standing(drawing, off_plan);
     let mut times = StageTimes::default();
-
     let (reflectors, t) = timed(|| ReflectorStage::run(scan, &scene.reflectors, prior, lidar));
     times.reflectors_ms = t;
-    let reflector_estimate = reflectors.estimate();
+    let fix = reflectors.estimate();
 
     // The drawing's model of this scene state, built once: it is gb-model's
     // first target and labels the paper's Gb points. Around the prior, and
     // around the reflector fix where it puts the robot elsewhere.
     let (model, t) = timed(|| {
         let mut reach = lidar_reach(prior, lidar);
-        if let Some(e) = &reflector_estimate {
+        if let Some(e) = &fix {
             reach.merge(&lidar_reach(&e.pose, lidar));
         }
         WallModel::within(&scene, params.use_fixed, &[], GB_MODEL_GATE_M, Some(&reach))
     });
     times.model_ms = t;
-    let start = reflector_estimate.as_ref().map_or(*prior, |e| e.pose);
-
-    let wall_points = building_points(scan, lidar.intensity_threshold);
-    let walls_params = params.walls();
-    let ((fit, walls_left_out), t) = timed(|| {
-        fit_walls_robust(
-            &scene,
-            Some(&model),
-            &wall_points,
-            &start,
-            lidar,
-            &walls_params,
-        )
-    });
-    times.walls_ms = t;
-    let walls_used = fit
-        .as_ref()
-        .map(|(reg, m)| walls_matched(reg, m))
-        .unwrap_or_default();
-    let walls = fit.map(|(reg, _)| reg);
-    let wall_estimate = WallEstimate::judge(walls.as_ref(), lidar);
-
-    let evidence = Evidence {
-        reflectors: &reflectors,
+    let state = SceneRef {
+        drawing,
+        off_plan,
         scene: &scene,
-        model: &model,
-        wall_points: &wall_points,
-        lidar,
-        params: &walls_params,
+        model: Arc::new(model),
+        caster: &SceneCaster::new(drawing),
     };
-    let (fused, t) = timed(|| {
-        fuse_with_integrity(
-            reflector_estimate.as_ref(),
-            (wall_estimate.estimate.as_ref()).map(|e| (e, wall_estimate.unconstrained)),
-            &evidence,
-        )
-    });
-    times.fusion_ms = t;
+    state.estimate(scan, prior, lidar, params, reflectors, times)
+}
 
-    let mut out = ScanEstimate {
-        estimate: None,
-        status: ScanStatus::Lost,
-        concerns: Vec::new(),
-        fused,
-        fused_status: MethodStatus::OK,
-        misfit: None,
-        check: ScanCheck::default(),
-        reflectors,
-        reflector_estimate,
-        walls,
-        wall_estimate,
-        model,
-        reflectors_used: Vec::new(),
-        reflectors_excluded: Vec::new(),
-        walls_used,
-        walls_excluded: walls_left_out,
-        start,
-        times,
-    };
-    out.account_for_fusion(&scene);
-    out.check_against(drawing, off_plan, scan, lidar);
-    out
+/// The scene standing at one moment of the build, prepared once for the many
+/// scans taken while it stands (a drive between stations): the drawing's
+/// model over the whole scene and the scan check's ray caster. Its
+/// [`estimate`](PreparedScene::estimate) is [`estimate_scan`] without the
+/// per-scan build of either.
+#[derive(Clone, Debug)]
+pub struct PreparedScene {
+    drawing: Scene,
+    off_plan: Vec<String>,
+    scene: Scene,
+    model: Arc<WallModel>,
+    caster: Arc<SceneCaster>,
+}
+
+impl PreparedScene {
+    /// Prepares `drawing` (the scene standing) less the walls `off_plan`.
+    pub fn new(drawing: &Scene, off_plan: &[String], params: &StationParams) -> PreparedScene {
+        let scene = standing(drawing, off_plan);
+        let model = WallModel::new(&scene, params.use_fixed, &[], GB_MODEL_GATE_M);
+        PreparedScene {
+            drawing: drawing.clone(),
+            off_plan: off_plan.to_vec(),
+            scene,
+            model: Arc::new(model),
+            caster: Arc::new(SceneCaster::new(drawing)),
+        }
+    }
+
+    /// The scene standing, as drawn (off-plan walls included).
+    pub fn drawing(&self) -> &Scene {
+        &self.drawing
+    }
+
+    /// The walls left out as off the drawing.
+    pub fn off_plan(&self) -> &[String] {
+        &self.off_plan
+    }
+
+    /// Localizes `scan` from `prior`, as [`estimate_scan`] does.
+    pub fn estimate(
+        &self,
+        scan: &Scan,
+        prior: &Pose,
+        lidar: &LidarModel,
+        params: &StationParams,
+    ) -> ScanEstimate {
+        let mut times = StageTimes::default();
+        let (reflectors, t) =
+            timed(|| ReflectorStage::run(scan, &self.scene.reflectors, prior, lidar));
+        times.reflectors_ms = t;
+        let state = SceneRef {
+            drawing: &self.drawing,
+            off_plan: &self.off_plan,
+            scene: &self.scene,
+            model: Arc::clone(&self.model),
+            caster: &self.caster,
+        };
+        state.estimate(scan, prior, lidar, params, reflectors, times)
+    }
+}
+
+/// `drawing` without the walls `off_plan`.
+fn standing(drawing: &Scene, off_plan: &[String]) -> Scene {
+    let mut scene = drawing.clone();
+    scene.walls.retain(|w| !off_plan.contains(&w.id));
+    scene
+}
+
+/// What one estimate works against.
+struct SceneRef<'a> {
+    drawing: &'a Scene,
+    off_plan: &'a [String],
+    scene: &'a Scene,
+    model: Arc<WallModel>,
+    caster: &'a SceneCaster,
+}
+
+impl SceneRef<'_> {
+    /// gb-model from the reflector fix (else the prior), the fusion and the
+    /// scan check.
+    fn estimate(
+        self,
+        scan: &Scan,
+        prior: &Pose,
+        lidar: &LidarModel,
+        params: &StationParams,
+        reflectors: ReflectorStage,
+        mut times: StageTimes,
+    ) -> ScanEstimate {
+        let scene = self.scene;
+        let reflector_estimate = reflectors.estimate();
+        let start = reflector_estimate.as_ref().map_or(*prior, |e| e.pose);
+        let wall_points = building_points(scan, lidar.intensity_threshold);
+        let walls_params = params.walls();
+        let ((fit, walls_left_out), t) = timed(|| {
+            fit_walls_robust(
+                scene,
+                Some(&self.model),
+                &wall_points,
+                &start,
+                lidar,
+                &walls_params,
+            )
+        });
+        times.walls_ms = t;
+        let walls_used = fit
+            .as_ref()
+            .map(|(reg, m)| walls_matched(reg, m))
+            .unwrap_or_default();
+        let walls = fit.map(|(reg, _)| reg);
+        let wall_estimate = WallEstimate::judge(walls.as_ref(), lidar);
+
+        let evidence = Evidence {
+            reflectors: &reflectors,
+            scene,
+            model: &self.model,
+            wall_points: &wall_points,
+            lidar,
+            params: &walls_params,
+        };
+        let (fused, t) = timed(|| {
+            fuse_with_integrity(
+                reflector_estimate.as_ref(),
+                (wall_estimate.estimate.as_ref()).map(|e| (e, wall_estimate.unconstrained)),
+                &evidence,
+            )
+        });
+        times.fusion_ms = t;
+
+        let mut out = ScanEstimate {
+            estimate: None,
+            status: ScanStatus::Lost,
+            concerns: Vec::new(),
+            fused,
+            fused_status: MethodStatus::OK,
+            misfit: None,
+            check: ScanCheck::default(),
+            reflectors,
+            reflector_estimate,
+            walls,
+            wall_estimate,
+            model: Arc::clone(&self.model),
+            reflectors_used: Vec::new(),
+            reflectors_excluded: Vec::new(),
+            walls_used,
+            walls_excluded: walls_left_out,
+            start,
+            times,
+        };
+        out.account_for_fusion(scene);
+        let t = Instant::now();
+        out.check_against(self.drawing, self.caster, self.off_plan, scan, lidar);
+        out.times.check_ms = t.elapsed().as_secs_f64() * 1000.0;
+        out
+    }
 }
 
 impl ScanEstimate {
@@ -260,6 +368,7 @@ impl ScanEstimate {
     fn check_against(
         &mut self,
         drawing: &Scene,
+        caster: &SceneCaster,
         off_plan: &[String],
         scan: &Scan,
         lidar: &LidarModel,
@@ -278,7 +387,7 @@ impl ScanEstimate {
             .cloned()
             .collect();
         if let Some(e) = &self.fused.estimate {
-            self.check = check_scan(drawing, scan, &e.pose, lidar, &skip);
+            self.check = check_scan_with(caster, drawing, scan, &e.pose, lidar, &skip);
         }
         self.concerns.extend(self.check.poor_fit());
         self.misfit = self.check.misfit();

@@ -15,7 +15,7 @@ pub use crate::lidar::{
 };
 pub use crate::localize::scan_to_scan::{FACE_SEEN_POINTS, PreviousStation};
 pub use crate::localize::walls::wall_deviations;
-pub use estimate::{ScanEstimate, ScanStatus, StageTimes, estimate_scan};
+pub use estimate::{PreparedScene, ScanEstimate, ScanStatus, StageTimes, estimate_scan};
 pub use record::{Excluded, Method, MethodResult, StationRecord, Truth, WallDeviation, rows};
 pub use station::{ExtraMethods, StationFix, StationParams, localize_station};
 

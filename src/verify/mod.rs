@@ -5,7 +5,7 @@ mod placement;
 mod scan_check;
 
 pub use placement::{Correction, Placement, Verdict, verify_placement};
-pub use scan_check::{ScanCheck, check_scan};
+pub use scan_check::{ScanCheck, check_scan, check_scan_with};
 
 use serde::{Deserialize, Serialize};
 

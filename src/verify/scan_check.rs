@@ -147,17 +147,31 @@ pub fn check_scan(
     lidar: &LidarModel,
     skip: &[String],
 ) -> ScanCheck {
-    let caster = SceneCaster::new(scene);
+    check_scan_with(&SceneCaster::new(scene), scene, scan, pose, lidar, skip)
+}
+
+/// [`check_scan`] with `caster`, the ray caster of `scene`, built by the
+/// caller once for many scans.
+pub fn check_scan_with(
+    caster: &SceneCaster,
+    scene: &Scene,
+    scan: &Scan,
+    pose: &Pose,
+    lidar: &LidarModel,
+    skip: &[String],
+) -> ScanCheck {
     let gate = EXPLAINED_M.max(10.0 * lidar.range_sigma_m);
     let origin = Point::from(pose.translation.vector);
     let heading = pose.rotation.angle();
     let mut t = Tally::default();
-    for i in 0..scan.len() {
+    let hits = caster.cast_fan(
+        &origin,
+        scan.angles.iter().map(|a| heading + a),
+        lidar.max_range_m,
+    );
+    for (i, hit) in hits.into_iter().enumerate() {
         let r = scan.ranges[i];
-        let a = heading + scan.angles[i];
-        let hit = caster
-            .cast_ray(&origin, &Vec2::new(a.cos(), a.sin()), lidar.max_range_m)
-            .filter(|h| h.range >= lidar.min_range_m);
+        let hit = hit.filter(|h| h.range >= lidar.min_range_m);
         let world = || pose * scan.point(i).unwrap_or(Point::origin());
         let Some(h) = hit else {
             if r.is_finite() {

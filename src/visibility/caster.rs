@@ -14,6 +14,7 @@ use parry2d_f64::bounding_volume::Aabb;
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use serde::Serialize;
+use std::f64::consts::TAU;
 
 /// What a beam hit, by index into the scene's vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -110,6 +111,38 @@ impl Leaf {
         }
     }
 
+    /// The angle the leaf subtends from `origin` (start, counter-clockwise
+    /// extent, radians; the whole circle from inside a circle), or `None`
+    /// when it lies beyond `max_range`.
+    fn subtends(&self, origin: Vector, max_range: f64) -> Option<(f64, f64)> {
+        match self.shape {
+            Shape::Segment { a, b } => {
+                let (pa, pb) = (a - origin, b - origin);
+                let e = b - a;
+                let t = (-pa.dot(e) / e.length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                if (pa + e * t).length() > max_range {
+                    return None;
+                }
+                let c = pa.x * pb.y - pa.y * pb.x;
+                let span = c.abs().atan2(pa.dot(pb));
+                let from = if c >= 0.0 { pa } else { pb };
+                Some((from.y.atan2(from.x), span))
+            }
+            Shape::Circle { center, radius } => {
+                let p = center - origin;
+                let d = p.length();
+                if d - radius > max_range {
+                    return None;
+                }
+                if d <= radius * (1.0 + 1e-9) {
+                    return Some((0.0, std::f64::consts::TAU));
+                }
+                let half = (radius / d).asin();
+                Some((p.y.atan2(p.x) - half, 2.0 * half))
+            }
+        }
+    }
+
     fn aabb(&self) -> Aabb {
         // Padded so that axis-aligned segments never give a flat box.
         let pad = Vector::splat(1e-6);
@@ -120,6 +153,51 @@ impl Leaf {
                 Aabb::new(center - r - pad, center + r + pad)
             }
         }
+    }
+}
+
+/// Beams at uniformly spaced angles `first + i·step`, `i < n`, spanning at
+/// most a turn: a lidar scan.
+struct Fan {
+    first: f64,
+    step: f64,
+    n: usize,
+}
+
+impl Fan {
+    /// The fan `angles` form, if they are finite, increasing, uniformly
+    /// spaced (to 1e-9 rad) and span at most a turn.
+    fn of(angles: &[f64]) -> Option<Fan> {
+        let (&first, &last) = (angles.first()?, angles.last()?);
+        let n = angles.len();
+        if n < 2 {
+            return None;
+        }
+        let step = (last - first) / (n - 1) as f64;
+        let uniform =
+            (angles.iter().enumerate()).all(|(i, a)| (a - (first + i as f64 * step)).abs() <= 1e-9);
+        (step > 0.0 && step.is_finite() && uniform && step * n as f64 <= TAU + 1e-6)
+            .then_some(Fan { first, step, n })
+    }
+
+    /// The beams whose angle lies within `[start, start + span]` (modulo a
+    /// turn), padded by a nanoradian so that a beam through a vertex is
+    /// tested against both of its segments.
+    fn beams_within(&self, start: f64, span: f64) -> impl Iterator<Item = usize> + use<> {
+        const PAD: f64 = 1e-9;
+        let rel = (start - PAD - self.first).rem_euclid(TAU);
+        let (lo, hi) = (rel / self.step, (rel + span + 2.0 * PAD) / self.step);
+        let turn = TAU / self.step;
+        let last = self.n as f64 - 1.0;
+        let range = move |lo: f64, hi: f64| {
+            let (a, b) = (lo.ceil().max(0.0), hi.floor().min(last));
+            if a <= b {
+                a as usize..b as usize + 1
+            } else {
+                0..0
+            }
+        };
+        range(lo, hi).chain(range(lo - turn, hi - turn))
     }
 }
 
@@ -187,30 +265,120 @@ impl SceneCaster {
     }
 
     fn cast_unit(&self, origin: Vector, dir: Vector, max_range: f64) -> Option<Hit> {
+        self.cast_hinted(origin, dir, max_range, None)
+            .map(|(h, _)| h)
+    }
+
+    /// The first hit, trying the leaf `hint` first (the previous beam's of a
+    /// fan usually is this one's): its distance bounds the BVH search, which
+    /// then prunes almost every node. Returns the hit and its leaf.
+    fn cast_hinted(
+        &self,
+        origin: Vector,
+        dir: Vector,
+        max_range: f64,
+        hint: Option<u32>,
+    ) -> Option<(Hit, u32)> {
         if self.leaves.is_empty() || !origin.is_finite() {
             return None;
         }
+        let hinted = hint.and_then(|id| {
+            let h = self.leaves.get(id as usize)?.cast(origin, dir, max_range)?;
+            Some((id, h))
+        });
+        // A hit at exactly the hinted distance is the hint's: search strictly below it.
+        let bound = hinted.as_ref().map_or(max_range, |(_, h)| h.toi);
         // Best-first BVH search with our own slab test: the reciprocal direction
         // is computed once per ray (parry's generic `Aabb` ray cast does not).
         let inv = Vector::ONE / dir;
-        let (leaf_id, (_, h)) = self.bvh.find_best(
-            max_range,
+        let found = self.bvh.find_best(
+            bound,
             |node, best| slab(node.mins(), node.maxs(), origin, inv, best),
             |id, best| {
                 let h = self.leaves[id as usize].cast(origin, dir, best)?;
                 Some((h.toi, h))
             },
-        )?;
+        );
+        let (leaf_id, h) = match (found, hinted) {
+            (Some((_, (_, h))), Some((_, hh))) if h.toi >= hh.toi => (hint?, hh),
+            (Some((id, (_, h))), _) => (id, h),
+            (None, Some((id, h))) => (id, h),
+            (None, None) => return None,
+        };
+        Some((self.hit(leaf_id, origin, dir, &h), leaf_id))
+    }
+
+    fn hit(&self, leaf_id: u32, origin: Vector, dir: Vector, h: &LeafHit) -> Hit {
         let leaf = &self.leaves[leaf_id as usize];
         let cos = (-dir.dot(h.normal)).clamp(0.0, 1.0);
-        Some(Hit {
+        Hit {
             range: h.toi,
             target: leaf.target,
             part: leaf.part,
             param: h.param,
             incidence: cos.acos(),
             point: from_glam(origin + dir * h.toi),
-        })
+        }
+    }
+
+    /// A uniform fan swept leaf by leaf: each leaf is tested against the
+    /// beams inside the angle it subtends, and each beam keeps its nearest
+    /// hit (a z-buffer over beams). Per beam the same exact tests as a cast.
+    fn sweep(&self, origin: Vector, fan: &Fan, angles: &[f64], max_range: f64) -> Vec<Option<Hit>> {
+        let dirs: Vec<Vector> = (angles.iter())
+            .map(|a| {
+                let (s, c) = a.sin_cos();
+                Vector::new(c, s)
+            })
+            .collect();
+        let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
+        for (id, leaf) in self.leaves.iter().enumerate() {
+            let Some((start, span)) = leaf.subtends(origin, max_range) else {
+                continue;
+            };
+            for i in fan.beams_within(start, span) {
+                let bound = best[i].map_or(max_range, |(_, h)| h.toi);
+                if let Some(h) = leaf.cast(origin, dirs[i], bound)
+                    && best[i].is_none_or(|(_, b)| h.toi < b.toi)
+                {
+                    best[i] = Some((id as u32, h));
+                }
+            }
+        }
+        (best.iter().zip(&dirs))
+            .map(|(b, d)| b.map(|(id, h)| self.hit(id, origin, *d, &h)))
+            .collect()
+    }
+
+    /// The first hit of each ray from `origin` at the world angles `angles`,
+    /// within `max_range`: [`cast_ray`](Self::cast_ray) for a fan of beams,
+    /// faster when neighbouring beams hit the same surface (a lidar scan).
+    pub fn cast_fan(
+        &self,
+        origin: &Point,
+        angles: impl IntoIterator<Item = f64>,
+        max_range: f64,
+    ) -> Vec<Option<Hit>> {
+        let o = to_glam(origin);
+        let angles: Vec<f64> = angles.into_iter().collect();
+        if let Some(fan) = Fan::of(&angles)
+            && o.is_finite()
+            && max_range > 0.0
+        {
+            return self.sweep(o, &fan, &angles, max_range);
+        }
+        let mut hint = None;
+        (angles.into_iter())
+            .map(|a| {
+                if !(a.is_finite() && max_range > 0.0) {
+                    return None;
+                }
+                let (s, c) = a.sin_cos();
+                let found = self.cast_hinted(o, Vector::new(c, s), max_range, hint);
+                hint = found.as_ref().map(|(_, id)| *id).or(hint);
+                found.map(|(h, _)| h)
+            })
+            .collect()
     }
 
     /// One simulated scan without noise: the first hit of every beam of `lidar`
@@ -218,14 +386,10 @@ impl SceneCaster {
     /// a beam returns nothing. Hits closer than `min_range_m` are kept: they
     /// still block the beam; the caller decides whether they return.
     pub fn cast_scan(&self, world_from_robot: &Pose, lidar: &LidarModel) -> Vec<Option<Hit>> {
-        let origin = to_glam(&Point::from(world_from_robot.translation.vector));
+        let origin = Point::from(world_from_robot.translation.vector);
         let heading = world_from_robot.rotation.angle();
-        (0..lidar.beam_count())
-            .map(|i| {
-                let (s, c) = (heading + lidar.beam_angle(i)).sin_cos();
-                self.cast_unit(origin, Vector::new(c, s), lidar.max_range_m)
-            })
-            .collect()
+        let angles = (0..lidar.beam_count()).map(|i| heading + lidar.beam_angle(i));
+        self.cast_fan(&origin, angles, lidar.max_range_m)
     }
 }
 
