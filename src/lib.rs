@@ -62,5 +62,6 @@ pub mod pipeline;
 pub mod plan;
 pub mod report;
 pub mod sequence;
+pub mod track;
 pub mod verify;
 pub mod visibility;

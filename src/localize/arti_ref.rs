@@ -92,6 +92,17 @@ impl ReflectorStage {
     /// Extracts the reflectors from `scan` and localizes on `reflectors`,
     /// associating around `prior` (the global search when that fails).
     pub fn run(scan: &Scan, reflectors: &[Reflector], prior: &Pose, lidar: &LidarModel) -> Self {
+        Self::search(scan, reflectors, Some(prior), lidar)
+    }
+
+    /// [`run`](Self::run) with the prior optional: without one, the global
+    /// search over the whole layout (a tracker that has lost its pose).
+    pub fn search(
+        scan: &Scan,
+        reflectors: &[Reflector],
+        prior: Option<&Pose>,
+        lidar: &LidarModel,
+    ) -> Self {
         let diameter = nominal_diameter(reflectors).unwrap_or(DEFAULT_DIAMETER_M);
         let detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
         let spacing = lidar.angular_resolution_deg.to_radians();
@@ -109,7 +120,7 @@ impl ReflectorStage {
             centre_extra,
             ..LocalizeParams::default()
         };
-        let fix = locate_with_reflectors(&detections, reflectors, Some(prior), &params);
+        let fix = locate_with_reflectors(&detections, reflectors, prior, &params);
         ReflectorStage {
             detections,
             fix,

@@ -162,6 +162,7 @@ pub fn estimate_scan(
     let state = SceneRef {
         drawing,
         off_plan,
+        unjudged: &[],
         scene: &scene,
         model: Arc::new(model),
         caster: &SceneCaster::new(drawing),
@@ -178,6 +179,7 @@ pub fn estimate_scan(
 pub struct PreparedScene {
     drawing: Scene,
     off_plan: Vec<String>,
+    unjudged: Vec<String>,
     scene: Scene,
     model: Arc<WallModel>,
     caster: Arc<SceneCaster>,
@@ -191,10 +193,18 @@ impl PreparedScene {
         PreparedScene {
             drawing: drawing.clone(),
             off_plan: off_plan.to_vec(),
+            unjudged: Vec::new(),
             scene,
             model: Arc::new(model),
             caster: Arc::new(SceneCaster::new(drawing)),
         }
+    }
+
+    /// The same scene, with the walls `ids` matched but not judged by the
+    /// scan check: walls just built, which may not stand yet.
+    pub fn with_unjudged(mut self, ids: Vec<String>) -> PreparedScene {
+        self.unjudged = ids;
+        self
     }
 
     /// The scene standing, as drawn (off-plan walls included).
@@ -215,13 +225,30 @@ impl PreparedScene {
         lidar: &LidarModel,
         params: &StationParams,
     ) -> ScanEstimate {
+        self.estimate_from(scan, prior, true, lidar, params)
+    }
+
+    /// [`estimate`](Self::estimate), with the reflectors associated around
+    /// `prior` only when `gated`; else by the global search over the whole
+    /// layout (re-localizing a lost robot). gb-model starts from the reflector
+    /// fix, else from `prior`.
+    pub fn estimate_from(
+        &self,
+        scan: &Scan,
+        prior: &Pose,
+        gated: bool,
+        lidar: &LidarModel,
+        params: &StationParams,
+    ) -> ScanEstimate {
         let mut times = StageTimes::default();
+        let around = gated.then_some(prior);
         let (reflectors, t) =
-            timed(|| ReflectorStage::run(scan, &self.scene.reflectors, prior, lidar));
+            timed(|| ReflectorStage::search(scan, &self.scene.reflectors, around, lidar));
         times.reflectors_ms = t;
         let state = SceneRef {
             drawing: &self.drawing,
             off_plan: &self.off_plan,
+            unjudged: &self.unjudged,
             scene: &self.scene,
             model: Arc::clone(&self.model),
             caster: &self.caster,
@@ -241,6 +268,7 @@ fn standing(drawing: &Scene, off_plan: &[String]) -> Scene {
 struct SceneRef<'a> {
     drawing: &'a Scene,
     off_plan: &'a [String],
+    unjudged: &'a [String],
     scene: &'a Scene,
     model: Arc<WallModel>,
     caster: &'a SceneCaster,
@@ -320,7 +348,8 @@ impl SceneRef<'_> {
         };
         out.account_for_fusion(scene);
         let t = Instant::now();
-        out.check_against(self.drawing, self.caster, self.off_plan, scan, lidar);
+        let skip: Vec<String> = self.off_plan.iter().chain(self.unjudged).cloned().collect();
+        out.check_against(self.drawing, self.caster, &skip, scan, lidar);
         out.times.check_ms = t.elapsed().as_secs_f64() * 1000.0;
         out
     }

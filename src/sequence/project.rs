@@ -38,6 +38,8 @@ pub struct Project {
     pub layers: LayerRoles,
     /// The lidar model.
     pub lidar: LidarModel,
+    /// The wheel odometry's error model (`[odometry]`), for `track`.
+    pub odometry: crate::track::OdometryModel,
     /// Placement tolerance.
     pub tolerance: Tolerance,
     /// Tasks in build order.
@@ -111,6 +113,7 @@ impl Project {
             plan,
             layers: file.layers,
             lidar: file.lidar,
+            odometry: file.odometry,
             tolerance: file.tolerance,
             tasks,
         })
@@ -173,6 +176,9 @@ impl Reader<'_> {
         file.tolerance
             .validate()
             .map_err(|m| in_section("tolerance", m))?;
+        file.odometry
+            .validate()
+            .map_err(|m| in_section("odometry", m))?;
         Ok(file)
     }
 

@@ -18,6 +18,8 @@ pub(super) struct TaskFile {
     pub lidar: LidarModel,
     #[serde(default)]
     pub tolerance: Tolerance,
+    #[serde(default)]
+    pub odometry: crate::track::OdometryModel,
     #[serde(default, rename = "task")]
     pub tasks: Vec<Spanned<TaskEntry>>,
 }

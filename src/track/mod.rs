@@ -1,0 +1,448 @@
+//! `track`: a pose at every scan of a driving robot, against the scene
+//! standing when the scan was taken.
+//!
+//! Each scan: the odometry (or constant velocity) predicts the pose → the
+//! per-scan estimator ([`PreparedScene::estimate`], the same as a station's)
+//! measures it from the predicted pose → the measurement corrects the
+//! prediction in information form ([`motion::MotionFilter`]), where it is
+//! consistent with it.
+//!
+//! # Status per scan
+//! - **OK**: the scan's pose, consistent with the track, corrected it.
+//! - **WEAK**: the scan fixed only part of the pose (a corridor's length) or
+//!   none of it (a blocked view): the rest is dead reckoning, with the
+//!   covariance growing as the odometry's error does.
+//! - **DEGRADED**: the scan's pose corrected the track, but the estimator
+//!   distrusted part of the scan (a wall off the drawing left out).
+//! - **LOST**: the scan does not fit the drawing at the track's pose, or its
+//!   pose contradicts the track (a kidnapped robot), or the dead reckoning
+//!   has grown past [`TrackParams::lost_sigma_m`]. The tracker then searches
+//!   the whole reflector layout, and takes a new pose when two successive
+//!   scans agree on it.
+
+pub mod motion;
+mod schedule;
+
+pub use motion::{Motion, MotionFilter, OdometryModel};
+pub use schedule::SceneSchedule;
+
+use crate::geom::{Pose, PoseXYT};
+use crate::lidar::Scan;
+use crate::pipeline::{PreparedScene, ScanEstimate, ScanStatus, StationParams, rows};
+use crate::sequence::Project;
+use motion::{increment, unmeasured_directions};
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+use std::time::Instant;
+
+/// The tracker's settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackParams {
+    /// The odometry's error model.
+    pub odometry: OdometryModel,
+    /// χ² gate (3 degrees of freedom) of a measurement against the track:
+    /// beyond it the two contradict each other.
+    pub gate: f64,
+    /// Dead reckoning whose position σ exceeds this is LOST, metres.
+    pub lost_sigma_m: f64,
+    /// Walls just built are not judged by the scan check until the robot has
+    /// moved this far from where they went up (they may not stand yet), metres.
+    pub pending_walls_m: f64,
+}
+
+impl TrackParams {
+    /// Defaults with the project's `[odometry]`.
+    pub fn new(project: &Project) -> TrackParams {
+        TrackParams {
+            odometry: project.odometry,
+            // χ²(3) at 1 - 1e-4: a measurement beyond it is not the same pose.
+            gate: 21.1,
+            lost_sigma_m: 0.5,
+            pending_walls_m: 0.5,
+        }
+    }
+}
+
+/// Why a scan could not be tracked at all.
+#[derive(Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrackError {
+    /// Scans must come in time order.
+    #[error("time goes backwards: a scan at {now:.6} s after one at {previous:.6} s")]
+    TimeBackwards {
+        /// The previous scan's time, s.
+        previous: f64,
+        /// This scan's time, s.
+        now: f64,
+    },
+    /// The scan does not match the lidar the task file describes.
+    #[error(
+        "the scan at {time:.6} s has {got} beams, but the task file's [lidar] gives {expected}: fix [lidar] (angular_resolution_deg, fov_deg, first_beam_deg)"
+    )]
+    BeamCount {
+        /// Scan time, s.
+        time: f64,
+        /// Beams in the scan.
+        got: usize,
+        /// Beams of the lidar model.
+        expected: usize,
+    },
+    /// A time that is not a number.
+    #[error("the scan time {0} is not a finite number")]
+    BadTime(f64),
+}
+
+/// One scan's pose, as `track` writes it (one line of `track.jsonl`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrackPoint {
+    /// Scan time, s.
+    pub time: f64,
+    /// The build step: the scene is the one standing before this task's
+    /// station (its index; the task count once all are done).
+    pub step: usize,
+    /// The next station's task id (`None` after the last).
+    pub task: Option<String>,
+    /// The robot's pose, drawing frame (`None` when LOST without a pose).
+    pub pose: Option<PoseXYT>,
+    /// Covariance of (x, y, θ), row-major.
+    pub covariance: Option<[[f64; 3]; 3]>,
+    /// OK, WEAK, DEGRADED or LOST.
+    pub status: ScanStatus,
+    /// Why the status is not OK.
+    pub reasons: Vec<String>,
+    /// Reflectors the scan's pose used.
+    pub reflectors: Vec<String>,
+    /// Walls the scan's pose used.
+    pub walls: Vec<String>,
+    /// Whether odometry predicted the pose (else constant velocity).
+    pub odometry: bool,
+    /// Time of this scan's step, ms.
+    pub time_ms: f64,
+}
+
+/// A candidate pose while LOST: one scan's estimate, and the odometry there.
+#[derive(Clone, Debug)]
+struct Candidate {
+    pose: Pose,
+    covariance: Matrix3<f64>,
+    odom: Option<Pose>,
+    time: f64,
+}
+
+/// Follows a driving robot scan by scan. Feed it scans in time order with
+/// [`Tracker::step`].
+pub struct Tracker<'p> {
+    project: &'p Project,
+    params: TrackParams,
+    station: StationParams,
+    filter: Option<MotionFilter>,
+    /// The scene step prepared, and its scene.
+    prepared: Option<(usize, bool, PreparedScene)>,
+    /// Walls just built and where the robot stood then.
+    pending: Option<(Vec<String>, Pose)>,
+    lost: bool,
+    candidate: Option<Candidate>,
+    last: Option<(f64, Option<Pose>)>,
+    /// Velocity in the robot frame (per second), for constant velocity.
+    velocity: Vector3<f64>,
+}
+
+impl<'p> Tracker<'p> {
+    /// A tracker starting at `initial` (σ `initial_sigma` (m, rad)); the
+    /// first scan refines it, from the whole reflector layout when in view.
+    pub fn new(
+        project: &'p Project,
+        params: TrackParams,
+        initial: &Pose,
+        initial_sigma: (f64, f64),
+    ) -> Tracker<'p> {
+        let (sp, sth) = initial_sigma;
+        let cov = Matrix3::from_diagonal(&Vector3::new(sp * sp, sp * sp, sth * sth));
+        Tracker {
+            project,
+            station: StationParams::new(&project.lidar, &project.tolerance),
+            filter: Some(MotionFilter::new(initial, &cov, &params.odometry)),
+            params,
+            prepared: None,
+            pending: None,
+            lost: true,
+            candidate: None,
+            last: None,
+            velocity: Vector3::zeros(),
+        }
+    }
+
+    /// The filter, when the tracker has a pose.
+    pub fn filter(&self) -> Option<&MotionFilter> {
+        self.filter.as_ref()
+    }
+
+    /// Tracks one scan taken at `time` (s) with the scene of build `step`
+    /// standing (see [`SceneSchedule`]), `odom` the odometry pose then (its
+    /// own frame; `None` without odometry).
+    pub fn step(
+        &mut self,
+        time: f64,
+        scan: &Scan,
+        odom: Option<&Pose>,
+        step: usize,
+    ) -> Result<TrackPoint, TrackError> {
+        let t0 = Instant::now();
+        self.validate(time, scan)?;
+        self.prepare(step);
+        let used_odometry = self.predict(time, odom);
+        let (_, _, scene) = self.prepared.as_ref().expect("prepared above");
+        let lidar = &self.project.lidar;
+        let prior = self.filter.as_ref().map(MotionFilter::pose);
+        let est = match (&prior, self.lost) {
+            // Lost: the whole reflector layout, walls from its fix.
+            (Some(p), true) => scene.estimate_from(scan, p, false, lidar, &self.station),
+            (Some(p), false) => scene.estimate(scan, p, lidar, &self.station),
+            (None, _) => {
+                let planned = self.planned(step);
+                scene.estimate_from(scan, &planned, false, lidar, &self.station)
+            }
+        };
+        let (status, reasons) = self.correct(&est, time, odom);
+        self.update_pending();
+        let mut point = self.point(time, step, status, reasons, &est, used_odometry);
+        point.time_ms = t0.elapsed().as_secs_f64() * 1000.0;
+        Ok(point)
+    }
+
+    fn validate(&self, time: f64, scan: &Scan) -> Result<(), TrackError> {
+        if !time.is_finite() {
+            return Err(TrackError::BadTime(time));
+        }
+        if let Some((previous, _)) = self.last
+            && time < previous
+        {
+            return Err(TrackError::TimeBackwards {
+                previous,
+                now: time,
+            });
+        }
+        let expected = self.project.lidar.beam_count();
+        if scan.len() != expected {
+            return Err(TrackError::BeamCount {
+                time,
+                got: scan.len(),
+                expected,
+            });
+        }
+        Ok(())
+    }
+
+    fn planned(&self, step: usize) -> Pose {
+        let tasks = &self.project.tasks;
+        tasks[step.min(tasks.len() - 1)].planned
+    }
+
+    /// The scene of `step` prepared, with the walls just built unjudged.
+    fn prepare(&mut self, step: usize) {
+        let current = self.prepared.as_ref().map(|(s, _, _)| *s);
+        if current != Some(step) {
+            // Entering a later step: the walls of the tasks in between went up here.
+            if let (Some(c), Some(f)) = (current, &self.filter)
+                && step > c
+            {
+                let ids: Vec<String> = (c..step)
+                    .flat_map(|k| self.project.tasks[k].build.iter())
+                    .map(|&w| self.project.plan.walls[w].id.clone())
+                    .collect();
+                self.pending = Some((ids, f.pose()));
+            }
+        }
+        let pending = self.pending.is_some();
+        if current == Some(step) && self.prepared.as_ref().is_some_and(|p| p.1 == pending) {
+            return;
+        }
+        let scene = self.project.scene_at(step.min(self.project.tasks.len()));
+        let mut prepared = PreparedScene::new(&scene, &[], &self.station);
+        if let Some((ids, _)) = &self.pending {
+            prepared = prepared.with_unjudged(ids.clone());
+        }
+        self.prepared = Some((step, pending, prepared));
+    }
+
+    fn update_pending(&mut self) {
+        if let (Some((_, at)), Some(f)) = (&self.pending, &self.filter)
+            && (f.pose().translation.vector - at.translation.vector).norm()
+                > self.params.pending_walls_m
+        {
+            self.pending = None;
+        }
+    }
+
+    /// The prediction to `time`; true when odometry drove it.
+    fn predict(&mut self, time: f64, odom: Option<&Pose>) -> bool {
+        let Some((t_prev, odom_prev)) = self.last.replace((time, odom.copied())) else {
+            return odom.is_some();
+        };
+        let dt = time - t_prev;
+        let motion = match (odom_prev, odom) {
+            (Some(a), Some(b)) => Motion::Odometry(increment(&a, b)),
+            _ => Motion::ConstantVelocity(self.velocity),
+        };
+        let model = self.params.odometry;
+        if let Some(f) = &mut self.filter {
+            f.predict(&motion, dt, &model);
+        }
+        if let Motion::Odometry(u) = motion
+            && dt > 0.0
+        {
+            self.velocity = u / dt;
+        }
+        matches!(motion, Motion::Odometry(_))
+    }
+
+    /// Folds the scan's estimate into the track; the status and its reasons.
+    fn correct(
+        &mut self,
+        est: &ScanEstimate,
+        time: f64,
+        odom: Option<&Pose>,
+    ) -> (ScanStatus, Vec<String>) {
+        let mut reasons = est.concerns.clone();
+        let Some(z) = &est.estimate else {
+            return self.no_fix(est, reasons);
+        };
+        let filter = self.filter.as_ref().expect("a filter while tracking");
+        let d2 = filter.distance2(&z.pose, &z.covariance);
+        if d2 > self.params.gate {
+            return self.relocalize(z, d2, time, odom, reasons);
+        }
+        let f = self.filter.as_mut().expect("checked");
+        f.update(&z.pose, &z.covariance);
+        self.lost = false;
+        self.candidate = None;
+        let partial = unmeasured_directions(&z.covariance) > 0;
+        let status = match est.status {
+            ScanStatus::Ok if partial => ScanStatus::Weak,
+            ScanStatus::Ok => ScanStatus::Ok,
+            // The odometry carries what the walls leave unconstrained.
+            ScanStatus::Degraded if partial && only_unconstrained(&reasons) => {
+                reasons = vec!["the scan fixes only part of the pose; the rest is odometry".into()];
+                ScanStatus::Weak
+            }
+            other => other,
+        };
+        if status == ScanStatus::Weak && reasons.is_empty() {
+            reasons.push("the scan fixes only part of the pose; the rest is odometry".into());
+        }
+        (status, reasons)
+    }
+
+    /// No pose from the scan: dead reckoning, WEAK until it is too uncertain.
+    fn no_fix(
+        &mut self,
+        est: &ScanEstimate,
+        mut reasons: Vec<String>,
+    ) -> (ScanStatus, Vec<String>) {
+        if est.misfit.is_some() {
+            // The scan does not fit the drawing at the track's pose.
+            self.lost = true;
+        }
+        let sigma = self.filter.as_ref().map_or(f64::INFINITY, |f| {
+            let c = f.pose_covariance();
+            (c[(0, 0)] + c[(1, 1)]).sqrt()
+        });
+        if sigma > self.params.lost_sigma_m {
+            self.lost = true;
+            reasons.push(format!(
+                "dead reckoning σ {:.0} mm exceeds {:.0} mm",
+                sigma * 1000.0,
+                self.params.lost_sigma_m * 1000.0
+            ));
+        }
+        if self.lost {
+            (ScanStatus::Lost, reasons)
+        } else {
+            reasons.insert(0, "no pose from this scan: dead reckoning".into());
+            (ScanStatus::Weak, reasons)
+        }
+    }
+
+    /// A scan's pose that the track cannot take as it is: LOST, and a new
+    /// pose once two successive scans agree on one.
+    fn relocalize(
+        &mut self,
+        z: &crate::localize::fusion::PoseEstimate,
+        d2: f64,
+        time: f64,
+        odom: Option<&Pose>,
+        mut reasons: Vec<String>,
+    ) -> (ScanStatus, Vec<String>) {
+        let agrees = self.candidate.as_ref().is_some_and(|c| {
+            let mut f = MotionFilter::new(&c.pose, &c.covariance, &self.params.odometry);
+            let motion = match (&c.odom, odom) {
+                (Some(a), Some(b)) => Motion::Odometry(increment(a, b)),
+                _ => Motion::ConstantVelocity(Vector3::zeros()),
+            };
+            f.predict(&motion, time - c.time, &self.params.odometry);
+            f.distance2(&z.pose, &z.covariance) <= self.params.gate
+        });
+        // A new pose only from a scan that fixes all of it.
+        let whole = unmeasured_directions(&z.covariance) == 0;
+        if agrees && whole {
+            self.filter = Some(MotionFilter::new(
+                &z.pose,
+                &z.covariance,
+                &self.params.odometry,
+            ));
+            self.lost = false;
+            self.candidate = None;
+            return (ScanStatus::Ok, reasons);
+        }
+        if !self.lost {
+            reasons.insert(
+                0,
+                format!("the scan's pose contradicts the track (χ² {d2:.0}): kidnapped, or a wrong match?"),
+            );
+        } else {
+            reasons.insert(
+                0,
+                "re-localizing: waiting for a second scan to agree".into(),
+            );
+        }
+        self.lost = true;
+        self.candidate = Some(Candidate {
+            pose: z.pose,
+            covariance: z.covariance,
+            odom: odom.copied(),
+            time,
+        });
+        (ScanStatus::Lost, reasons)
+    }
+
+    fn point(
+        &self,
+        time: f64,
+        step: usize,
+        status: ScanStatus,
+        reasons: Vec<String>,
+        est: &ScanEstimate,
+        odometry: bool,
+    ) -> TrackPoint {
+        let tasks = &self.project.tasks;
+        let filter = self.filter.as_ref().filter(|_| status != ScanStatus::Lost);
+        TrackPoint {
+            time,
+            step,
+            task: tasks.get(step).map(|t| t.id.clone()),
+            pose: filter.map(|f| PoseXYT::from(&f.pose())),
+            covariance: filter.map(|f| rows(&f.pose_covariance())),
+            status,
+            reasons,
+            reflectors: est.reflectors_used.clone(),
+            walls: est.walls_used.clone(),
+            odometry,
+            time_ms: 0.0,
+        }
+    }
+}
+
+/// True when every concern is about a direction the walls leave open.
+fn only_unconstrained(reasons: &[String]) -> bool {
+    !reasons.is_empty() && reasons.iter().all(|r| r.contains("unconstrained"))
+}
