@@ -1,5 +1,6 @@
 //! A bounds-checked CDR decoder for `sensor_msgs/msg/LaserScan` (and the
-//! matching encoder, for writing test bags).
+//! matching encoder, for the bag writer and tests). The reader and writer
+//! cursors are shared with the `nav_msgs/msg/Odometry` codec (`odom.rs`).
 //!
 //! Layout (OMG CDR, XCDR1 as rosbag2 writes it): a 4-byte encapsulation header
 //! (`00 01` little-endian, `00 00` big-endian, two option bytes), then the
@@ -54,7 +55,7 @@ impl LaserScanMsg {
     }
 }
 
-/// Why a CDR payload is not a LaserScan.
+/// Why a CDR payload is not the message it should be (a LaserScan, an Odometry).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum CdrError {
@@ -76,19 +77,36 @@ pub enum CdrError {
         /// Bytes left.
         have: usize,
     },
-    /// The frame id is not a NUL-terminated UTF-8 string.
-    #[error("header.frame_id is not a NUL-terminated UTF-8 string")]
-    BadString,
+    /// A string field (a frame id) is not NUL-terminated UTF-8.
+    #[error("{0} is not a NUL-terminated UTF-8 string")]
+    BadString(&'static str),
 }
 
 /// A cursor over a CDR payload; offsets count from the payload start.
-struct Reader<'a> {
+pub(super) struct Reader<'a> {
     buf: &'a [u8],
     pos: usize,
     little: bool,
 }
 
 impl<'a> Reader<'a> {
+    /// Checks the 4-byte encapsulation header and starts at the payload.
+    pub(super) fn open(data: &'a [u8]) -> Result<Reader<'a>, CdrError> {
+        if data.len() < 4 {
+            return Err(CdrError::NoHeader(data.len()));
+        }
+        let little = match (data[0], data[1]) {
+            (0, 1) => true,
+            (0, 0) => false,
+            (a, b) => return Err(CdrError::Encapsulation(a, b)),
+        };
+        Ok(Reader {
+            buf: &data[4..],
+            pos: 0,
+            little,
+        })
+    }
+
     fn take(&mut self, n: u64, field: &'static str) -> Result<&'a [u8], CdrError> {
         let have = self.buf.len() - self.pos;
         if n > have as u64 {
@@ -109,7 +127,7 @@ impl<'a> Reader<'a> {
         self.take(pad as u64, field).map(|_| ())
     }
 
-    fn u32(&mut self, field: &'static str) -> Result<u32, CdrError> {
+    pub(super) fn u32(&mut self, field: &'static str) -> Result<u32, CdrError> {
         self.align(4, field)?;
         let b: [u8; 4] = self.take(4, field)?.try_into().expect("4 bytes");
         Ok(if self.little {
@@ -121,6 +139,17 @@ impl<'a> Reader<'a> {
 
     fn f32(&mut self, field: &'static str) -> Result<f32, CdrError> {
         self.u32(field).map(f32::from_bits)
+    }
+
+    /// A `double`, aligned to 8 from the payload start (XCDR1, as rosbag2 writes).
+    pub(super) fn f64(&mut self, field: &'static str) -> Result<f64, CdrError> {
+        self.align(8, field)?;
+        let b: [u8; 8] = self.take(8, field)?.try_into().expect("8 bytes");
+        Ok(f64::from_bits(if self.little {
+            u64::from_le_bytes(b)
+        } else {
+            u64::from_be_bytes(b)
+        }))
     }
 
     /// A `sequence<float>`: the count is checked against the remaining bytes
@@ -141,37 +170,25 @@ impl<'a> Reader<'a> {
             .collect())
     }
 
-    fn string(&mut self, field: &'static str) -> Result<String, CdrError> {
+    pub(super) fn string(&mut self, field: &'static str) -> Result<String, CdrError> {
         let n = self.u32(field)?;
         let bytes = self.take(u64::from(n), field)?;
         // The length counts the terminating NUL; a zero length is tolerated as "".
         let body = match bytes.split_last() {
             None => &[][..],
             Some((0, body)) => body,
-            Some(_) => return Err(CdrError::BadString),
+            Some(_) => return Err(CdrError::BadString(field)),
         };
         std::str::from_utf8(body)
             .map(str::to_owned)
-            .map_err(|_| CdrError::BadString)
+            .map_err(|_| CdrError::BadString(field))
     }
 }
 
 /// Decodes a CDR-serialized LaserScan (with its 4-byte encapsulation header).
 /// Trailing bytes after the intensities are ignored (CDR pads to 4 or 8).
 pub fn decode_laser_scan(data: &[u8]) -> Result<LaserScanMsg, CdrError> {
-    if data.len() < 4 {
-        return Err(CdrError::NoHeader(data.len()));
-    }
-    let little = match (data[0], data[1]) {
-        (0, 1) => true,
-        (0, 0) => false,
-        (a, b) => return Err(CdrError::Encapsulation(a, b)),
-    };
-    let mut r = Reader {
-        buf: &data[4..],
-        pos: 0,
-        little,
-    };
+    let mut r = Reader::open(data)?;
     let sec = r.u32("header.stamp.sec")? as i32;
     let nanosec = r.u32("header.stamp.nanosec")?;
     let frame_id = r.string("header.frame_id")?;
@@ -191,25 +208,65 @@ pub fn decode_laser_scan(data: &[u8]) -> Result<LaserScanMsg, CdrError> {
     })
 }
 
-/// Encodes a LaserScan as CDR (little- or big-endian), header included: the
-/// inverse of [`decode_laser_scan`], for writing test bags.
-pub fn encode_laser_scan(msg: &LaserScanMsg, little_endian: bool) -> Vec<u8> {
-    let mut out = vec![0u8, u8::from(little_endian), 0, 0];
-    let put = |out: &mut Vec<u8>, v: u32| {
-        while !(out.len() - 4).is_multiple_of(4) {
-            out.push(0);
+/// Builds a CDR payload (encapsulation header first); primitives are aligned
+/// to their size from the payload start, as [`Reader`] expects.
+pub(super) struct Writer {
+    out: Vec<u8>,
+    little: bool,
+}
+
+impl Writer {
+    pub(super) fn new(little: bool) -> Writer {
+        Writer {
+            out: vec![0u8, u8::from(little), 0, 0],
+            little,
         }
-        out.extend_from_slice(&if little_endian {
+    }
+
+    fn align(&mut self, a: usize) {
+        while !(self.out.len() - 4).is_multiple_of(a) {
+            self.out.push(0);
+        }
+    }
+
+    pub(super) fn u32(&mut self, v: u32) {
+        self.align(4);
+        let b = if self.little {
             v.to_le_bytes()
         } else {
             v.to_be_bytes()
-        });
-    };
-    put(&mut out, msg.sec as u32);
-    put(&mut out, msg.nanosec);
-    put(&mut out, msg.frame_id.len() as u32 + 1);
-    out.extend_from_slice(msg.frame_id.as_bytes());
-    out.push(0);
+        };
+        self.out.extend_from_slice(&b);
+    }
+
+    pub(super) fn f64(&mut self, v: f64) {
+        self.align(8);
+        let b = if self.little {
+            v.to_bits().to_le_bytes()
+        } else {
+            v.to_bits().to_be_bytes()
+        };
+        self.out.extend_from_slice(&b);
+    }
+
+    pub(super) fn string(&mut self, s: &str) {
+        self.u32(s.len() as u32 + 1);
+        self.out.extend_from_slice(s.as_bytes());
+        self.out.push(0);
+    }
+
+    pub(super) fn finish(self) -> Vec<u8> {
+        self.out
+    }
+}
+
+/// Encodes a LaserScan as CDR (little- or big-endian), header included: the
+/// inverse of [`decode_laser_scan`], for writing test bags.
+pub fn encode_laser_scan(msg: &LaserScanMsg, little_endian: bool) -> Vec<u8> {
+    let mut w = Writer::new(little_endian);
+    w.u32(msg.sec as u32);
+    w.u32(msg.nanosec);
+    w.string(&msg.frame_id);
     for v in [
         msg.angle_min,
         msg.angle_max,
@@ -219,15 +276,15 @@ pub fn encode_laser_scan(msg: &LaserScanMsg, little_endian: bool) -> Vec<u8> {
         msg.range_min,
         msg.range_max,
     ] {
-        put(&mut out, v.to_bits());
+        w.u32(v.to_bits());
     }
     for seq in [&msg.ranges, &msg.intensities] {
-        put(&mut out, seq.len() as u32);
+        w.u32(seq.len() as u32);
         for v in seq {
-            put(&mut out, v.to_bits());
+            w.u32(v.to_bits());
         }
     }
-    out
+    w.finish()
 }
 
 #[cfg(test)]
@@ -316,6 +373,9 @@ mod tests {
         assert_eq!(decode_laser_scan(&b), Err(CdrError::Encapsulation(0, 7)));
         let mut b = encode_laser_scan(&sample("x"), true);
         b[4 + 8 + 4 + 1] = b'!'; // overwrite the NUL
-        assert_eq!(decode_laser_scan(&b), Err(CdrError::BadString));
+        assert_eq!(
+            decode_laser_scan(&b),
+            Err(CdrError::BadString("header.frame_id"))
+        );
     }
 }

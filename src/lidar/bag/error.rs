@@ -118,6 +118,51 @@ pub enum BagError {
         /// The LaserScan topics present.
         available: Vec<String>,
     },
+    /// `--odom-topic` names no `nav_msgs/msg/Odometry` topic of the bag.
+    #[error(
+        "{}: no nav_msgs/msg/Odometry topic `{topic}` (topics: {})", path.display(), list(topics)
+    )]
+    NoOdometryTopic {
+        /// The bag.
+        path: PathBuf,
+        /// The topic asked for.
+        topic: String,
+        /// `topic (type)` of every topic seen.
+        topics: Vec<String>,
+    },
+    /// Several Odometry topics and no `--odom-topic`.
+    #[error(
+        "{}: several nav_msgs/msg/Odometry topics, pick one with --odom-topic: {}",
+        path.display(), list(topics)
+    )]
+    AmbiguousOdometryTopic {
+        /// The bag.
+        path: PathBuf,
+        /// The Odometry topics.
+        topics: Vec<String>,
+    },
+    /// An Odometry message decodes but is not a usable pose.
+    #[error("{}: topic {topic}, message {index}: {reason}", path.display())]
+    BadOdometry {
+        /// The bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Index of the message on its topic (0-based).
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The bag writer could not write (see the source).
+    #[error("{}: cannot write the bag: {what}", path.display())]
+    Write {
+        /// The bag directory or file.
+        path: PathBuf,
+        /// What was being written.
+        what: String,
+        /// The I/O or MCAP error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// `--topic` given for a CARMEN log.
     #[error("{}: a CARMEN log has no topics; drop --topic `{topic}`", path.display())]
     TopicOnCarmen {
@@ -126,7 +171,7 @@ pub enum BagError {
         /// The topic given.
         topic: String,
     },
-    /// A LaserScan message does not decode.
+    /// A LaserScan or Odometry message does not decode.
     #[error("{}: topic {topic}, message {index}", path.display())]
     BadMessage {
         /// The bag.

@@ -3,7 +3,9 @@
 
 use super::cdr::LaserScanMsg;
 use super::format::{ScanFormat, detect_format};
+use super::mcap_read::Decode;
 use super::mcap_read::read_mcap_file;
+use super::odom::{OdomSample, OdometryMsg};
 use super::{BagError, CarmenOptions, read_carmen};
 use crate::lidar::Scan;
 use serde::Serialize;
@@ -97,9 +99,13 @@ impl<'a> From<&'a LaserScanMsg> for RawLayout<'a> {
 pub(crate) struct TopicAcc {
     pub type_name: String,
     laser: bool,
+    odometry: bool,
     count: usize,
     stamps: Option<[f64; 2]>,
     scans: Vec<(f64, Scan)>,
+    odom: Vec<OdomSample>,
+    /// `(frame_id, child_frame_id)` of the first odometry message.
+    odom_frames: Option<(String, String)>,
     layout: Option<BeamLayout>,
     last_key: Option<(usize, u64, u64)>,
 }
@@ -119,16 +125,43 @@ impl TopicAcc {
         TopicAcc {
             type_name: type_name.to_owned(),
             laser,
+            odometry: false,
             count: 0,
             stamps: None,
             scans: Vec::new(),
+            odom: Vec::new(),
+            odom_frames: None,
             layout: None,
             last_key: None,
         }
     }
 
+    /// An accumulator for a `nav_msgs/msg/Odometry` topic.
+    pub fn new_odometry(type_name: &str) -> TopicAcc {
+        TopicAcc {
+            odometry: true,
+            ..TopicAcc::new(type_name, false)
+        }
+    }
+
     pub fn is_laser_scan(&self) -> bool {
         self.laser
+    }
+
+    pub fn is_odometry(&self) -> bool {
+        self.odometry
+    }
+
+    pub fn add_odom(&mut self, msg: &OdometryMsg, sample: OdomSample) {
+        self.count_other(sample.stamp);
+        self.odom_frames
+            .get_or_insert_with(|| (msg.frame_id.clone(), msg.child_frame_id.clone()));
+        self.odom.push(sample);
+    }
+
+    /// The odometry samples and the first message's frames.
+    pub fn into_odometry(self) -> (Vec<OdomSample>, Option<(String, String)>) {
+        (self.odom, self.odom_frames)
     }
 
     pub fn count(&self) -> usize {
@@ -200,7 +233,7 @@ pub fn describe_scans(path: &Path, topic: Option<&str>) -> Result<ScansReport, B
         ScanFormat::Mcap(files) => {
             let mut topics: BTreeMap<String, TopicAcc> = BTreeMap::new();
             for f in &files {
-                read_mcap_file(f, topic, &mut topics)?;
+                read_mcap_file(f, Decode::scans(topic), &mut topics)?;
             }
             if let Some(t) = topic
                 && !topics.get(t).is_some_and(TopicAcc::is_laser_scan)

@@ -4,6 +4,7 @@ use super::BagError;
 use super::cdr::{LaserScanMsg, decode_laser_scan};
 use super::format::{ScanFormat, detect_format};
 use super::info::{TopicAcc, TopicInfo};
+use super::odom::{ODOMETRY_TYPE, OdomSample, decode_odometry};
 use crate::lidar::Scan;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
@@ -34,20 +35,23 @@ pub struct BagScans {
 /// and several are an error listing them. ROS 1 bags, sqlite3 bags, CARMEN logs
 /// and corrupt files are clear errors.
 pub fn read_bag(path: &Path, topic: Option<&str>) -> Result<BagScans, BagError> {
-    let files = match detect_format(path)? {
-        ScanFormat::Mcap(files) => files,
-        ScanFormat::Carmen => {
-            return Err(BagError::UnknownFormat {
-                path: path.to_path_buf(),
-                what: "it is a CARMEN log, not a bag".into(),
-            });
-        }
-    };
+    let files = mcap_files(path)?;
     let mut topics: BTreeMap<String, TopicAcc> = BTreeMap::new();
     for f in &files {
-        read_mcap_file(f, topic, &mut topics)?;
+        read_mcap_file(f, Decode::scans(topic), &mut topics)?;
     }
     choose_topic(path, topic, topics)
+}
+
+/// The MCAP files of a bag path (a rosbag2 directory or one `.mcap`).
+pub(super) fn mcap_files(path: &Path) -> Result<Vec<std::path::PathBuf>, BagError> {
+    match detect_format(path)? {
+        ScanFormat::Mcap(files) => Ok(files),
+        ScanFormat::Carmen => Err(BagError::UnknownFormat {
+            path: path.to_path_buf(),
+            what: "it is a CARMEN log, not a bag".into(),
+        }),
+    }
 }
 
 /// [`read_bag`] on one MCAP file's bytes from `reader` (streamed, never held
@@ -58,16 +62,17 @@ pub fn read_mcap_reader(
     topic: Option<&str>,
 ) -> Result<BagScans, BagError> {
     let mut topics: BTreeMap<String, TopicAcc> = BTreeMap::new();
-    read_mcap_stream(path, reader, topic, &mut topics)?;
+    read_mcap_stream(path, reader, Decode::scans(topic), &mut topics)?;
     choose_topic(path, topic, topics)
 }
 
 /// The scans of the requested (or only) LaserScan topic.
-fn choose_topic(
+pub(super) fn choose_topic(
     path: &Path,
     topic: Option<&str>,
-    mut topics: BTreeMap<String, TopicAcc>,
+    topics: BTreeMap<String, TopicAcc>,
 ) -> Result<BagScans, BagError> {
+    let mut topics = topics;
     let laser: Vec<String> = topics
         .iter()
         .filter(|(_, t)| t.is_laser_scan())
@@ -114,15 +119,59 @@ fn choose_topic(
     })
 }
 
-/// Streams one `.mcap` file into the per-topic accumulators. Only LaserScan
-/// topics (all of them, or just `only`) are decoded; the others are counted.
+/// Which topics of a kind one pass decodes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Want<'a> {
+    /// None: the messages are only counted.
+    Nothing,
+    /// Every topic of the kind.
+    All,
+    /// This topic only.
+    Only(&'a str),
+}
+
+impl Want<'_> {
+    fn wants(&self, topic: &str) -> bool {
+        match self {
+            Want::Nothing => false,
+            Want::All => true,
+            Want::Only(t) => *t == topic,
+        }
+    }
+
+    /// `Some(t)` → that topic, `None` → every topic of the kind.
+    pub(super) fn from_option(topic: Option<&str>) -> Want<'_> {
+        topic.map_or(Want::All, Want::Only)
+    }
+}
+
+/// What one pass over a bag decodes: LaserScan and Odometry topics; every
+/// other message is only counted.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Decode<'a> {
+    pub scans: Want<'a>,
+    pub odometry: Want<'a>,
+}
+
+impl<'a> Decode<'a> {
+    /// The scans of `topic` (or of every LaserScan topic), no odometry.
+    pub(super) fn scans(topic: Option<&'a str>) -> Decode<'a> {
+        Decode {
+            scans: Want::from_option(topic),
+            odometry: Want::Nothing,
+        }
+    }
+}
+
+/// Streams one `.mcap` file into the per-topic accumulators, decoding what
+/// `decode` asks for and counting the rest.
 pub(super) fn read_mcap_file(
     path: &Path,
-    only: Option<&str>,
+    decode: Decode,
     topics: &mut BTreeMap<String, TopicAcc>,
 ) -> Result<(), BagError> {
     let file = std::fs::File::open(path).map_err(|e| BagError::io(path, e))?;
-    read_mcap_stream(path, BufReader::new(file), only, topics)
+    read_mcap_stream(path, BufReader::new(file), decode, topics)
 }
 
 /// [`read_mcap_file`] on any byte stream; `path` names it in errors.
@@ -135,7 +184,7 @@ pub(super) fn read_mcap_file(
 fn read_mcap_stream(
     path: &Path,
     mut reader: impl Read,
-    only: Option<&str>,
+    decode: Decode,
     topics: &mut BTreeMap<String, TopicAcc>,
 ) -> Result<(), BagError> {
     let opts = LinearReaderOptions::default()
@@ -181,7 +230,7 @@ fn read_mcap_stream(
                         what,
                     })?;
                 if let Some((ch, log_time, payload)) = m {
-                    on_message(path, ch, log_time, payload, only, topics)?;
+                    on_message(path, ch, log_time, payload, decode, topics)?;
                     messages += 1;
                 }
                 continue;
@@ -200,27 +249,50 @@ fn read_mcap_stream(
     Ok(())
 }
 
-/// One message of the bag: counted, and decoded when it is a LaserScan of the
-/// topic asked for.
+/// One message of the bag: counted, and decoded when it is a LaserScan or an
+/// Odometry of a topic asked for.
 fn on_message(
     path: &Path,
     ch: &ChannelInfo,
     log_time_ns: u64,
     data: &[u8],
-    only: Option<&str>,
+    decode: Decode,
     topics: &mut BTreeMap<String, TopicAcc>,
 ) -> Result<(), BagError> {
     let type_name = ch.schema_name.as_deref().unwrap_or("(no schema)");
-    let is_scan = is_laser_scan_type(type_name) && ch.message_encoding == "cdr";
-    let acc = topics
-        .entry(ch.topic.clone())
-        .or_insert_with(|| TopicAcc::new(type_name, is_scan));
+    let cdr = ch.message_encoding == "cdr";
+    let is_scan = is_laser_scan_type(type_name) && cdr;
+    let is_odom = is_odometry_type(type_name) && cdr;
+    let acc = topics.entry(ch.topic.clone()).or_insert_with(|| {
+        if is_odom {
+            TopicAcc::new_odometry(type_name)
+        } else {
+            TopicAcc::new(type_name, is_scan)
+        }
+    });
     let log_time = log_time_ns as f64 * 1e-9;
-    if !is_scan || only.is_some_and(|t| t != ch.topic) {
+    let index = acc.count();
+    if is_odom && decode.odometry.wants(&ch.topic) {
+        let msg = decode_odometry(data).map_err(|source| BagError::BadMessage {
+            path: path.to_path_buf(),
+            topic: ch.topic.clone(),
+            index,
+            source,
+        })?;
+        let sample =
+            OdomSample::from_msg(&msg, log_time).map_err(|reason| BagError::BadOdometry {
+                path: path.to_path_buf(),
+                topic: ch.topic.clone(),
+                index,
+                reason,
+            })?;
+        acc.add_odom(&msg, sample);
+        return Ok(());
+    }
+    if !is_scan || !decode.scans.wants(&ch.topic) {
         acc.count_other(log_time);
         return Ok(());
     }
-    let index = acc.count();
     let msg = decode_laser_scan(data).map_err(|source| BagError::BadMessage {
         path: path.to_path_buf(),
         topic: ch.topic.clone(),
@@ -404,6 +476,11 @@ impl<'a> Fields<'a> {
 /// rosbag2 writes `sensor_msgs/msg/LaserScan`; some converters drop the `msg/`.
 fn is_laser_scan_type(name: &str) -> bool {
     name == LASER_SCAN_TYPE || name == "sensor_msgs/LaserScan"
+}
+
+/// As [`is_laser_scan_type`], for `nav_msgs/msg/Odometry`.
+fn is_odometry_type(name: &str) -> bool {
+    name == ODOMETRY_TYPE || name == "nav_msgs/Odometry"
 }
 
 /// Turns a decoded LaserScan into a stamped [`Scan`]: beam `i` at

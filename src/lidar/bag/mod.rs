@@ -1,5 +1,7 @@
 //! `lidar::bag`: real scans in. ROS 2 bags (rosbag2, MCAP storage) of
-//! `sensor_msgs/msg/LaserScan` and CARMEN logs become time-stamped [`Scan`]s.
+//! `sensor_msgs/msg/LaserScan` and CARMEN logs become time-stamped [`Scan`]s;
+//! a bag's `nav_msgs/msg/Odometry` becomes [`OdomSample`]s
+//! ([`read_bag_odometry`], or [`read_bag_with_odometry`] in one pass).
 //!
 //! Path → [`detect_format`] → [`read_bag`] (MCAP) or [`read_carmen`] (CARMEN) →
 //! `Vec<(stamp, Scan)>`; [`read_timed_scans`] does either, [`describe_scans`]
@@ -25,6 +27,8 @@ mod error;
 mod format;
 mod info;
 mod mcap_read;
+mod odom;
+mod odom_read;
 
 pub use cdr::{CdrError, LaserScanMsg, decode_laser_scan, encode_laser_scan};
 pub use error::BagError;
@@ -34,6 +38,10 @@ pub(crate) use info::{RawLayout, TopicAcc};
 pub use mcap_read::{
     BagScans, LASER_SCAN_TYPE, MAX_RECORD_BYTES, read_bag, read_mcap_reader, scan_from_msg,
 };
+pub use odom::{
+    ODOMETRY_TYPE, OdomSample, OdometryMsg, decode_odometry, encode_odometry, split_stamp,
+};
+pub use odom_read::{BagOdometry, BagRecording, read_bag_odometry, read_bag_with_odometry};
 
 pub use super::carmen::{CarmenLog, CarmenOptions, CarmenScan, OdomRecord, read_carmen};
 
