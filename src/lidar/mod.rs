@@ -15,7 +15,7 @@ mod simulate;
 mod source;
 pub mod stations;
 
-pub use bag::{BagError, BagScans, read_bag, read_timed_scans};
+pub use bag::{BagError, BagScans, OdomSample, read_bag, read_timed_scans};
 pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
 pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};

@@ -2,6 +2,7 @@
 //! `sensor_msgs/msg/LaserScan` and CARMEN logs become time-stamped [`Scan`]s;
 //! a bag's `nav_msgs/msg/Odometry` becomes [`OdomSample`]s
 //! ([`read_bag_odometry`], or [`read_bag_with_odometry`] in one pass).
+//! [`BagWriter`] writes rosbag2 bags (the simulated drive, tests).
 //!
 //! Path → [`detect_format`] → [`read_bag`] (MCAP) or [`read_carmen`] (CARMEN) →
 //! `Vec<(stamp, Scan)>`; [`read_timed_scans`] does either, [`describe_scans`]
@@ -27,8 +28,10 @@ mod error;
 mod format;
 mod info;
 mod mcap_read;
+mod msgdefs;
 mod odom;
 mod odom_read;
+mod write;
 
 pub use cdr::{CdrError, LaserScanMsg, decode_laser_scan, encode_laser_scan};
 pub use error::BagError;
@@ -38,10 +41,12 @@ pub(crate) use info::{RawLayout, TopicAcc};
 pub use mcap_read::{
     BagScans, LASER_SCAN_TYPE, MAX_RECORD_BYTES, read_bag, read_mcap_reader, scan_from_msg,
 };
+pub use msgdefs::{laser_scan_definition, odometry_definition};
 pub use odom::{
     ODOMETRY_TYPE, OdomSample, OdometryMsg, decode_odometry, encode_odometry, split_stamp,
 };
 pub use odom_read::{BagOdometry, BagRecording, read_bag_odometry, read_bag_with_odometry};
+pub use write::{BagTopic, BagWriter, BagWritten};
 
 pub use super::carmen::{CarmenLog, CarmenOptions, CarmenScan, OdomRecord, read_carmen};
 
