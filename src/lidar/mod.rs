@@ -10,6 +10,7 @@ pub mod bag;
 mod carmen;
 mod clutter;
 mod csv;
+pub mod drive;
 mod scan;
 mod simulate;
 mod source;

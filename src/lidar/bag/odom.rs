@@ -132,13 +132,17 @@ fn planar_block(m: &[f64; 36]) -> [[f64; 3]; 3] {
     c
 }
 
-/// Seconds → (sec, nanosec) as `builtin_interfaces/Time` holds them (nanosec
-/// in `0..1e9`, rounded to the nearest nanosecond).
+/// Seconds → (sec, nanosec) as `builtin_interfaces/Time` holds them: the
+/// nanosecond nearest to `t` (whole seconds split off first, so an epoch
+/// stamp keeps its fraction exact), nanosec in `0..1e9`.
 pub fn split_stamp(t: f64) -> (i32, u32) {
-    let ns = (t * 1e9).round();
-    let sec = (ns / 1e9).floor();
-    let nanosec = (ns - sec * 1e9).clamp(0.0, 999_999_999.0);
-    (sec as i32, nanosec as u32)
+    let sec = t.floor();
+    let ns = ((t - sec) * 1e9).round();
+    if ns >= 1e9 {
+        (sec as i32 + 1, 0)
+    } else {
+        (sec as i32, ns as u32)
+    }
 }
 
 /// Decodes a CDR-serialized Odometry (with its 4-byte encapsulation header).
