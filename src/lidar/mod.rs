@@ -10,12 +10,13 @@ pub mod bag;
 mod carmen;
 mod clutter;
 mod csv;
+pub mod drive;
 mod scan;
 mod simulate;
 mod source;
 pub mod stations;
 
-pub use bag::{BagError, BagScans, read_bag, read_timed_scans};
+pub use bag::{BagError, BagScans, OdomSample, read_bag, read_timed_scans};
 pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
 pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv, write_scan_csv};
 pub use scan::{Scan, ScanError};
