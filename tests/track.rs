@@ -302,3 +302,121 @@ fn the_schedule_puts_each_tasks_walls_after_its_station_time() {
     assert_eq!(s.step_at(10.1), 1);
     assert_eq!(s.step_at(31.0), 3);
 }
+
+/// Per-scan errors of a tracked drive against its truth: position (mm),
+/// heading (degrees), and the status counts.
+struct DriveErrors {
+    position_mm: Vec<f64>,
+    heading_deg: Vec<f64>,
+    ok: usize,
+    weak: usize,
+    degraded: usize,
+    lost: usize,
+}
+
+fn drive_errors(points: &[TrackPoint], truth: &[(f64, Pose)]) -> DriveErrors {
+    let mut e = DriveErrors {
+        position_mm: Vec::new(),
+        heading_deg: Vec::new(),
+        ok: 0,
+        weak: 0,
+        degraded: 0,
+        lost: 0,
+    };
+    for (p, (_, t)) in points.iter().zip(truth) {
+        match p.status {
+            ScanStatus::Ok => e.ok += 1,
+            ScanStatus::Weak => e.weak += 1,
+            ScanStatus::Degraded => e.degraded += 1,
+            ScanStatus::Lost => e.lost += 1,
+        }
+        if let Some((x, y, th)) = error_mm(p, t) {
+            e.position_mm.push(x.hypot(y));
+            e.heading_deg.push(th.abs());
+        }
+    }
+    e.position_mm.sort_by(f64::total_cmp);
+    e.heading_deg.sort_by(f64::total_cmp);
+    e
+}
+
+fn quantile(v: &[f64], q: f64) -> f64 {
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+#[test]
+fn the_demo_floor_driven_is_tracked_at_every_scan() {
+    use plansight::lidar::drive::{DriveParams, simulate_drive};
+    use plansight::track::track_scans;
+    let project = demo();
+    let drive = simulate_drive(&project, &DriveParams::default(), 1).unwrap();
+    let schedule = SceneSchedule::from_stations(&project, &drive.stations).unwrap();
+    let params = TrackParams::new(&project);
+    let mut tracker = Tracker::new(&project, params, &project.tasks[0].planned, (0.3, 0.1));
+    let points = track_scans(
+        &mut tracker,
+        drive.scans(),
+        Some(&drive.odometry),
+        &schedule,
+        |_| {},
+    )
+    .unwrap();
+    // The schedule builds task k's walls from its station time, mid-stop; the
+    // crew puts them up a little later: then the tracker expects walls not yet there.
+    let early = (drive.truth.iter().zip(&drive.scene_step))
+        .filter(|((t, _), s)| schedule.step_at(*t) != **s)
+        .count();
+    assert!(early > 0);
+    let e = drive_errors(&points, &drive.truth);
+    let n = points.len();
+    eprintln!(
+        "demo drive: {n} scans, OK {} WEAK {} DEGRADED {} LOST {}; position median {:.2} p95 {:.2} max {:.2} mm; heading median {:.4}°",
+        e.ok,
+        e.weak,
+        e.degraded,
+        e.lost,
+        quantile(&e.position_mm, 0.5),
+        quantile(&e.position_mm, 0.95),
+        e.position_mm.last().unwrap(),
+        quantile(&e.heading_deg, 0.5)
+    );
+    let mut nees = Vec::new();
+    for (p, (_, t)) in points.iter().zip(&drive.truth) {
+        if let (Some(q), Some(c)) = (&p.pose, &p.covariance) {
+            let e = nalgebra::Vector3::new(
+                q.x - t.translation.x,
+                q.y - t.translation.y,
+                wrap_angle(q.theta - t.rotation.angle()),
+            );
+            let m = nalgebra::Matrix3::from_fn(|i, j| c[i][j]);
+            if let Some(mi) = m.try_inverse() {
+                nees.push((e.transpose() * mi * e)[0]);
+            }
+        }
+    }
+    nees.sort_by(f64::total_cmp);
+    let nees_mean = nees.iter().sum::<f64>() / nees.len() as f64;
+    eprintln!(
+        "NEES mean {nees_mean:.2} median {:.2} p95 {:.2}",
+        quantile(&nees, 0.5),
+        quantile(&nees, 0.95)
+    );
+    // The reported covariance covers the error: NEES near its 3 degrees of freedom.
+    assert!((2.0..=4.5).contains(&nees_mean), "NEES {nees_mean:.2}");
+    for p in points
+        .iter()
+        .filter(|p| p.status != ScanStatus::Ok)
+        .take(10)
+    {
+        eprintln!(
+            "  {:.1} s {:?} step {}: {:?}",
+            p.time, p.status, p.step, p.reasons
+        );
+    }
+    assert_eq!(e.lost, 0);
+    assert!(e.ok * 100 >= 99 * n, "{} of {n} scans OK", e.ok);
+    assert!(quantile(&e.position_mm, 0.5) <= 2.0);
+    assert!(quantile(&e.position_mm, 0.95) <= 6.0);
+    assert!(*e.position_mm.last().unwrap() <= 20.0);
+    assert!(quantile(&e.heading_deg, 0.5) <= 0.05);
+}

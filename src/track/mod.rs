@@ -28,6 +28,7 @@ pub use schedule::SceneSchedule;
 
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::Scan;
+use crate::lidar::bag::OdomSample;
 use crate::pipeline::{PreparedScene, ScanEstimate, ScanStatus, StationParams, rows};
 use crate::sequence::Project;
 use motion::{increment, unmeasured_directions};
@@ -309,11 +310,15 @@ impl<'p> Tracker<'p> {
         };
         let filter = self.filter.as_ref().expect("a filter while tracking");
         let d2 = filter.distance2(&z.pose, &z.covariance);
-        if d2 > self.params.gate {
+        if d2 > self.params.gate && self.contradicts(filter, &z.pose) {
             return self.relocalize(z, d2, time, odom, reasons);
         }
+        // Outside the gate by less than the placement tolerance: the scan's
+        // covariance was too small (innovations have heavier tails than χ²);
+        // down-weight it to the gate rather than trust or drop it.
+        let inflate = (d2 / self.params.gate).max(1.0);
         let f = self.filter.as_mut().expect("checked");
-        f.update(&z.pose, &z.covariance);
+        f.update(&z.pose, &(z.covariance * inflate));
         self.lost = false;
         self.candidate = None;
         let partial = unmeasured_directions(&z.covariance) > 0;
@@ -331,6 +336,16 @@ impl<'p> Tracker<'p> {
             reasons.push("the scan fixes only part of the pose; the rest is odometry".into());
         }
         (status, reasons)
+    }
+
+    /// Whether a scan's pose outside the gate is also far from the track in
+    /// absolute terms: beyond the placement tolerance in position or heading.
+    fn contradicts(&self, filter: &MotionFilter, z: &Pose) -> bool {
+        let tol = &self.project.tolerance;
+        let p = filter.pose();
+        let dp = (z.translation.vector - p.translation.vector).norm();
+        let dth = crate::geom::wrap_angle(z.rotation.angle() - p.rotation.angle()).abs();
+        self.lost || dp > tol.position_mm / 1000.0 || dth > tol.heading_deg.to_radians()
     }
 
     /// No pose from the scan: dead reckoning, WEAK until it is too uncertain.
@@ -445,4 +460,49 @@ impl<'p> Tracker<'p> {
 /// True when every concern is about a direction the walls leave open.
 fn only_unconstrained(reasons: &[String]) -> bool {
     !reasons.is_empty() && reasons.iter().all(|r| r.contains("unconstrained"))
+}
+
+/// The odometry pose at `time`, interpolated between the two samples around
+/// it (`samples` sorted by stamp); `None` outside them (beyond 0.5 s of
+/// either end, or across a gap longer than 1 s: no odometry then).
+pub fn odometry_at(samples: &[OdomSample], time: f64) -> Option<Pose> {
+    const EDGE_S: f64 = 0.5;
+    const GAP_S: f64 = 1.0;
+    let i = samples.partition_point(|s| s.stamp < time);
+    let (a, b) = match (i.checked_sub(1).map(|j| &samples[j]), samples.get(i)) {
+        (Some(a), Some(b)) => (a, b),
+        (Some(a), None) => return (time - a.stamp <= EDGE_S).then_some(a.pose),
+        (None, Some(b)) => return (b.stamp - time <= EDGE_S).then_some(b.pose),
+        (None, None) => return None,
+    };
+    let span = b.stamp - a.stamp;
+    if span > GAP_S {
+        return None;
+    }
+    let f = if span > 0.0 {
+        (time - a.stamp) / span
+    } else {
+        1.0
+    };
+    let u = increment(&a.pose, &b.pose) * f;
+    Some(a.pose * crate::geom::pose(u.x, u.y, u.z))
+}
+
+/// Tracks `scans` (time order) with `odometry` (when there is any) through
+/// the build `schedule`, calling `each` with every point as it is made.
+pub fn track_scans(
+    tracker: &mut Tracker,
+    scans: impl IntoIterator<Item = (f64, Scan)>,
+    odometry: Option<&[OdomSample]>,
+    schedule: &SceneSchedule,
+    mut each: impl FnMut(&TrackPoint),
+) -> Result<Vec<TrackPoint>, TrackError> {
+    let mut out = Vec::new();
+    for (t, scan) in scans {
+        let odom = odometry.and_then(|o| odometry_at(o, t));
+        let p = tracker.step(t, &scan, odom.as_ref(), schedule.step_at(t))?;
+        each(&p);
+        out.push(p);
+    }
+    Ok(out)
 }
