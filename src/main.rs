@@ -55,6 +55,9 @@ enum Command {
     /// List what a ROS 2 bag (MCAP) or CARMEN log holds: topics, message counts,
     /// rate, beam layout, range limits, intensity range.
     Scans(cli::scans::Args),
+    /// Track a driving robot: a pose at every scan of a ROS 2 bag, with its
+    /// odometry, against the walls standing then (exit 1 when a scan is LOST).
+    Track(cli::track::Args),
     /// Register two point clouds (`x,y` CSV), or a scan against model segments
     /// (`x0,y0,x1,y1` CSV), and time it: the pose maps SOURCE into TARGET's frame.
     Icp(cli::icp::Args),
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Command::Check(a) => cli::check::run(a),
         Command::Advise(a) => cli::advise::run(a),
         Command::Scans(a) => cli::scans::run(a),
+        Command::Track(a) => cli::track::run(a),
         Command::Icp(a) => cli::icp::run(a),
     };
     match result {

@@ -13,6 +13,7 @@ pub mod predict;
 pub mod run;
 pub mod scans;
 pub mod simulate;
+pub mod track;
 
 use anyhow::{Context, Result};
 use plansight::sequence::Project;

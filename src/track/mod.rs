@@ -21,10 +21,12 @@
 //!   scans agree on it.
 
 pub mod motion;
+mod output;
 mod schedule;
 
 pub use motion::{Motion, MotionFilter, OdometryModel};
-pub use schedule::SceneSchedule;
+pub use output::{ErrorSummary, TrackSummary, error_to_truth, read_tum, track_svg, tum_text};
+pub use schedule::{SceneSchedule, odometry_stops};
 
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::Scan;

@@ -1,5 +1,6 @@
 //! Which scene stands when: the build follows the robot's stations in time.
 
+use crate::lidar::bag::OdomSample;
 use crate::lidar::stations::StationTime;
 use crate::sequence::Project;
 
@@ -62,4 +63,37 @@ impl SceneSchedule {
     pub fn time_of(&self, k: usize) -> Option<f64> {
         self.times.get(k).copied()
     }
+}
+
+/// The robot's stops by its odometry: runs of at least `min_still_s` in
+/// which it moves less than 2 mm and 0.1° per second; each stop's
+/// `(start, end)` time.
+pub fn odometry_stops(samples: &[OdomSample], min_still_s: f64) -> Vec<(f64, f64)> {
+    const SPEED_MPS: f64 = 0.002;
+    const TURN_RAD_S: f64 = 0.1 * std::f64::consts::PI / 180.0;
+    let mut stops = Vec::new();
+    let mut start: Option<f64> = None;
+    for w in samples.windows(2) {
+        let dt = w[1].stamp - w[0].stamp;
+        let d = w[0].pose.inverse() * w[1].pose;
+        let still = dt > 0.0
+            && d.translation.vector.norm() <= SPEED_MPS * dt
+            && d.rotation.angle().abs() <= TURN_RAD_S * dt;
+        match (still, start) {
+            (true, None) => start = Some(w[0].stamp),
+            (false, Some(s)) => {
+                if w[0].stamp - s >= min_still_s {
+                    stops.push((s, w[0].stamp));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let (Some(s), Some(last)) = (start, samples.last())
+        && last.stamp - s >= min_still_s
+    {
+        stops.push((s, last.stamp));
+    }
+    stops
 }
