@@ -197,15 +197,14 @@ impl<'p> Tracker<'p> {
         let (_, _, scene) = self.prepared.as_ref().expect("prepared above");
         let lidar = &self.project.lidar;
         let prior = self.filter.as_ref().map(MotionFilter::pose);
-        let est = match (&prior, self.lost) {
-            // Lost: the whole reflector layout, walls from its fix.
-            (Some(p), true) => scene.estimate_from(scan, p, false, lidar, &self.station),
-            (Some(p), false) => scene.estimate(scan, p, lidar, &self.station),
-            (None, _) => {
-                let planned = self.planned(step);
-                scene.estimate_from(scan, &planned, false, lidar, &self.station)
-            }
-        };
+        let prior = prior.unwrap_or_else(|| self.planned(step));
+        // Around the prediction first (its reflector association falls back
+        // to the global search itself when the gated one explains too little);
+        // lost and without a pose there, the whole reflector layout.
+        let mut est = scene.estimate(scan, &prior, lidar, &self.station);
+        if self.lost && est.estimate.is_none() {
+            est = scene.estimate_from(scan, &prior, false, lidar, &self.station);
+        }
         let (status, reasons) = self.correct(&est, time, odom);
         self.update_pending();
         let mut point = self.point(time, step, status, reasons, &est, used_odometry);
