@@ -32,6 +32,10 @@
 //!   40 items 1.1, 160 items 0.91 (README "Accuracy and speed" has the
 //!   table);
 //! - `wall_model_build/*`: the lookup grid, once per scene state.
+//! - `track_step/*`: one scan of a driving robot (`track::Tracker::step`:
+//!   odometry prediction, the per-scan estimator on a `PreparedScene`, the
+//!   information-form update) on the demo floor at S8 (corridor, shell
+//!   closed), at 3,600 beams (0.1°) and 720 beams (0.5°).
 //!
 //! Run with `taskset -c 0 cargo bench --bench localize` (`--profile test`
 //! gives opt-level 2 without rebuilding the release dependencies). Times are on-CPU time
@@ -443,6 +447,48 @@ fn bench(c: &mut Criterion<CpuTime>) {
     bench_scan_to_scan_clutter(c, &seed, &demo);
     bench_model_build(c, &seed, &demo);
     bench_estimate_scan(c, &seed, &demo);
+    bench_track_step(c, &demo);
+}
+
+/// The tracker's step at scan rate: a robot standing at demo S8, one scan
+/// after another (each its own noise), odometry reporting no motion.
+fn bench_track_step(c: &mut Criterion<CpuTime>, demo: &Project) {
+    use plansight::track::{TrackParams, Tracker};
+    let mut g = c.benchmark_group("track_step");
+    g.sample_size(30)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    for (name, res) in [("demo_S8_3600", 0.1), ("demo_S8_720", 0.5)] {
+        let mut p = demo.clone();
+        p.lidar.angular_resolution_deg = res;
+        let k = p.task_index("S8").expect("S8");
+        let truth = draw_true_pose(&p.tasks[k].planned, 0.005, 0.2f64.to_radians(), 3);
+        let caster = SceneCaster::new(&p.scene_at(k));
+        let scans: Vec<Scan> = (0..16)
+            .map(|i| simulate_scan(&caster, &truth, &p.lidar, &SimParams::default(), i).scan)
+            .collect();
+        let mut tracker = Tracker::new(&p, TrackParams::new(&p), &truth, (0.01, 0.01));
+        let odom = Pose::identity();
+        let mut t = 0.0;
+        let first = tracker
+            .step(t, &scans[0], Some(&odom), k)
+            .expect("a scan of the model's size");
+        eprintln!(
+            "track_step/{name}: {} beams, {:?} {:?}",
+            scans[0].len(),
+            first.status,
+            first.reasons
+        );
+        let mut i = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                t += 0.1;
+                i += 1;
+                tracker.step(t, black_box(&scans[i % scans.len()]), Some(&odom), k)
+            })
+        });
+    }
+    g.finish();
 }
 
 /// The per-scan estimator that run, locate and eval call: reflectors, the
