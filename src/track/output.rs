@@ -219,12 +219,10 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
                     .set("text-anchor", "end"),
             );
     }
-    let sigma: Vec<(f64, f64)> = (points.iter())
-        .filter_map(|p| {
-            p.covariance
-                .map(|c| (x(p.time), y((c[0][0] + c[1][1]).sqrt() * 1000.0)))
-        })
-        .collect();
+    let sigma = column_max(
+        (points.iter()).filter_map(|p| p.covariance.map(|c| (x(p.time), (c[0][0] + c[1][1]).sqrt() * 1000.0))),
+        &y,
+    );
     let poly = |pts: &[(f64, f64)], colour: &str, width: f64| {
         let s: Vec<String> = pts.iter().map(|(a, b)| format!("{a:.1},{b:.1}")).collect();
         Polyline::new()
@@ -235,9 +233,10 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
     };
     let mut legend = Vec::new();
     if let Some(t) = truth {
-        let err: Vec<(f64, f64)> = (points.iter())
-            .filter_map(|p| error_to_truth(p, t).map(|(e, _)| (x(p.time), y(e * 1000.0))))
-            .collect();
+        let err = column_max(
+            (points.iter()).filter_map(|p| error_to_truth(p, t).map(|(e, _)| (x(p.time), e * 1000.0))),
+            &y,
+        );
         doc = doc.add(poly(&err, "#d62728", 0.8));
         legend.push(("#d62728", "position error against the truth"));
     }
@@ -245,21 +244,20 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
     doc = doc.add(poly(&sigma, "#1f77b4", 2.0));
     legend.push(("#1f77b4", "reported position 1σ (√(σx² + σy²))"));
     let band_y = top + plot_h + 6.0;
-    for p in points {
-        let colour = match p.status {
+    // One rectangle per run of scans with the same status.
+    let mut i = 0;
+    while i < points.len() {
+        let status = points[i].status;
+        let j = (i..points.len()).find(|&j| points[j].status != status).unwrap_or(points.len());
+        let colour = match status {
             ScanStatus::Ok => "#2ca02c",
             ScanStatus::Weak => "#ffbf00",
             ScanStatus::Degraded => "#ff7f0e",
             ScanStatus::Lost => "#d62728",
         };
-        doc = doc.add(
-            Rectangle::new()
-                .set("x", x(p.time))
-                .set("y", band_y)
-                .set("width", 1.5)
-                .set("height", band)
-                .set("fill", colour),
-        );
+        let (a, b) = (x(points[i].time), x(points[j - 1].time));
+        doc = doc.add(Rectangle::new().set("x", a).set("y", band_y).set("width", (b - a).max(1.5)).set("height", band).set("fill", colour));
+        i = j;
     }
     for (i, (c, label)) in legend.iter().enumerate() {
         let lx = left + 10.0 + i as f64 * 260.0;
@@ -323,4 +321,18 @@ fn nice_step(raw: f64) -> f64 {
         .map(|m| m * p)
         .find(|s| *s >= raw)
         .unwrap_or(10.0 * p)
+}
+
+/// The largest value per pixel column, plotted at `y` of it: a long drive
+/// keeps its spikes in a few hundred points.
+fn column_max(pts: impl Iterator<Item = (f64, f64)>, y: &impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for (px, v) in pts {
+        let col = px.round();
+        match out.last_mut() {
+            Some((c, m)) if *c == col => *m = m.max(v),
+            _ => out.push((col, v)),
+        }
+    }
+    out.into_iter().map(|(c, v)| (c, y(v))).collect()
 }
