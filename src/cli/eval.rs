@@ -2,7 +2,7 @@
 //! `eval::evaluate` with a progress bar, and its files.
 
 use super::example::materialize_example;
-use super::{Outcome, print_json, print_text, progress_bar, stem};
+use super::{Outcome, print_json, print_text, progress_bar, say, stem};
 use anyhow::{Context, Result, bail};
 use plansight::eval::{EvalParams, evaluate, render_table, write_eval};
 use plansight::sequence::Project;
@@ -126,7 +126,7 @@ pub fn run(a: Args) -> Result<Outcome> {
     } else {
         print_text(&render_table(&report))?;
         let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
-        println!("wrote {}", names.join(", "));
+        say!("wrote {}", names.join(", "))?;
     }
     Ok(Outcome::Ok)
 }

@@ -70,6 +70,15 @@ pub fn print_json(v: &impl serde::Serialize) -> Result<()> {
     Ok(())
 }
 
+/// `println!` that returns the error (a closed pipe: `plansight run | head`)
+/// instead of panicking.
+macro_rules! say {
+    ($($t:tt)*) => {
+        $crate::cli::print_text(&format!("{}\n", format_args!($($t)*)))
+    };
+}
+pub(crate) use say;
+
 /// Prints `s` as it is.
 pub fn print_text(s: &str) -> Result<()> {
     let mut out = std::io::stdout().lock();

@@ -1,8 +1,11 @@
 //! `plansight run`: files in, files out, around `plansight::pipeline::Runner`.
 
 use super::example::{materialize_example, simulator};
-use super::{Outcome, progress_bar, stem};
+use super::{Outcome, print_text, progress_bar, say, stem};
 use anyhow::{Context, Result, bail};
+use plansight::geom::Pose;
+use plansight::lidar::bag::{ScanFormat, detect_format, read_bag_with_odometry};
+use plansight::lidar::stations::select_scan_indices;
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
 use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
@@ -10,6 +13,7 @@ use plansight::report::{
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
+use plansight::track::{SceneSchedule, TrackParams, TrackSummary, Tracker, track_scans};
 use plansight::verify::Verdict;
 use std::fs::File;
 use std::io::BufWriter;
@@ -76,7 +80,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         None => materialize_example(&out)?,
     };
     let project = Project::load(&tasks)?;
-    let source = scan_source(&a, &project)?;
+    let (source, priors) = scan_source(&a, &project)?;
     // Opened before the run: a path that cannot be written fails now, not
     // after the last station.
     let mcap_path = a.mcap.clone().unwrap_or_else(|| out.join("run.mcap"));
@@ -92,7 +96,9 @@ pub fn run(a: Args) -> Result<Outcome> {
     let extra = plansight::pipeline::ExtraMethods {
         all_points: a.all_methods,
     };
-    let mut runner = Runner::new(&project, source, a.seed).with_extra(extra);
+    let mut runner = Runner::new(&project, source, a.seed)
+        .with_extra(extra)
+        .with_priors(priors);
     let log_path = out.join("run.jsonl");
     let records = step_all(&a, &project, &mut runner, &log_path, &header)?;
 
@@ -117,33 +123,84 @@ pub fn run(a: Args) -> Result<Outcome> {
         .map_err(|e| e.into_error())
         .with_context(|| format!("writing {}", mcap_path.display()))?;
     if !a.json {
-        println!("foxglove: {}", mcap_path.display());
+        say!("foxglove: {}", mcap_path.display())?;
     }
     Ok(Outcome::passed(
         report.stations.iter().all(|r| r.verdict == Verdict::Pass),
     ))
 }
 
-/// Where the scans come from: a CSV directory, a bag or log, or the simulator.
-fn scan_source(a: &Args, project: &Project) -> Result<ScanSource> {
+/// Where the scans come from: a CSV directory, a bag or log, or the simulator;
+/// with a bag that has odometry, also the tracked pose at each stop.
+fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Pose>>)> {
     Ok(match (&a.scans, &a.bag) {
         (Some(dir), _) => {
             if !dir.is_dir() {
                 bail!("--scans {}: not a directory", dir.display());
             }
-            ScanSource::CsvDir(dir.clone())
+            (ScanSource::CsvDir(dir.clone()), Vec::new())
         }
         (None, Some(bag)) => {
-            let timed = read_timed_scans(bag, a.topic.as_deref())?;
-            let ids: Vec<String> = project.tasks.iter().map(|t| t.id.clone()).collect();
             let by = match &a.stations {
                 Some(csv) => StationTiming::Csv(csv.clone()),
                 None => StationTiming::Stops(StopParams::default()),
             };
-            ScanSource::Given(scans_for_tasks(&timed, &ids, &by)?)
+            let ids: Vec<String> = project.tasks.iter().map(|t| t.id.clone()).collect();
+            if detect_format(bag)? == ScanFormat::Carmen {
+                let timed = read_timed_scans(bag, a.topic.as_deref())?;
+                return Ok((
+                    ScanSource::Given(scans_for_tasks(&timed, &ids, &by)?),
+                    Vec::new(),
+                ));
+            }
+            let rec = read_bag_with_odometry(bag, a.topic.as_deref(), None)?;
+            let scans = rec.scans.scans;
+            let at = select_scan_indices(&scans, &ids, &by)?;
+            let given = at.iter().map(|&i| scans[i].1.clone()).collect();
+            let priors = match &rec.odometry {
+                Some(o) => tracked_at_stops(a, project, scans, &o.samples, &at)?,
+                None => Vec::new(),
+            };
+            (ScanSource::Given(given), priors)
         }
-        (None, None) => simulator(project, (a.offset_mm, a.heading_deg))?,
+        (None, None) => (
+            simulator(project, (a.offset_mm, a.heading_deg))?,
+            Vec::new(),
+        ),
     })
+}
+
+/// Tracks the whole bag (`plansight track`'s tracker) and gives the tracked
+/// pose at each station's scan `at[k]` (`None` where LOST).
+fn tracked_at_stops(
+    a: &Args,
+    project: &Project,
+    scans: Vec<(f64, plansight::lidar::Scan)>,
+    odometry: &[plansight::lidar::OdomSample],
+    at: &[usize],
+) -> Result<Vec<Option<Pose>>> {
+    let schedule = SceneSchedule::from_times(at.iter().map(|&i| scans[i].0).collect());
+    let params = TrackParams::new(project);
+    let mut tracker = Tracker::new(project, params, &project.tasks[0].planned, (0.3, 0.1));
+    let n = scans.len();
+    let points = track_scans(&mut tracker, scans, Some(odometry), &schedule, |_| {})
+        .context("tracking the bag between the stations")?;
+    if !(a.quiet || a.json) {
+        let s = TrackSummary::of(&points, None);
+        say!(
+            "tracked {n} scans between the stations: {} OK, {} WEAK, {} DEGRADED, {} LOST",
+            s.ok,
+            s.weak,
+            s.degraded,
+            s.lost
+        )?;
+    }
+    Ok((at.iter())
+        .map(|&i| {
+            let p = points[i].pose.as_ref()?;
+            Some(plansight::geom::pose(p.x, p.y, p.theta))
+        })
+        .collect())
 }
 
 /// Steps through every station, appending each record to the run log; with
@@ -218,15 +275,15 @@ fn write_reports(
     )
     .with_context(|| format!("writing the HTML report in {}", out.display()))?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+        say!("{}", serde_json::to_string_pretty(report)?)?;
     } else {
-        print!("{}", summary_table(report));
-        println!(
+        print_text(&format!("{}", summary_table(report)))?;
+        say!(
             "reports: {}, {}, {}",
             json_path.display(),
             out.join("report.html").display(),
             out.join("run.jsonl").display()
-        );
+        )?;
     }
     Ok(())
 }

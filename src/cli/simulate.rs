@@ -2,8 +2,8 @@
 //! with `--drive` a robot driving the whole sequence: a rosbag2 of scans and
 //! wheel odometry, `stations.csv` and the truth as TUM.
 
-use super::Outcome;
 use super::example::simulator;
+use super::{Outcome, say};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::drive::{DriveBagTopics, DriveParams, simulate_drive, write_stations_csv};
 use plansight::lidar::write_scan_csv;
@@ -98,11 +98,11 @@ pub fn run(a: Args) -> Result<Outcome> {
         out.join("truth.json"),
         serde_json::to_string_pretty(&doc)? + "\n",
     )?;
-    println!(
+    say!(
         "wrote {} scans and truth.json to {}",
         project.tasks.len(),
         out.display()
-    );
+    )?;
     Ok(Outcome::Ok)
 }
 
@@ -140,7 +140,7 @@ fn drive(a: &Args, project: &Project) -> Result<Outcome> {
     drive
         .write_truth_tum(&tum)
         .with_context(|| format!("writing {}", tum.display()))?;
-    println!(
+    say!(
         "drove {} stations: {:.0} s, {:.1} m, {} scans, {} odometry samples in {:.1} s\n\
          wrote {} ({:.1} MB), {} and {}",
         project.tasks.len(),
@@ -153,7 +153,7 @@ fn drive(a: &Args, project: &Project) -> Result<Outcome> {
         written.bytes as f64 / 1e6,
         stations.display(),
         tum.display()
-    );
+    )?;
     Ok(Outcome::Ok)
 }
 

@@ -1,7 +1,7 @@
 //! `plansight track`: a pose at every scan of a bag, with its odometry,
 //! against the scene standing when each scan was taken.
 
-use super::{Outcome, print_json, progress_bar, stem};
+use super::{Outcome, print_json, print_text, progress_bar, say, stem};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::StationTiming;
 use plansight::lidar::StopParams;
@@ -107,16 +107,16 @@ pub fn run(a: Args) -> Result<Outcome> {
     if a.json {
         print_json(&summary)?;
     } else {
-        print!("{}", summary.render_text());
+        print_text(&format!("{}", summary.render_text()))?;
         if rec.odometry.is_none() {
-            println!("no odometry in the bag: constant velocity between scans");
+            say!("no odometry in the bag: constant velocity between scans")?;
         }
-        println!(
+        say!(
             "wrote {}, {}, {}",
             tum.display(),
             jsonl.display(),
             svg.display()
-        );
+        )?;
     }
     Ok(Outcome::passed(summary.lost == 0))
 }

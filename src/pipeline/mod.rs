@@ -47,6 +47,8 @@ pub struct Runner<'a> {
     flagged_walls: Vec<String>,
     malobal: Malobal,
     previous: Option<PreviousStation>,
+    /// Per task, the pose to localize from instead of the planned one.
+    priors: Vec<Option<Pose>>,
 }
 
 impl<'a> Runner<'a> {
@@ -61,7 +63,16 @@ impl<'a> Runner<'a> {
             flagged_walls: Vec::new(),
             malobal: Malobal::default(),
             previous: None,
+            priors: Vec::new(),
         }
+    }
+
+    /// Localize task k from `priors[k]` where given (e.g. the tracked pose of a
+    /// driving robot at its stop), else from the planned pose; the verdict is
+    /// still against the plan.
+    pub fn with_priors(mut self, priors: Vec<Option<Pose>>) -> Self {
+        self.priors = priors;
+        self
     }
 
     /// Also run the paper's all-points scan-to-scan methods (brute force is slow).
@@ -95,10 +106,16 @@ impl<'a> Runner<'a> {
         let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
         let (scan, scan_source, truth) = self.source.scan_for(project, self.seed, k)?;
 
+        let prior = self
+            .priors
+            .get(k)
+            .copied()
+            .flatten()
+            .unwrap_or(task.planned);
         let fix = localize_station(
             &drawing,
             &self.flagged_walls,
-            &task.planned,
+            &prior,
             lidar,
             &scan,
             self.previous.as_ref(),

@@ -220,7 +220,10 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
             );
     }
     let sigma = column_max(
-        (points.iter()).filter_map(|p| p.covariance.map(|c| (x(p.time), (c[0][0] + c[1][1]).sqrt() * 1000.0))),
+        (points.iter()).filter_map(|p| {
+            p.covariance
+                .map(|c| (x(p.time), (c[0][0] + c[1][1]).sqrt() * 1000.0))
+        }),
         &y,
     );
     let poly = |pts: &[(f64, f64)], colour: &str, width: f64| {
@@ -234,7 +237,8 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
     let mut legend = Vec::new();
     if let Some(t) = truth {
         let err = column_max(
-            (points.iter()).filter_map(|p| error_to_truth(p, t).map(|(e, _)| (x(p.time), e * 1000.0))),
+            (points.iter())
+                .filter_map(|p| error_to_truth(p, t).map(|(e, _)| (x(p.time), e * 1000.0))),
             &y,
         );
         doc = doc.add(poly(&err, "#d62728", 0.8));
@@ -248,7 +252,9 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
     let mut i = 0;
     while i < points.len() {
         let status = points[i].status;
-        let j = (i..points.len()).find(|&j| points[j].status != status).unwrap_or(points.len());
+        let j = (i..points.len())
+            .find(|&j| points[j].status != status)
+            .unwrap_or(points.len());
         let colour = match status {
             ScanStatus::Ok => "#2ca02c",
             ScanStatus::Weak => "#ffbf00",
@@ -256,7 +262,14 @@ pub fn track_svg(points: &[TrackPoint], truth: Option<&[(f64, Pose)]>) -> String
             ScanStatus::Lost => "#d62728",
         };
         let (a, b) = (x(points[i].time), x(points[j - 1].time));
-        doc = doc.add(Rectangle::new().set("x", a).set("y", band_y).set("width", (b - a).max(1.5)).set("height", band).set("fill", colour));
+        doc = doc.add(
+            Rectangle::new()
+                .set("x", a)
+                .set("y", band_y)
+                .set("width", (b - a).max(1.5))
+                .set("height", band)
+                .set("fill", colour),
+        );
         i = j;
     }
     for (i, (c, label)) in legend.iter().enumerate() {
