@@ -144,6 +144,64 @@ fn truth_keeps_the_speed_and_turn_rate_and_stops_are_still() {
 }
 
 #[test]
+fn legs_keep_clear_of_what_stands() {
+    let tmp = tempfile::tempdir().unwrap();
+    let project = coarse_demo(tmp.path());
+    let params = DriveParams::default();
+    let d = drive(&project, &params, 6);
+    let mut closest = f64::INFINITY;
+    let mut last_step = usize::MAX;
+    let mut segs = Vec::new();
+    for (i, (t, p)) in d.truth.iter().enumerate() {
+        if d.stops
+            .iter()
+            .any(|s| *t >= s.start - 2.0 && *t <= s.end + 2.0)
+        {
+            continue; // near a station the robot may stand close to a wall
+        }
+        if d.scene_step[i] != last_step {
+            last_step = d.scene_step[i];
+            let scene = project.scene_at(last_step);
+            segs = scene
+                .walls
+                .iter()
+                .map(|w| &w.geometry)
+                .chain(scene.fixed.iter().map(|f| &f.geometry))
+                .flat_map(|g| g.segments())
+                .collect();
+        }
+        let at = plansight::geom::Point::from(p.translation.vector);
+        let dist = segs
+            .iter()
+            .map(|s| s.distance(&at))
+            .fold(f64::INFINITY, f64::min);
+        closest = closest.min(dist);
+    }
+    // The route keeps 0.3 m (0.8 × that after pulling the grid path taut).
+    assert!(
+        closest >= 0.8 * params.clearance_m - 1e-9,
+        "{closest} m from a wall"
+    );
+}
+
+#[test]
+fn a_kidnap_moves_the_scans_not_the_odometry() {
+    let tmp = tempfile::tempdir().unwrap();
+    let project = coarse_demo(tmp.path());
+    let mut d = drive(&project, &DriveParams::default(), 8);
+    let odom = d.odometry.clone();
+    let (i, t) = (100, d.truth[100].0);
+    let before = d.truth[i].1;
+    d.kidnap(t, &plansight::geom::pose(2.0, 0.0, 0.0));
+    assert!((d.truth[i].1.translation.x - before.translation.x - 2.0).abs() < 1e-12);
+    assert_eq!(
+        d.truth[i - 1].1,
+        drive(&project, &DriveParams::default(), 8).truth[i - 1].1
+    );
+    assert_eq!(d.odometry, odom);
+}
+
+#[test]
 fn stations_csv_times_fall_in_the_stops_before_the_walls_go_up() {
     let tmp = tempfile::tempdir().unwrap();
     let project = coarse_demo(tmp.path());
@@ -199,7 +257,7 @@ fn the_scene_changes_when_each_tasks_walls_go_up() {
                 .ranges
                 .iter()
                 .zip(&after.ranges)
-                .filter(|(a, b)| !(a.is_nan() && b.is_nan()) && !((*a - *b).abs() < 0.05))
+                .filter(|(a, b)| a.is_nan() != b.is_nan() || (*a - *b).abs() >= 0.05)
                 .count();
             assert!(changed > 0, "task {k}: nothing new in view");
         }

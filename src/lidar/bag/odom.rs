@@ -132,12 +132,20 @@ fn planar_block(m: &[f64; 36]) -> [[f64; 3]; 3] {
     c
 }
 
-/// Seconds → (sec, nanosec) as `builtin_interfaces/Time` holds them: the
-/// nanosecond nearest to `t` (whole seconds split off first, so an epoch
-/// stamp keeps its fraction exact), nanosec in `0..1e9`.
+/// Seconds → (sec, nanosec) as `builtin_interfaces/Time` holds them, to the
+/// precision the f64 has: the nearest nanosecond for small stamps, the
+/// nearest microsecond for epoch stamps (an f64 near 1.7e9 s is only good to
+/// about 0.4 µs, so `1_700_000_000.1` gives 100,000,000 ns, not the
+/// 99,999,905 of its last bits). nanosec is in `0..1e9`.
 pub fn split_stamp(t: f64) -> (i32, u32) {
     let sec = t.floor();
-    let ns = ((t - sec) * 1e9).round();
+    // The smallest power-of-ten step (ns) at least twice the f64 spacing at t.
+    let spacing_ns = 2.0 * t.abs() * f64::EPSILON * 1e9;
+    let mut step = 1.0;
+    while step < spacing_ns && step < 1e9 {
+        step *= 10.0;
+    }
+    let ns = (((t - sec) * 1e9) / step).round() * step;
     if ns >= 1e9 {
         (sec as i32 + 1, 0)
     } else {
@@ -326,6 +334,12 @@ mod tests {
         assert_eq!(split_stamp(12.25), (12, 250_000_000));
         assert_eq!(split_stamp(1_700_000_000.1), (1_700_000_000, 100_000_000));
         assert_eq!(split_stamp(-0.5), (-1, 500_000_000));
+        assert_eq!(split_stamp(100.000_000_001), (100, 1));
+        assert_eq!(split_stamp(1_700_000_000.999_999_9), (1_700_000_001, 0));
+        // The seconds it gives back are the f64 it was given.
+        let t = 1_700_000_000.0 + 37.0 / 10.0;
+        let (s, n) = split_stamp(t);
+        assert_eq!(f64::from(s) + f64::from(n) * 1e-9, t);
     }
 
     #[test]

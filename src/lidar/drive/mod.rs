@@ -378,6 +378,16 @@ impl Drive {
         self.scans_in(0..self.len())
     }
 
+    /// Kidnaps the robot at `at_s`: from the first scan at or after it, the
+    /// true pose is `jump * truth` (a world-frame jump), so those scans see
+    /// the site from elsewhere, while the odometry, which never felt the
+    /// jump, goes on unchanged. The stops and stations keep their values.
+    pub fn kidnap(&mut self, at_s: f64, jump: &Pose) {
+        for (_, p) in self.truth.iter_mut().filter(|(t, _)| *t >= at_s) {
+            *p = jump * *p;
+        }
+    }
+
     /// Duration from the first to the last scan, seconds.
     pub fn duration_s(&self) -> f64 {
         match (self.truth.first(), self.truth.last()) {

@@ -13,9 +13,10 @@
 //! ```
 //!
 //! A robot standing still measures no motion (encoders do not tick). The
-//! reported covariance is propagated from the same terms, the bias terms
-//! counted as if random (`(scale_error·d)²`, `(drift·d)²`): what a driver
-//! that knows its error budget but not its sign would say.
+//! reported covariance is propagated from the white-noise terms only: like a
+//! real driver's, it knows nothing of the two biases, which dominate over
+//! any distance (1.5 % and 0.4°/m are 1.3 m and 32° after the demo floor's
+//! 84 m). A tracker must bring its own motion model.
 
 use super::super::bag::OdomSample;
 use crate::geom::{Pose, pose, wrap_angle};
@@ -143,12 +144,7 @@ pub(super) fn integrate(
                 1.0,
             );
             let g = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
-            let qt = st * st + (model.scale_error * d).powi(2);
-            let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(
-                qt,
-                qt,
-                sr * sr + (drift * d).powi(2),
-            ));
+            let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(st * st, st * st, sr * sr));
             cov = f * cov * f.transpose() + g * q * g.transpose();
             odom *= pose(mx, my, mth);
             odom = pose(
