@@ -48,55 +48,68 @@ impl Drive {
         let mut w = BagWriter::create(dir)?;
         let scan_topic = w.add_laser_scan_topic(&topics.scan)?;
         let odom_topic = w.add_odometry_topic(&topics.odom)?;
-        let lidar = &self.lidar;
-        let n_beams = lidar.beam_count();
-        let inc = lidar.resolution_rad() as f32;
-        let a0 = lidar.beam_angle(0) as f32;
         let mut odom = self.odometry.iter().peekable();
-        for start in (0..self.len()).step_by(BATCH) {
-            let batch = self.scans_in(start..(start + BATCH).min(self.len()));
-            for (t, scan) in batch {
-                while let Some(o) = odom.next_if(|o| o.stamp <= t) {
-                    w.write_odometry(odom_topic, &self.odom_msg(o, topics))?;
-                }
-                let (sec, nanosec) = split_stamp(t);
-                let msg = LaserScanMsg {
-                    sec,
-                    nanosec,
-                    frame_id: topics.laser_frame.clone(),
-                    angle_min: a0,
-                    angle_max: lidar.beam_angle(n_beams.saturating_sub(1)) as f32,
-                    angle_increment: inc,
-                    // All beams of a simulated scan are taken at one instant.
-                    time_increment: 0.0,
-                    scan_time: (1.0 / self.rate_hz()) as f32,
-                    range_min: lidar.min_range_m as f32,
-                    range_max: lidar.max_range_m as f32,
-                    // REP 117: +inf is "no return within range".
-                    ranges: scan
-                        .ranges
-                        .iter()
-                        .map(|&r| {
-                            if r.is_finite() {
-                                r as f32
-                            } else {
-                                f32::INFINITY
-                            }
-                        })
-                        .collect(),
-                    intensities: scan
-                        .intensities
-                        .iter()
-                        .map(|&v| if v.is_finite() { v as f32 } else { 0.0 })
-                        .collect(),
-                };
-                w.write_laser_scan(scan_topic, &msg)?;
-            }
+        let batch_at = |start: usize| self.scans_in(start..(start + BATCH).min(self.len()));
+        let mut next = Some(batch_at(0));
+        let mut start = 0;
+        while let Some(batch) = next.take() {
+            start += batch.len();
+            // Simulate the next batch while this one is encoded and compressed.
+            let (following, written) = rayon::join(
+                || (start < self.len()).then(|| batch_at(start)),
+                || -> Result<(), BagError> {
+                    for (t, scan) in batch {
+                        while let Some(o) = odom.next_if(|o| o.stamp <= t) {
+                            w.write_odometry(odom_topic, &self.odom_msg(o, topics))?;
+                        }
+                        let msg = self.scan_msg(t, &scan, topics);
+                        w.write_laser_scan(scan_topic, &msg)?;
+                    }
+                    Ok(())
+                },
+            );
+            written?;
+            next = following;
         }
         for o in odom {
             w.write_odometry(odom_topic, &self.odom_msg(o, topics))?;
         }
         w.finish()
+    }
+
+    fn scan_msg(&self, t: f64, scan: &crate::lidar::Scan, topics: &DriveBagTopics) -> LaserScanMsg {
+        let lidar = &self.lidar;
+        let (sec, nanosec) = split_stamp(t);
+        LaserScanMsg {
+            sec,
+            nanosec,
+            frame_id: topics.laser_frame.clone(),
+            angle_min: lidar.beam_angle(0) as f32,
+            angle_max: lidar.beam_angle(lidar.beam_count().saturating_sub(1)) as f32,
+            angle_increment: lidar.resolution_rad() as f32,
+            // All beams of a simulated scan are taken at one instant.
+            time_increment: 0.0,
+            scan_time: (1.0 / self.rate_hz()) as f32,
+            range_min: lidar.min_range_m as f32,
+            range_max: lidar.max_range_m as f32,
+            // REP 117: +inf is "no return within range".
+            ranges: scan
+                .ranges
+                .iter()
+                .map(|&r| {
+                    if r.is_finite() {
+                        r as f32
+                    } else {
+                        f32::INFINITY
+                    }
+                })
+                .collect(),
+            intensities: scan
+                .intensities
+                .iter()
+                .map(|&v| if v.is_finite() { v as f32 } else { 0.0 })
+                .collect(),
+        }
     }
 
     fn odom_msg(&self, o: &super::OdomSample, topics: &DriveBagTopics) -> OdometryMsg {
