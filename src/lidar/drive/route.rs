@@ -3,7 +3,7 @@
 //! else the shortest way on a grid (A*, 8-connected) pulled taut into a few
 //! straight legs.
 
-use crate::geom::{Point, Segment};
+use crate::geom::{Point, Segment, Vec2};
 use crate::sequence::Scene;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -88,6 +88,10 @@ fn segment_distance(p: &Segment, q: &Segment) -> f64 {
 /// itself stands closer to something, 90 % of that distance. When no way
 /// exists, the straight leg is returned with `false`.
 pub(super) fn route(obs: &Obstacles, from: Point, to: Point, clearance: f64) -> (Vec<Point>, bool) {
+    let finite = |p: &Point| p.x.is_finite() && p.y.is_finite();
+    if !(finite(&from) && finite(&to)) {
+        return (vec![from, to], false);
+    }
     let c = clearance
         .min(0.9 * obs.distance(&from))
         .min(0.9 * obs.distance(&to))
@@ -154,9 +158,7 @@ fn grid_path(obs: &Obstacles, from: Point, to: Point, c: f64) -> Option<Vec<Poin
     };
     let n = grid.nx * grid.ny;
     let (start, goal) = (grid.index(&from), grid.index(&to));
-    let free: Vec<bool> = (0..n)
-        .map(|i| i == start || i == goal || obs.distance(&grid.centre(i)) >= c)
-        .collect();
+    let free = free_cells(obs, &grid, c, [start, goal]);
     let goal_p = grid.centre(goal);
     let mut cost = vec![f64::INFINITY; n];
     let mut came = vec![usize::MAX; n];
@@ -211,8 +213,42 @@ fn grid_path(obs: &Obstacles, from: Point, to: Point, c: f64) -> Option<Vec<Poin
     None
 }
 
-/// The grid path as few straight legs: from each waypoint, the farthest later
-/// path point still reachable in a straight line with clearance `c`.
+/// Which cells are free (centre at least `c` from every obstacle): each
+/// obstacle marks only the cells of its box grown by `c`, so the cost is the
+/// obstacles' area, not cells × obstacles. The `keep` cells stay free.
+fn free_cells(obs: &Obstacles, grid: &Grid, c: f64, keep: [usize; 2]) -> Vec<bool> {
+    let mut free = vec![true; grid.nx * grid.ny];
+    let mut block = |lo: Point, hi: Point, near: &dyn Fn(&Point) -> bool| {
+        let (a, b) = (
+            grid.index(&(lo - Vec2::new(c, c))),
+            grid.index(&(hi + Vec2::new(c, c))),
+        );
+        let (x0, y0, x1, y1) = (a % grid.nx, a / grid.nx, b % grid.nx, b / grid.nx);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let i = y * grid.nx + x;
+                if free[i] && near(&grid.centre(i)) {
+                    free[i] = false;
+                }
+            }
+        }
+    };
+    for s in &obs.segments {
+        block(s.a.inf(&s.b), s.a.sup(&s.b), &|p| s.distance(p) < c);
+    }
+    for (centre, r) in &obs.discs {
+        let d = Vec2::new(*r, *r);
+        block(centre - d, centre + d, &|p| (p - centre).norm() - r < c);
+    }
+    for k in keep {
+        free[k] = true;
+    }
+    free
+}
+
+/// The grid path as few straight legs: from each waypoint, go along the path
+/// while the straight line from the waypoint still keeps clearance `c`, and
+/// put the next waypoint at the last point that did.
 fn pull_taut(obs: &Obstacles, from: Point, to: Point, cells: &[Point], c: f64) -> Vec<Point> {
     let mut path: Vec<Point> = Vec::with_capacity(cells.len());
     path.push(from);
@@ -221,10 +257,10 @@ fn pull_taut(obs: &Obstacles, from: Point, to: Point, cells: &[Point], c: f64) -
     let mut out = vec![from];
     let mut i = 0;
     while i + 1 < path.len() {
-        let j = (i + 2..path.len())
-            .rev()
-            .find(|&j| obs.clear(&path[i], &path[j], c))
-            .unwrap_or(i + 1);
+        let mut j = i + 1;
+        while j + 1 < path.len() && obs.clear(&path[i], &path[j + 1], c) {
+            j += 1;
+        }
         out.push(path[j]);
         i = j;
     }
