@@ -43,7 +43,8 @@ enum Command {
     /// runs that gave a pose and the median time. Writes eval.csv, eval.json and
     /// three SVG plots. Without a task file it evaluates the seed-site example.
     Eval(cli::eval::Args),
-    /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json.
+    /// Simulate one scan per task (CSV) from true poses drawn off the plan, plus truth.json;
+    /// with --drive, a rosbag2 of the robot driving station to station with wheel odometry.
     Simulate(cli::simulate::Args),
     /// Before work starts: predict the localization accuracy at every station
     /// (σx, σy, σθ, weakest direction, reflector DOP) against the tolerance, and

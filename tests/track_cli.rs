@@ -251,3 +251,37 @@ fn bad_inputs_name_the_file_and_what_is_wrong() {
     let e = run(args);
     assert!(e.contains("no sensor_msgs/msg/LaserScan topic"), "{e}");
 }
+
+#[test]
+fn run_on_the_driven_bag_gives_the_verdicts_of_run_on_the_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = drive(dir.path());
+    let bag = dir.path().join("drive");
+    let verdicts = |args: &[&str]| -> Vec<String> {
+        let out = plansight(args);
+        let report =
+            std::fs::read_to_string(dir.path().join(args[args.len() - 1]).join("report.json"))
+                .unwrap_or_else(|e| {
+                    panic!("{args:?}: {e}\n{}", String::from_utf8_lossy(&out.stderr))
+                });
+        let v: serde_json::Value = serde_json::from_str(&report).unwrap();
+        (v["stations"].as_array().unwrap().iter())
+            .map(|s| format!("{} {}", s["task"], s["verdict"]))
+            .collect()
+    };
+    let out_bag = dir.path().join("run-bag");
+    let out_sim = dir.path().join("run-sim");
+    // Without stations.csv: the stops come from the odometry.
+    let from_bag = verdicts(&[
+        "run",
+        &tasks,
+        "--bag",
+        s(&bag),
+        "--quiet",
+        "--out",
+        s(&out_bag),
+    ]);
+    let simulated = verdicts(&["run", &tasks, "--quiet", "--out", s(&out_sim)]);
+    assert_eq!(from_bag.len(), 6);
+    assert_eq!(from_bag, simulated);
+}

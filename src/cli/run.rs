@@ -13,7 +13,9 @@ use plansight::report::{
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
-use plansight::track::{SceneSchedule, TrackParams, TrackSummary, Tracker, track_scans};
+use plansight::track::{
+    SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_stops, track_scans,
+};
 use plansight::verify::Verdict;
 use std::fs::File;
 use std::io::BufWriter;
@@ -155,7 +157,16 @@ fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Po
             }
             let rec = read_bag_with_odometry(bag, a.topic.as_deref(), None)?;
             let scans = rec.scans.scans;
-            let at = select_scan_indices(&scans, &ids, &by)?;
+            // A robot's wheels know when it stands still; a scan's ranges do not
+            // (driving along a wall changes few of them).
+            let by_odometry = match (&a.stations, &rec.odometry) {
+                (None, Some(o)) => stop_scans(&scans, &odometry_stops(&o.samples, 2.0), ids.len()),
+                _ => None,
+            };
+            let at = match by_odometry {
+                Some(at) => at,
+                None => select_scan_indices(&scans, &ids, &by)?,
+            };
             let given = at.iter().map(|&i| scans[i].1.clone()).collect();
             let priors = match &rec.odometry {
                 Some(o) => tracked_at_stops(a, project, scans, &o.samples, &at)?,
@@ -168,6 +179,24 @@ fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Po
             Vec::new(),
         ),
     })
+}
+
+/// The last scan at or before the middle of each stop, when there is one stop per task.
+fn stop_scans(
+    scans: &[(f64, plansight::lidar::Scan)],
+    stops: &[(f64, f64)],
+    tasks: usize,
+) -> Option<Vec<usize>> {
+    if stops.len() != tasks {
+        return None;
+    }
+    (stops.iter())
+        .map(|(s, e)| {
+            scans
+                .partition_point(|(t, _)| *t <= 0.5 * (s + e))
+                .checked_sub(1)
+        })
+        .collect()
 }
 
 /// Tracks the whole bag (`plansight track`'s tracker) and gives the tracked
