@@ -21,7 +21,7 @@ use plansight::geom::{Point, Segment, pose};
 use plansight::lidar::{SimParams, simulate_scan};
 use plansight::pipeline::{ScanStatus, StationParams, estimate_scan};
 use plansight::plan::{Geometry, ImportOptions, LayerRoles, SitePlan, Units};
-use plansight::sequence::{Project, SequenceErrorKind};
+use plansight::sequence::Project;
 use plansight::visibility::SceneCaster;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -517,10 +517,10 @@ fn absurd_extents_for_the_units_are_warned() {
     );
 }
 
-/// A drawing without reflectors is refused unless the task file says
-/// `[layers] reflectors = []`; the error says so.
+/// A drawing without reflectors loads with a warning naming the patterns
+/// (perhaps a typo); `[layers] reflectors = []` says the site has none.
 #[test]
-fn no_reflectors_needs_an_explicit_empty_list() {
+fn no_reflectors_is_a_warning_and_an_empty_list_says_so() {
     let Some(dxf) = common::realdata("dxf/barcelona_pavilion_plan_AC1027.dxf") else {
         return;
     };
@@ -531,12 +531,13 @@ fn no_reflectors_needs_an_explicit_empty_list() {
         dxf.display().to_string()
     );
     std::fs::write(&path, &text).unwrap();
-    let err = Project::load(&path).unwrap_err();
+    let p = Project::load(&path).unwrap();
+    let w = (p.plan.warnings.iter()).find(|w| w.contains("no reflectors (no CIRCLE"));
     assert!(
-        matches!(*err.kind, SequenceErrorKind::NoReflectors(_)),
-        "{err}"
+        w.is_some_and(|w| w.contains("reflectors = []")),
+        "{:?}",
+        p.plan.warnings
     );
-    assert!(err.to_string().contains("reflectors = []"), "{err}");
     let text = text.replace(
         "walls = [\"Walls\"]",
         "walls = [\"Walls\"]\nreflectors = []",
@@ -544,4 +545,10 @@ fn no_reflectors_needs_an_explicit_empty_list() {
     std::fs::write(&path, &text).unwrap();
     let p = Project::load(&path).unwrap();
     assert!(p.plan.reflectors.is_empty());
+    assert!(
+        !p.plan
+            .warnings
+            .iter()
+            .any(|w| w.contains("no reflectors (no CIRCLE"))
+    );
 }

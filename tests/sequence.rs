@@ -263,11 +263,21 @@ fn missing_plan_file_names_the_path() {
 }
 
 #[test]
-fn drawing_without_reflectors_is_rejected() {
+fn drawing_without_reflectors_loads_with_a_warning_naming_the_patterns() {
     let (dir, _) = site(false);
     let text = format!("{HEADER}[[task]]\nid = \"a\"\nstation = \"S1\"\n");
-    let (kind, _, msg) = load_err(dir.path(), &text);
-    assert!(matches!(kind, K::NoReflectors(_)), "{msg}");
+    let p = Project::load(write_tasks(dir.path(), &text)).unwrap();
+    assert!(p.plan.reflectors.is_empty());
+    let w = p
+        .plan
+        .warnings
+        .iter()
+        .find(|w| w.contains("no reflectors"))
+        .expect("a warning");
+    assert!(
+        w.contains("[layers] reflectors = []") && w.contains("plansight check"),
+        "{w}"
+    );
 }
 
 #[test]

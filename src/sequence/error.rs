@@ -49,12 +49,6 @@ pub enum SequenceErrorKind {
     /// The file has no `[[task]]`.
     #[error("the task file has no [[task]] entries")]
     NoTasks,
-    /// The drawing has no reflector, and the task file does not say
-    /// `[layers] reflectors = []` (a site localized on its walls alone).
-    #[error(
-        "the drawing {0} has no reflectors (no CIRCLE or reflector block on a layer matching the [layers] reflectors patterns); for a site localized on its walls alone, set [layers] reflectors = []"
-    )]
-    NoReflectors(PathBuf),
     /// Two tasks share an id.
     #[error("duplicate task id `{id}` (first used at line {first_line})")]
     DuplicateTask {

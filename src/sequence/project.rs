@@ -95,13 +95,19 @@ impl Project {
         };
         let mut plan =
             load_plan(&plan_path, &opts).map_err(|k| reader.at(file.plan.file.span().start, k))?;
-        reader.check_plan(&file, &plan, plan_path)?;
+        reader.check_plan(&file, &plan)?;
         if plan.reflectors.is_empty() {
-            // Only reachable with `[layers] reflectors = []` (check_plan).
-            plan.warnings.push(
+            // A walls-only site is valid (an existing building, reflectors
+            // gone); patterns that match nothing may also be a typo: say which.
+            plan.warnings.push(if file.layers.reflectors.is_empty() {
                 "[layers] reflectors = []: the site has no reflectors; every station is localized on its walls alone."
-                    .to_string(),
-            );
+                    .to_string()
+            } else {
+                format!(
+                    "the drawing {} has no reflectors (no CIRCLE or reflector block on a layer matching the [layers] reflectors patterns): every station is localized on its walls alone; `plansight check` tells whether they suffice. Set [layers] reflectors = [] to say the site has none.",
+                    plan_path.display()
+                )
+            });
         }
         if file.tasks.is_empty() {
             return Err(SequenceError::new(path, None, K::NoTasks));
@@ -194,19 +200,8 @@ impl Reader<'_> {
         })
     }
 
-    /// The loaded drawing has reflectors (unless `[layers] reflectors = []`
-    /// says the site has none) and plausible units.
-    fn check_plan(
-        &self,
-        file: &TaskFile,
-        plan: &SitePlan,
-        plan_path: PathBuf,
-    ) -> Result<(), SequenceError> {
-        // Patterns that match nothing are almost always a typo; an explicitly
-        // empty list is a walls-only site.
-        if plan.reflectors.is_empty() && !file.layers.reflectors.is_empty() {
-            return Err(self.at(file.plan.file.span().start, K::NoReflectors(plan_path)));
-        }
+    /// The loaded drawing has plausible units.
+    fn check_plan(&self, file: &TaskFile, plan: &SitePlan) -> Result<(), SequenceError> {
         // Wrong units give a plan 1000× too large or small that loads fine and
         // then localizes nowhere (every station LOST for no stated reason).
         if let Some(m) = plan.units_implausible() {
