@@ -306,7 +306,7 @@ fn write_reports(
     if a.json {
         say!("{}", serde_json::to_string_pretty(report)?)?;
     } else {
-        print_text(&format!("{}", summary_table(report)))?;
+        print_text(&summary_table(report))?;
         say!(
             "reports: {}, {}, {}",
             json_path.display(),

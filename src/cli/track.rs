@@ -107,7 +107,7 @@ pub fn run(a: Args) -> Result<Outcome> {
     if a.json {
         print_json(&summary)?;
     } else {
-        print_text(&format!("{}", summary.render_text()))?;
+        print_text(&summary.render_text())?;
         if rec.odometry.is_none() {
             say!("no odometry in the bag: constant velocity between scans")?;
         }
