@@ -103,6 +103,20 @@ fn a_driven_seed_site_is_tracked_from_its_bag() {
             .unwrap()
             .contains("position error against the truth")
     );
+    // The Foxglove MCAP: a scan, a pose, frames and an ellipse per scan, the
+    // drawing at each of the seven build steps the drive passes (0 ... 6).
+    let bytes = std::fs::read(out.join("track.mcap")).unwrap();
+    let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        *per_topic
+            .entry(m.unwrap().channel.topic.clone())
+            .or_default() += 1;
+    }
+    for t in ["/scan", "/pose", "/tf", "/pose_covariance"] {
+        assert_eq!(per_topic.get(t), Some(&scans), "{t}: {per_topic:?}");
+    }
+    assert_eq!(per_topic.get("/drawing"), Some(&7), "{per_topic:?}");
+    assert_eq!(per_topic.get("/status"), Some(&1), "{per_topic:?}");
     // Without stations.csv, the odometry's stops give the same build times.
     let out2 = dir.path().join("track-stops");
     expect(

@@ -8,6 +8,7 @@ use plansight::lidar::StopParams;
 use plansight::lidar::bag::read_bag_with_odometry;
 use plansight::lidar::stations::{read_stations_csv, select_scan_indices};
 use plansight::localize::icp::InitPose;
+use plansight::report::write_track_mcap;
 use plansight::sequence::Project;
 use plansight::track::{
     SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_stops, read_tum, track_scans,
@@ -41,6 +42,10 @@ pub struct Args {
     /// summary and the plot then give the error.
     #[arg(long, value_name = "TUM")]
     truth: Option<PathBuf>,
+    /// Write the Foxglove MCAP of the drive here (default: track.mcap in the
+    /// output directory); open it in Foxglove with docs/foxglove-layout.json.
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
     /// Output directory (default out/<task-file-stem>/track/).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -77,12 +82,22 @@ pub fn run(a: Args) -> Result<Outcome> {
         a.quiet || a.json,
         "{bar:30} {pos}/{len} scans {msg}",
     );
-    let points = track_scans(&mut tracker, scans, odometry, &schedule, |p| {
-        bar.inc(1);
-        if let Some(t) = &p.task {
-            bar.set_message(format!("next station {t}"));
-        }
-    })
+    // Opened first: a path that cannot be written fails now, not after the drive.
+    let mcap_path = a.mcap.clone().unwrap_or_else(|| out.join("track.mcap"));
+    let mcap_file = std::fs::File::create(&mcap_path)
+        .with_context(|| format!("creating the MCAP file {}", mcap_path.display()))?;
+    let points = track_scans(
+        &mut tracker,
+        scans.iter().cloned(),
+        odometry,
+        &schedule,
+        |p| {
+            bar.inc(1);
+            if let Some(t) = &p.task {
+                bar.set_message(format!("next station {t}"));
+            }
+        },
+    )
     .with_context(|| format!("tracking {}", a.bag.display()))?;
     bar.finish_and_clear();
 
@@ -103,6 +118,16 @@ pub fn run(a: Args) -> Result<Outcome> {
     std::fs::write(&svg, track_svg(&points, truth.as_deref()))
         .with_context(|| format!("writing {}", svg.display()))?;
 
+    let (w, _) = write_track_mcap(
+        std::io::BufWriter::new(mcap_file),
+        &project,
+        &points,
+        &|i| scans.get(i).map(|s| s.1.clone()),
+    )
+    .with_context(|| format!("writing {}", mcap_path.display()))?;
+    w.into_inner()
+        .map_err(|e| e.into_error())
+        .with_context(|| format!("writing {}", mcap_path.display()))?;
     let summary = TrackSummary::of(&points, truth.as_deref());
     if a.json {
         print_json(&summary)?;
@@ -112,10 +137,11 @@ pub fn run(a: Args) -> Result<Outcome> {
             say!("no odometry in the bag: constant velocity between scans")?;
         }
         say!(
-            "wrote {}, {}, {}",
+            "wrote {}, {}, {}, {}",
             tum.display(),
             jsonl.display(),
-            svg.display()
+            svg.display(),
+            mcap_path.display()
         )?;
     }
     Ok(Outcome::passed(summary.lost == 0))

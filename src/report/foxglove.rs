@@ -22,9 +22,10 @@
 use super::RunReport;
 use crate::geom::PoseXYT;
 use crate::lidar::Scan;
-use crate::pipeline::StationRecord;
+use crate::pipeline::{ScanStatus, StationRecord};
 use crate::plan::Geometry;
 use crate::sequence::Project;
+use crate::track::TrackPoint;
 use crate::verify::Verdict;
 use foxglove::messages::{
     ArrowPrimitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms, LaserScan,
@@ -199,6 +200,104 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
     }
     let writer = handle.close()?;
     Ok((writer, n))
+}
+
+/// How many messages each channel of a track's MCAP got.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct TrackMcapCounts {
+    /// `/drawing`: one per build step the drive passes through.
+    pub drawing: usize,
+    /// `/scan`.
+    pub scan: usize,
+    /// `/tf`, `/pose` and `/pose_covariance`: one per scan with a pose.
+    pub pose: usize,
+    /// `/status`: one per change of status.
+    pub status: usize,
+}
+
+/// Writes the MCAP of a tracked drive: the drawing at each build step, every
+/// scan, and per scan with a pose `map → base_link → laser`, the pose and
+/// its 3σ ellipse; `/status` (`foxglove.Log`) when the status changes.
+/// `scan_at(i)` gives scan i of `points` again (`None`: no `/scan`).
+pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
+    writer: W,
+    project: &Project,
+    points: &[TrackPoint],
+    scan_at: &dyn Fn(usize) -> Option<Scan>,
+) -> Result<(W, TrackMcapCounts), McapError> {
+    let ctx = Context::new();
+    let ch = Channels::new(&ctx);
+    let status: Channel<Log> = ctx.channel_builder("/status").build();
+    let handle = McapWriter::new().context(&ctx).create(writer)?;
+    let mut n = TrackMcapCounts::default();
+    let (mut step, mut last_status) = (None, None);
+    for (i, p) in points.iter().enumerate() {
+        let ts = Timestamp::saturating_from_epoch_secs_f64(p.time);
+        if step != Some(p.step) {
+            step = Some(p.step);
+            let update = drawing(project, p.step, None, &BTreeSet::new(), ts);
+            ch.drawing.log_with_time(&update, ts);
+            n.drawing += 1;
+        }
+        if let Some(s) = scan_at(i) {
+            ch.scan.log_with_time(&laser_scan(&s, ts), ts);
+            n.scan += 1;
+        }
+        if let Some(q) = &p.pose {
+            ch.tf.log_with_time(&robot_frames(q, ts), ts);
+            ch.pose.log_with_time(&pose_in_map(q, ts), ts);
+            ch.covariance
+                .log_with_time(&covariance_of(Some(q), p.covariance.as_ref(), ts), ts);
+            n.pose += 1;
+        }
+        if last_status != Some(p.status) {
+            last_status = Some(p.status);
+            let level = match p.status {
+                ScanStatus::Ok => log::Level::Info,
+                ScanStatus::Weak | ScanStatus::Degraded => log::Level::Warning,
+                ScanStatus::Lost => log::Level::Error,
+            };
+            let mut message = p.status.name().to_string();
+            if !p.reasons.is_empty() {
+                message = format!("{message}: {}", p.reasons.join("; "));
+            }
+            status.log_with_time(
+                &Log {
+                    timestamp: Some(ts),
+                    level: level as i32,
+                    message,
+                    name: "plansight track".into(),
+                    ..Default::default()
+                },
+                ts,
+            );
+            n.status += 1;
+        }
+    }
+    let writer = handle.close()?;
+    Ok((writer, n))
+}
+
+/// `map → base_link` at pose `q` and `base_link → laser` (mounted at the origin).
+fn robot_frames(q: &PoseXYT, ts: Timestamp) -> FrameTransforms {
+    FrameTransforms {
+        transforms: vec![
+            FrameTransform {
+                timestamp: Some(ts),
+                parent_frame_id: MAP_FRAME.into(),
+                child_frame_id: BASE_FRAME.into(),
+                translation: Some(v3(q.x, q.y, 0.0)),
+                rotation: Some(yaw(q.theta)),
+            },
+            FrameTransform {
+                timestamp: Some(ts),
+                parent_frame_id: BASE_FRAME.into(),
+                child_frame_id: LASER_FRAME.into(),
+                translation: Some(v3(0.0, 0.0, 0.0)),
+                rotation: Some(yaw(0.0)),
+            },
+        ],
+    }
 }
 
 fn v3(x: f64, y: f64, z: f64) -> Vector3 {
@@ -426,8 +525,14 @@ fn laser_scan(s: &Scan, ts: Timestamp) -> LaserScan {
 /// The 3σ ellipse of the estimate's x–y covariance, or the deletion of the
 /// previous one when the station has none.
 fn covariance(r: &StationRecord, ts: Timestamp) -> SceneUpdate {
+    covariance_of(r.estimate.as_ref(), r.covariance.as_ref(), ts)
+}
+
+/// The 3σ ellipse of pose `e` with covariance `c`, or the deletion of the
+/// previous one.
+fn covariance_of(e: Option<&PoseXYT>, c: Option<&[[f64; 3]; 3]>, ts: Timestamp) -> SceneUpdate {
     const ID: &str = "pose_covariance";
-    let points = match (&r.estimate, &r.covariance) {
+    let points = match (e, c) {
         (Some(e), Some(c)) => ellipse(e, c),
         _ => None,
     };

@@ -7,7 +7,7 @@ mod locate;
 mod log;
 mod svg;
 
-pub use foxglove::{McapCounts, McapError, write_mcap};
+pub use foxglove::{McapCounts, McapError, TrackMcapCounts, write_mcap, write_track_mcap};
 pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
 pub use log::{LogError, RunHeader, RunLog, read_log};
 pub use svg::station_svg;
