@@ -90,6 +90,7 @@ fn site(walls: usize, pieces: usize, stations: usize) -> (Scene, Vec<Pose>) {
             source: source(&format!("R{k}")),
             center: in_cell(&mut rng),
             diameter: 0.1,
+            sigma_m: None,
         })
         .collect();
     let poses = (0..stations)

@@ -176,6 +176,7 @@ fn scene() -> impl Strategy<Value = Scene> {
                         source: source(),
                         center: c,
                         diameter: 2.0 * r,
+                        sigma_m: None,
                     })
                     .collect(),
                 walls: walls
@@ -309,7 +310,7 @@ proptest! {
         let map: Vec<Reflector> = refl
             .iter()
             .enumerate()
-            .map(|(i, c)| Reflector { id: format!("R{i}"), source: source(), center: *c, diameter: 0.1 })
+            .map(|(i, c)| Reflector { id: format!("R{i}"), source: source(), center: *c, diameter: 0.1, sigma_m: None })
             .collect();
         let detections: Vec<Detection> = obs
             .iter()
@@ -422,7 +423,7 @@ proptest! {
         let map: Vec<Reflector> = refl
             .iter()
             .enumerate()
-            .map(|(i, c)| Reflector { id: format!("R{i}"), source: source(), center: *c, diameter: 0.1 })
+            .map(|(i, c)| Reflector { id: format!("R{i}"), source: source(), center: *c, diameter: 0.1, sigma_m: None })
             .collect();
         let detections = exact_detections(&refl, &truth);
         let f = locate_with_reflectors(&detections, &map, None, &LocalizeParams::default());

@@ -248,6 +248,7 @@ fn site(rng: &mut ChaCha8Rng, k: usize) -> (Scene, Pose) {
                     source: source(&format!("R{k}-{j}"), "REFLECTORS"),
                     center: p,
                     diameter: 0.1,
+                    sigma_m: None,
                 });
                 break;
             }

@@ -129,6 +129,7 @@ fn a_reflector_is_seen_where_the_ray_meets_its_circle() {
             source: source(),
             center: c,
             diameter: 2.0 * rho,
+            sigma_m: None,
         }],
         vec![Fixed {
             id: "C1".into(),
@@ -343,6 +344,7 @@ fn reflector_film_returns_at_or_above_the_threshold_and_surfaces_below() {
                 source: source(),
                 center: Point::new(dist, 0.0),
                 diameter: 0.1,
+                sigma_m: None,
             }],
             vec![fixed],
         );

@@ -19,6 +19,7 @@ fn reflector(id: &str, x: f64, y: f64) -> Reflector {
         },
         center: Point::new(x, y),
         diameter: 0.1,
+        sigma_m: None,
     }
 }
 

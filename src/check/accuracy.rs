@@ -185,6 +185,7 @@ mod tests {
         Tolerance {
             position_mm: 10.0,
             heading_deg: 0.5,
+            ..Tolerance::default()
         }
     }
 

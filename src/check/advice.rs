@@ -71,6 +71,7 @@ impl Advice {
                 },
                 center: Point::new(p.x, p.y),
                 diameter: self.diameter_m,
+                sigma_m: None,
             })
             .collect()
     }

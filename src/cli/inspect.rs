@@ -2,7 +2,7 @@
 
 use super::{Outcome, print_report};
 use anyhow::Result;
-use plansight::plan::{self, ImportOptions, Units};
+use plansight::plan::{ImportOptions, InspectReport, SitePlan, Units, load_survey};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -12,6 +12,10 @@ pub struct Args {
     /// Read coordinates in these units instead of $INSUNITS (mm, cm, m, in, ft).
     #[arg(long)]
     units: Option<Units>,
+    /// Apply this survey (`id,x,y[,sigma_mm[,new]]` CSV, drawing units) and
+    /// list each surveyed reflector's offset from the drawing.
+    #[arg(long, value_name = "CSV")]
+    survey: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -22,7 +26,11 @@ pub fn run(a: Args) -> Result<Outcome> {
         units_override: a.units,
         ..ImportOptions::default()
     };
-    let report = plan::inspect(&a.plan, &opts)?;
+    let mut plan = SitePlan::load(&a.plan, &opts)?;
+    if let Some(survey) = &a.survey {
+        load_survey(survey, &mut plan)?;
+    }
+    let report = InspectReport::from_plan(&plan);
     print_report(&report, a.json, |r| r.render_text())?;
     Ok(Outcome::Ok)
 }

@@ -19,6 +19,15 @@ use plansight::sequence::Project;
 use std::io::Write;
 use std::path::Path;
 
+/// Prints the survey's warnings (a surveyed reflector far from its drawn
+/// spot) to stderr: they do not stop a command, but a swapped id would
+/// quietly mislocalize every station that sees it.
+pub fn warn_survey(project: &Project) {
+    for w in project.plan.survey.iter().filter_map(|r| r.warning()) {
+        eprintln!("plansight: warning: {w}");
+    }
+}
+
 /// What a command wants the process to exit with.
 pub enum Outcome {
     Ok,

@@ -16,6 +16,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<Outcome> {
     let project = Project::load(&a.tasks)?;
+    super::warn_survey(&project);
     print_report(&project.summary(), a.json, |s| s.render_table())?;
     Ok(Outcome::Ok)
 }

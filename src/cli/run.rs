@@ -76,6 +76,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         None => materialize_example(&out)?,
     };
     let project = Project::load(&tasks)?;
+    super::warn_survey(&project);
     let source = scan_source(&a, &project)?;
     // Opened before the run: a path that cannot be written fails now, not
     // after the last station.

@@ -159,6 +159,7 @@ impl SimFaults {
                 },
                 center: *c,
                 diameter: *d,
+                sigma_m: None,
             });
         }
         for (i, o) in faults.obstacles.iter().enumerate() {

@@ -156,6 +156,7 @@ mod tests {
             },
             center: Point::new(2.0, 0.0),
             diameter: 0.08,
+            sigma_m: None,
         };
         let p = crate::geom::pose(0.0, 0.0, 0.0);
         assert!(reflector_pose_crlb(std::slice::from_ref(&one), &p, &lidar).is_none());

@@ -26,7 +26,8 @@ pub struct LocalizeParams {
     /// 99.9 % quantile.
     pub chi2_gate: f64,
     /// Uncertainty of the drawn reflector positions, added to each detection's
-    /// covariance, metres.
+    /// covariance, metres; a reflector with its own [`Reflector::sigma_m`]
+    /// (surveyed or mapped) adds that instead.
     pub map_sigma_m: f64,
     /// Gauss–Newton iteration cap.
     pub max_iterations: usize,
@@ -302,7 +303,10 @@ fn solve(
     mut pairs: Vec<Match>,
     params: &LocalizeParams,
 ) -> Option<Solution> {
-    let extra = Matrix2::identity() * params.map_sigma_m.powi(2);
+    // The map position's uncertainty enters each centre residual through
+    // ∂h/∂c = Rᵀ: Rᵀ(σ²I)R = σ²I for an isotropic σ (a surveyed or mapped
+    // reflector's own, else the drawing's default).
+    let map_var = |r: &Reflector| r.sigma_m.unwrap_or(params.map_sigma_m).powi(2);
     let mut outliers = Vec::new();
     let mut obs: Vec<Observation> = Vec::with_capacity(pairs.len());
     loop {
@@ -314,7 +318,7 @@ fn solve(
             world: map[m.reflector].center,
             robot: detections[m.detection].center,
             covariance: detections[m.detection].covariance
-                + extra
+                + Matrix2::identity() * map_var(&map[m.reflector])
                 + (params.centre_extra.get(m.detection)).map_or_else(Matrix2::zeros, |c| *c),
         }));
         let init = multilaterate(&obs).or_else(|| {

@@ -13,6 +13,7 @@
 mod error;
 mod layers;
 mod read;
+mod survey;
 mod units;
 mod write;
 
@@ -20,6 +21,10 @@ pub use error::PlanError;
 pub use layers::{LayerRoles, Role, normalise_layer_name};
 pub(crate) use read::catch_reader_panic;
 pub use read::{ImportOptions, InspectIds, InspectReport, inspect};
+pub use survey::{
+    DEFAULT_SURVEY_SIGMA_MM, SURVEY_LAYER, SURVEY_OFFSET_WARN_M, SurveyError, SurveyErrorKind,
+    SurveyRow, SurveyedReflector, apply_survey, load_survey, survey_table, survey_text,
+};
 pub use units::Units;
 pub use write::{PlanWriter, WriteEntity};
 
@@ -121,6 +126,11 @@ pub struct Reflector {
     pub center: Point,
     /// Diameter in metres.
     pub diameter: f64,
+    /// σ of `center` (isotropic, metres) when it was surveyed or mapped
+    /// (`[plan] survey`); `None` for a drawn position, which the reflector
+    /// fix takes as exact to its own default (`LocalizeParams::map_sigma_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma_m: Option<f64>,
 }
 
 /// A planned robot station.
@@ -188,6 +198,10 @@ pub struct SitePlan {
     pub entity_counts: BTreeMap<String, usize>,
     /// Things the import skipped or could not use, one sentence each.
     pub warnings: Vec<String>,
+    /// The surveyed reflectors applied (`[plan] survey`), in file order;
+    /// empty for a drawing as drawn.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub survey: Vec<SurveyedReflector>,
 }
 
 impl SitePlan {

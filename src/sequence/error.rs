@@ -43,6 +43,10 @@ pub enum SequenceErrorKind {
     /// The drawing could not be loaded.
     #[error(transparent)]
     Plan(#[from] PlanError),
+    /// The survey file (`[plan] survey`) is unreadable or has a bad row; its
+    /// message names the survey file and line.
+    #[error(transparent)]
+    Survey(#[from] crate::plan::SurveyError),
     /// A bad value in `[plan]`, `[layers]`, `[lidar]` or `[tolerance]`.
     #[error("{0}")]
     BadValue(String),

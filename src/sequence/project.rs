@@ -94,6 +94,12 @@ impl Project {
         let mut plan =
             load_plan(&plan_path, &opts).map_err(|k| reader.at(file.plan.file.span().start, k))?;
         reader.check_plan(&file, &plan, plan_path)?;
+        if let Some(survey) = &file.plan.survey {
+            // After the checks: they are about the drawing as drawn.
+            let survey_path = base.join(survey.get_ref());
+            crate::plan::load_survey(&survey_path, &mut plan)
+                .map_err(|e| reader.at(survey.span().start, K::Survey(e)))?;
+        }
         if plan.reflectors.is_empty() {
             // Only reachable with `[layers] reflectors = []` (check_plan).
             plan.warnings.push(

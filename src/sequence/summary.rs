@@ -43,6 +43,9 @@ pub struct SequenceSummary {
     pub never_built: Vec<String>,
     /// The tasks in order.
     pub tasks: Vec<TaskRow>,
+    /// Surveyed reflectors (`[plan] survey`) and their offsets from the drawing.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub survey: Vec<crate::plan::SurveyedReflector>,
 }
 
 impl Project {
@@ -98,6 +101,7 @@ impl Project {
                     build: ids(&t.build),
                 })
                 .collect(),
+            survey: self.plan.survey.clone(),
         }
     }
 }
@@ -133,6 +137,15 @@ impl SequenceSummary {
                 } else {
                     t.build.join(", ")
                 }
+            );
+        }
+        if !self.survey.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nsurveyed reflectors ({} of {}):\n{}",
+                self.survey.len(),
+                self.reflectors,
+                crate::plan::survey_table(&self.survey)
             );
         }
         if !self.never_built.is_empty() {

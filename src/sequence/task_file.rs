@@ -30,6 +30,8 @@ pub(super) struct PlanSection {
     pub file: Spanned<String>,
     /// Units override (`mm`, `m`, `in`, ...).
     pub units: Option<Spanned<String>>,
+    /// Surveyed reflector positions (CSV), relative to the task file.
+    pub survey: Option<Spanned<String>>,
 }
 
 /// One `[[task]]`.

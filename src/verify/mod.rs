@@ -17,6 +17,9 @@ pub struct Tolerance {
     pub position_mm: f64,
     /// Allowed heading error, degrees.
     pub heading_deg: f64,
+    /// How far a reflector may be mounted from its drawn spot, millimetres
+    /// (1σ): the weight of the drawn positions in `map-reflectors`.
+    pub reflector_mm: f64,
 }
 
 impl Default for Tolerance {
@@ -24,6 +27,7 @@ impl Default for Tolerance {
         Tolerance {
             position_mm: 10.0,
             heading_deg: 0.5,
+            reflector_mm: 50.0,
         }
     }
 }
@@ -34,6 +38,7 @@ impl Tolerance {
         for (v, k) in [
             (self.position_mm, "position_mm"),
             (self.heading_deg, "heading_deg"),
+            (self.reflector_mm, "reflector_mm"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!(

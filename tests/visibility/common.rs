@@ -36,6 +36,7 @@ pub fn reflector(id: &str, x: f64, y: f64, diameter: f64) -> Reflector {
         source: source(id),
         center: Point::new(x, y),
         diameter,
+        sigma_m: None,
     }
 }
 

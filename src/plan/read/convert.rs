@@ -264,6 +264,7 @@ impl<'a> Converter<'a> {
                     source,
                     center,
                     diameter: 2.0 * radius,
+                    sigma_m: None,
                 });
             }
             (Some(Role::Reflector), _) => self.skip(

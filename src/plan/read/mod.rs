@@ -113,6 +113,7 @@ pub(super) fn from_bytes(
         layers: layer_infos(layers, &opts.roles),
         entity_counts,
         warnings,
+        survey: Vec::new(),
     };
     // `inspect` shows it; a task file refuses such a plan (sequence::Project).
     if let Some(w) = plan.units_implausible() {

@@ -33,6 +33,9 @@ pub struct InspectReport {
     pub ids: InspectIds,
     /// What the import skipped, one sentence each.
     pub warnings: Vec<String>,
+    /// Surveyed reflectors and their offsets from the drawing (`--survey`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub survey: Vec<crate::plan::SurveyedReflector>,
 }
 
 /// Ids of the plan's items, in drawing order.
@@ -77,6 +80,7 @@ impl InspectReport {
                 fixed: plan.fixed.iter().map(|f| f.id.clone()).collect(),
             },
             warnings: plan.warnings.clone(),
+            survey: plan.survey.clone(),
         }
     }
 
@@ -128,6 +132,12 @@ impl InspectReport {
         ] {
             if !ids.is_empty() {
                 let _ = writeln!(s, "  {label:<10}{}", abbreviate(ids, 12));
+            }
+        }
+        if !self.survey.is_empty() {
+            let _ = writeln!(s, "  surveyed  {} reflectors", self.survey.len());
+            for l in crate::plan::survey_table(&self.survey).lines() {
+                let _ = writeln!(s, "    {l}");
             }
         }
         if !self.warnings.is_empty() {
