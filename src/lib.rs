@@ -58,6 +58,7 @@ pub mod landmarks;
 pub mod lidar;
 pub mod localize;
 pub mod locate;
+pub mod mapping;
 pub mod pipeline;
 pub mod plan;
 pub mod report;

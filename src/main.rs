@@ -50,6 +50,11 @@ enum Command {
     /// the task at which each reflector is lost (exit 1 when a station is
     /// UNLOCALIZABLE).
     Check(cli::check::Args),
+    /// Measure where the reflectors really stand from one scan per station
+    /// (one adjustment of every pose and reflector, anchored on the surveyed
+    /// reflectors and the walls), and write it as a survey: reflectors.csv,
+    /// a drawing copy with layer REFLECTORS-MAPPED and a table.
+    MapReflectors(cli::map_reflectors::Args),
     /// Advise where to add reflectors so that every station becomes OK.
     Advise(cli::advise::Args),
     /// List what a ROS 2 bag (MCAP) or CARMEN log holds: topics, message counts,
@@ -75,6 +80,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cli::simulate::run(a),
         Command::Check(a) => cli::check::run(a),
         Command::Advise(a) => cli::advise::run(a),
+        Command::MapReflectors(a) => cli::map_reflectors::run(a),
         Command::Scans(a) => cli::scans::run(a),
         Command::Icp(a) => cli::icp::run(a),
     };

@@ -8,6 +8,7 @@ pub mod example;
 pub mod icp;
 pub mod inspect;
 pub mod locate;
+pub mod map_reflectors;
 pub mod plan;
 pub mod predict;
 pub mod run;

@@ -1,0 +1,533 @@
+//! `mapping`: where the reflectors really stand, measured by the robot
+//! (`plansight map-reflectors`, issue 24).
+//!
+//! one scan per station → each station localized as in a run (its walls fix
+//! the pose without the reflectors) → detections associated with the drawn or
+//! surveyed reflectors → one joint adjustment of every station pose and every
+//! reflector position ([`adjust`]) → per reflector its position, covariance,
+//! and whether it is fixed.
+//!
+//! # Anchors
+//! The surveyed reflectors (their σ) and, through each station's wall fit,
+//! the walls and fixed structures standing at that station. The drawn
+//! positions are weak priors (σ = `[tolerance] reflector_mm`). Walls built
+//! off-plan are left out by the wall fit's own robust exclusion.
+//!
+//! # Units
+//! Metres and radians, drawing frame.
+
+mod adjust;
+mod write;
+
+pub use adjust::{Adjustment, ReflectorPrior, Sighting, StationInput, adjust};
+pub use write::{MAPPED_LAYER, write_mapped_dxf};
+
+use crate::geom::{Point, Pose};
+use crate::lidar::Scan;
+use crate::pipeline::{StationParams, estimate_scan};
+use crate::plan::SurveyRow;
+use crate::sequence::Project;
+use nalgebra::Matrix2;
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// Settings of the mapping.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapParams {
+    /// σ of a drawn position (the mounting tolerance), metres.
+    pub drawn_sigma_m: f64,
+    /// A detection further than this from every reflector (at the station's
+    /// starting pose) is not one of them, metres.
+    pub gate_m: f64,
+    /// A sighting whose χ² (2 dof) exceeds this after the adjustment is left
+    /// out and the adjustment redone (a ghost, a wrong association).
+    pub chi2_gate: f64,
+    /// Fewest stations a reflector must be seen from to be written.
+    pub min_stations: usize,
+    /// A reflector whose σ along its weakest direction is above this share of
+    /// its prior σ is not fixed there by the scans (only its prior holds it).
+    pub unfixed_share: f64,
+    /// Iteration cap of the adjustment.
+    pub max_iterations: usize,
+}
+
+impl MapParams {
+    /// Defaults for `project`: the drawn σ from `[tolerance] reflector_mm`,
+    /// a gate of 4 of those σ (at least 0.25 m).
+    pub fn for_project(project: &Project) -> MapParams {
+        let drawn_sigma_m = project.tolerance.reflector_mm / 1000.0;
+        MapParams {
+            drawn_sigma_m,
+            gate_m: (4.0 * drawn_sigma_m).max(0.25),
+            chi2_gate: 13.8,
+            min_stations: 2,
+            unfixed_share: 0.5,
+            max_iterations: 50,
+        }
+    }
+}
+
+/// What became of a reflector.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum MapStatus {
+    /// Mapped: its position and σ come from the scans.
+    Mapped,
+    /// Surveyed: an anchor, written as surveyed.
+    Surveyed,
+    /// No station saw it.
+    NotSeen,
+    /// Seen from fewer stations than [`MapParams::min_stations`].
+    TooFewStations,
+    /// Seen, but one direction is held only by its prior.
+    DirectionNotFixed {
+        /// σ along that direction, metres.
+        sigma_m: f64,
+        /// The direction (unit vector, drawing frame).
+        direction: [f64; 2],
+    },
+}
+
+impl MapStatus {
+    /// A short word for the table.
+    pub fn word(&self) -> &'static str {
+        match self {
+            MapStatus::Mapped => "mapped",
+            MapStatus::Surveyed => "surveyed",
+            MapStatus::NotSeen => "not seen",
+            MapStatus::TooFewStations => "too few stations",
+            MapStatus::DirectionNotFixed { .. } => "direction not fixed",
+        }
+    }
+
+    /// True when the reflector goes into `reflectors.csv`.
+    pub fn written(&self) -> bool {
+        matches!(self, MapStatus::Mapped | MapStatus::Surveyed)
+    }
+}
+
+/// One reflector's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MappedReflector {
+    /// Id.
+    pub id: String,
+    /// Where the drawing puts it, metres; `None` for one only the survey has.
+    pub drawn: Option<Point>,
+    /// The prior the adjustment started from (surveyed, else drawn), metres.
+    pub prior: Point,
+    /// σ of that prior, metres.
+    pub prior_sigma_m: f64,
+    /// The adjusted position, metres; `None` when not seen.
+    pub position: Option<Point>,
+    /// Its covariance, m².
+    pub covariance: Option<Matrix2<f64>>,
+    /// σ written: along its weakest direction (√ of the larger eigenvalue),
+    /// metres; for a surveyed reflector its survey σ.
+    pub sigma_m: Option<f64>,
+    /// Stations whose detections of it were used.
+    pub stations: usize,
+    /// Mapped, surveyed, or why not.
+    pub status: MapStatus,
+}
+
+impl MappedReflector {
+    /// The position written, when written: surveyed as surveyed, mapped as adjusted.
+    pub fn written_position(&self) -> Option<Point> {
+        match self.status {
+            MapStatus::Surveyed => Some(self.prior),
+            MapStatus::Mapped => self.position,
+            _ => None,
+        }
+    }
+
+    /// Offset of the written (else adjusted) position from the drawn one, metres.
+    pub fn offset(&self) -> Option<crate::geom::Vec2> {
+        let at = self.written_position().or(self.position)?;
+        Some(at - self.drawn?)
+    }
+}
+
+/// What the mapping made of one station.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StationUse {
+    /// Task id.
+    pub task: String,
+    /// Reflectors whose detections were used.
+    pub reflectors: Vec<String>,
+    /// Bright detections not near any reflector (ghosts, or a reflector
+    /// neither drawn nor surveyed).
+    pub unmatched: usize,
+    /// True when the walls fixed the pose (a prior in the adjustment).
+    pub walls_prior: bool,
+    /// The adjusted pose, when the station took part.
+    pub pose: Option<crate::geom::PoseXYT>,
+}
+
+/// The outcome of a mapping.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReflectorMap {
+    /// Per reflector, in the plan's order.
+    pub reflectors: Vec<MappedReflector>,
+    /// Per station, in task order.
+    pub stations: Vec<StationUse>,
+    /// Sightings used.
+    pub sightings: usize,
+    /// Sightings left out as inconsistent (χ² above the gate).
+    pub rejected: usize,
+    /// χ² / dof of the adjustment (1 when the detections' covariances are right);
+    /// the covariances are scaled up by it when above 1.
+    pub reduced_chi2: Option<f64>,
+    /// Why there is no adjustment, when there is none.
+    pub failure: Option<String>,
+}
+
+/// Maps the reflectors of `project` from one scan per task (`scans[k]` taken
+/// at task k's station). Never panics; a reflector nothing fixes is reported,
+/// not guessed.
+pub fn map_reflectors(project: &Project, scans: &[Scan], params: &MapParams) -> ReflectorMap {
+    let plan = &project.plan;
+    let lidar = &project.lidar;
+    let station_params = StationParams::new(lidar, &project.tolerance);
+    let priors: Vec<ReflectorPrior> = (plan.reflectors.iter())
+        .map(|r| ReflectorPrior {
+            center: r.center,
+            sigma_m: r.sigma_m.unwrap_or(params.drawn_sigma_m),
+        })
+        .collect();
+
+    // Per station: its starting pose, its walls' pose, its sightings (plan indices).
+    let mut inputs: Vec<StationInput> = Vec::new();
+    let mut uses: Vec<StationUse> = Vec::new();
+    for (k, task) in project.tasks.iter().enumerate() {
+        let mut use_ = StationUse {
+            task: task.id.clone(),
+            reflectors: Vec::new(),
+            unmatched: 0,
+            walls_prior: false,
+            pose: None,
+        };
+        let Some(scan) = scans.get(k) else {
+            uses.push(use_);
+            inputs.push(StationInput {
+                init: task.planned,
+                prior: None,
+                sightings: Vec::new(),
+            });
+            continue;
+        };
+        let scene = project.scene_at(k);
+        let est = estimate_scan(&scene, &[], scan, &task.planned, lidar, &station_params);
+        let walls = est.wall_estimate.estimate.as_ref();
+        let prior = walls
+            .filter(|_| est.wall_estimate.unconstrained == 0)
+            .map(|e| (e.pose, e.covariance));
+        let init: Pose = (est.estimate.as_ref())
+            .or(walls)
+            .or(est.reflector_estimate.as_ref())
+            .map_or(task.planned, |e| e.pose);
+        let sightings = associate(
+            &est.reflectors.detections,
+            &est.reflectors.centre_extra,
+            &priors,
+            &init,
+            params.gate_m,
+        );
+        use_.unmatched = est.reflectors.detections.len() - sightings.len();
+        use_.walls_prior = prior.is_some();
+        uses.push(use_);
+        inputs.push(StationInput {
+            init,
+            prior,
+            sightings,
+        });
+    }
+    solve(project, inputs, uses, priors, params)
+}
+
+/// Each detection's nearest reflector within `gate_m` of it at `init`; a
+/// reflector takes only its nearest detection.
+fn associate(
+    detections: &[crate::landmarks::Detection],
+    extra: &[Matrix2<f64>],
+    priors: &[ReflectorPrior],
+    init: &Pose,
+    gate_m: f64,
+) -> Vec<Sighting> {
+    let mut best: Vec<Option<(f64, usize)>> = vec![None; priors.len()];
+    for (d, det) in detections.iter().enumerate() {
+        let w = init * det.center;
+        let nearest = (priors.iter().enumerate())
+            .map(|(j, p)| (j, (p.center - w).norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((j, dist)) = nearest
+            && dist <= gate_m
+            && best[j].is_none_or(|(b, _)| dist < b)
+        {
+            best[j] = Some((dist, d));
+        }
+    }
+    (best.iter().enumerate())
+        .filter_map(|(j, b)| {
+            let (_, d) = (*b)?;
+            let det = &detections[d];
+            Some(Sighting {
+                reflector: j,
+                center: det.center,
+                covariance: det.covariance + extra.get(d).copied().unwrap_or_else(Matrix2::zeros),
+            })
+        })
+        .collect()
+}
+
+/// The adjustment over the stations and reflectors that were seen, with the
+/// inconsistent sightings removed one at a time, and its verdict per reflector.
+fn solve(
+    project: &Project,
+    mut inputs: Vec<StationInput>,
+    mut uses: Vec<StationUse>,
+    priors: Vec<ReflectorPrior>,
+    params: &MapParams,
+) -> ReflectorMap {
+    let plan = &project.plan;
+    let mut rejected = 0;
+    let mut outcome = None;
+    let mut failure = None;
+    loop {
+        // Only what was seen takes part: an unseen reflector or a station
+        // that saw none adds unknowns and nothing to fix them.
+        let mut seen: Vec<usize> = (inputs.iter())
+            .flat_map(|s| s.sightings.iter().map(|o| o.reflector))
+            .collect();
+        seen.sort_unstable();
+        seen.dedup();
+        if seen.is_empty() {
+            failure = Some("no station saw any reflector".to_string());
+            break;
+        }
+        let index = |j: usize| seen.binary_search(&j).ok();
+        let active: Vec<usize> = (0..inputs.len())
+            .filter(|&s| !inputs[s].sightings.is_empty())
+            .collect();
+        let sub_stations: Vec<StationInput> = (active.iter())
+            .map(|&s| {
+                let mut st = inputs[s].clone();
+                for o in &mut st.sightings {
+                    o.reflector = index(o.reflector).unwrap_or(0);
+                }
+                st
+            })
+            .collect();
+        let sub_priors: Vec<ReflectorPrior> = seen.iter().map(|&j| priors[j].clone()).collect();
+        let Some(a) = adjust(&sub_stations, &sub_priors, params.max_iterations) else {
+            failure = Some("the adjustment is singular (a pose or reflector nothing fixes)".into());
+            break;
+        };
+        let worst = (a.chi2.iter().enumerate())
+            .flat_map(|(s, v)| v.iter().enumerate().map(move |(o, c)| (s, o, *c)))
+            .max_by(|x, y| x.2.total_cmp(&y.2));
+        match worst {
+            Some((s, o, c)) if c > params.chi2_gate => {
+                inputs[active[s]].sightings.remove(o);
+                rejected += 1;
+            }
+            _ => {
+                outcome = Some((a, seen, active));
+                break;
+            }
+        }
+    }
+
+    let drawn_of = |i: usize| {
+        let r = &plan.reflectors[i];
+        match plan.survey.iter().find(|s| s.id == r.id) {
+            Some(s) => s.drawn,
+            None => Some(r.center),
+        }
+    };
+    let count = |j: usize| {
+        (inputs.iter())
+            .filter(|s| s.sightings.iter().any(|o| o.reflector == j))
+            .count()
+    };
+    let mut map = ReflectorMap {
+        reflectors: Vec::new(),
+        stations: Vec::new(),
+        sightings: inputs.iter().map(|s| s.sightings.len()).sum(),
+        rejected,
+        reduced_chi2: None,
+        failure,
+    };
+    let (a, seen, active) = match outcome {
+        Some(o) => o,
+        None => (
+            Adjustment {
+                poses: Vec::new(),
+                centers: Vec::new(),
+                covariances: Vec::new(),
+                chi2: Vec::new(),
+                cost: 0.0,
+                dof: 0,
+                iterations: 0,
+            },
+            Vec::new(),
+            Vec::new(),
+        ),
+    };
+    // The detections' covariances may understate their scatter; the
+    // positions must not claim more than the stations agree on.
+    let scale = if a.dof > 0 {
+        let r = a.cost / a.dof as f64;
+        map.reduced_chi2 = Some(r);
+        r.max(1.0)
+    } else {
+        1.0
+    };
+    for (i, r) in plan.reflectors.iter().enumerate() {
+        let surveyed = r.sigma_m.is_some();
+        let stations = count(i);
+        let at = seen.binary_search(&i).ok();
+        let position = at.map(|k| a.centers[k]);
+        let covariance = at.map(|k| a.covariances[k] * scale);
+        let weakest = covariance.map(|c| {
+            let e = c.symmetric_eigen();
+            let m = if e.eigenvalues[0] >= e.eigenvalues[1] {
+                0
+            } else {
+                1
+            };
+            let v = e.eigenvectors.column(m);
+            (e.eigenvalues[m].max(0.0).sqrt(), [v[0], v[1]])
+        });
+        let status = match weakest {
+            _ if surveyed => MapStatus::Surveyed,
+            None => MapStatus::NotSeen,
+            Some(_) if stations < params.min_stations => MapStatus::TooFewStations,
+            Some((s, d)) if s > params.unfixed_share * priors[i].sigma_m => {
+                MapStatus::DirectionNotFixed {
+                    sigma_m: s,
+                    direction: d,
+                }
+            }
+            Some(_) => MapStatus::Mapped,
+        };
+        map.reflectors.push(MappedReflector {
+            id: r.id.clone(),
+            drawn: drawn_of(i),
+            prior: priors[i].center,
+            prior_sigma_m: priors[i].sigma_m,
+            position,
+            covariance,
+            sigma_m: if surveyed {
+                r.sigma_m
+            } else {
+                weakest.map(|w| w.0)
+            },
+            stations,
+            status,
+        });
+    }
+    for (s, u) in uses.iter_mut().enumerate() {
+        u.reflectors = (inputs[s].sightings.iter())
+            .map(|o| plan.reflectors[o.reflector].id.clone())
+            .collect();
+        u.pose = active
+            .iter()
+            .position(|&x| x == s)
+            .map(|k| crate::geom::PoseXYT::from(&a.poses[k]));
+    }
+    map.stations = uses;
+    map
+}
+
+impl ReflectorMap {
+    /// The rows of `reflectors.csv`: surveyed and mapped reflectors.
+    pub fn survey_rows(&self, project: &Project) -> Vec<SurveyRow> {
+        (self.reflectors.iter())
+            .filter_map(|r| {
+                Some(SurveyRow {
+                    id: r.id.clone(),
+                    position: r.written_position()?,
+                    sigma_m: r.sigma_m?,
+                    new: project
+                        .plan
+                        .survey
+                        .iter()
+                        .any(|s| s.id == r.id && s.drawn.is_none()),
+                })
+            })
+            .collect()
+    }
+
+    /// The table printed and written: per reflector its status, stations,
+    /// offset from the drawing and σ; then the stations and the fit.
+    pub fn render_table(&self) -> String {
+        let mut s = format!(
+            "{:<10} {:<20} {:>8} {:>8} {:>8} {:>8} {:>8}\n",
+            "reflector", "status", "stations", "dx [mm]", "dy [mm]", "off [mm]", "σ [mm]"
+        );
+        for r in &self.reflectors {
+            let _ = write!(s, "{:<10} {:<20} {:>8}", r.id, r.status.word(), r.stations);
+            match r.offset() {
+                Some(o) => {
+                    let _ = write!(
+                        s,
+                        " {:>8.1} {:>8.1} {:>8.1}",
+                        o.x * 1000.0,
+                        o.y * 1000.0,
+                        o.norm() * 1000.0
+                    );
+                }
+                None => {
+                    let _ = write!(s, " {:>26}", "-");
+                }
+            }
+            match r.sigma_m {
+                Some(v) => {
+                    let _ = writeln!(s, " {:>8.2}", v * 1000.0);
+                }
+                None => s.push_str(&format!(" {:>8}\n", "-")),
+            }
+        }
+        let _ = writeln!(
+            s,
+            "\n{} sightings from {} stations, {} left out as inconsistent{}",
+            self.sightings,
+            self.stations.iter().filter(|u| u.pose.is_some()).count(),
+            self.rejected,
+            self.reduced_chi2
+                .map(|r| format!("; χ²/dof {r:.2}"))
+                .unwrap_or_default()
+        );
+        if let Some(f) = &self.failure {
+            let _ = writeln!(s, "no adjustment: {f}");
+        }
+        for r in &self.reflectors {
+            let why = match &r.status {
+                MapStatus::NotSeen => {
+                    "no station saw it; the run keeps its drawn position".to_string()
+                }
+                MapStatus::TooFewStations => format!(
+                    "seen from {} station(s), fewer than 2: not written; the run keeps its drawn position",
+                    r.stations
+                ),
+                MapStatus::DirectionNotFixed { sigma_m, direction } => format!(
+                    "σ {:.1} mm along ({:.2}, {:.2}), over half its prior's {:.0} mm: the stations do not fix it there; not written",
+                    sigma_m * 1000.0,
+                    direction[0],
+                    direction[1],
+                    r.prior_sigma_m * 1000.0
+                ),
+                _ => continue,
+            };
+            let _ = writeln!(s, "  {}: {why}", r.id);
+        }
+        let unmatched: usize = self.stations.iter().map(|u| u.unmatched).sum();
+        if unmatched > 0 {
+            let _ = writeln!(
+                s,
+                "  {unmatched} bright detection(s) near no reflector (ghosts, or reflectors neither drawn nor surveyed: survey them as `new`)"
+            );
+        }
+        s
+    }
+}
