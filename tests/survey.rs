@@ -259,3 +259,245 @@ fn issue_24_a_run_on_the_mapped_survey_is_as_good_as_on_a_right_drawing() {
 }
 
 const RUN_SEEDS: std::ops::RangeInclusive<u64> = 1..=4;
+
+fn plansight(dir: &Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_plansight"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Each bad survey row: exit 2, with the survey file, the line and what is wrong.
+#[test]
+fn issue_24_a_bad_survey_row_is_an_error_with_file_and_line() {
+    for (rows, line, what) in [
+        (
+            "R1,-1500,-1500\nR2,25500,x7\n",
+            3,
+            "y `x7` is not a finite number",
+        ),
+        (
+            "R1,-1500,-1500\nR07,2000,7000\n",
+            3,
+            "unknown reflector id `R07`",
+        ),
+        (
+            "R1,-1500,-1500\n# again\nR1,-1490,-1500\n",
+            4,
+            "duplicate reflector id `R1` (first at line 2)",
+        ),
+        ("R5,2000,7000,-1\n", 2, "sigma_mm must be over 0"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let tasks = task_file(dir.path(), Some(&format!("id,x,y,sigma_mm\n{rows}")));
+        for cmd in ["plan", "run", "map-reflectors"] {
+            let mut args = vec![cmd, tasks.to_str().unwrap()];
+            if cmd == "map-reflectors" {
+                args.extend(["--scans", "."]);
+            }
+            let out = plansight(dir.path(), &args);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{cmd} {rows}: {err}");
+            assert!(
+                err.contains(&format!("survey.csv:{line}: {what}")),
+                "{cmd}: {err}"
+            );
+        }
+    }
+    // An unknown id names the drawn ids it may be a typo of.
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = task_file(dir.path(), Some("R07,2000,7000\n"));
+    let out = plansight(dir.path(), &["plan", tasks.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did you mean `R7`?"));
+}
+
+/// A new reflector, an offset over 0.5 m, and the offsets `plan` and
+/// `inspect --survey` list.
+#[test]
+fn issue_24_plan_and_inspect_list_the_surveyed_offsets() {
+    let dir = tempfile::tempdir().unwrap();
+    let survey = "# total station, 12 May\nid,x,y,sigma_mm\nR5,2030,7040,0.5\nR6,22800,7000\nR8,12000,3000,2,new\n";
+    let tasks = task_file(dir.path(), Some(survey));
+    let p = Project::load(&tasks).unwrap();
+    assert_eq!(p.plan.reflectors.len(), 8);
+    let r5 = p.plan.reflectors.iter().find(|r| r.id == "R5").unwrap();
+    assert!((r5.center - Point::new(2.03, 7.04)).norm() < 1e-12);
+    assert!((r5.sigma_m.unwrap() - 0.0005).abs() < 1e-12);
+    let r8 = p.plan.reflectors.iter().find(|r| r.id == "R8").unwrap();
+    assert!((r8.sigma_m.unwrap() - 0.002).abs() < 1e-12);
+    let out = plansight(dir.path(), &["plan", tasks.to_str().unwrap()]);
+    let (text, err) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let row = |id: &str| {
+        text.lines()
+            .find(|l| l.starts_with(id))
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(
+        row("R5").contains("30.0") && row("R5").contains("40.0") && row("R5").contains("50.0"),
+        "{text}"
+    );
+    assert!(row("R8").contains("new"), "{text}");
+    // R6 surveyed 0.8 m from its drawn spot: probably another reflector's id.
+    assert!(
+        err.contains("reflector R6 stands 0.800 m") && err.contains("wrong id?"),
+        "{err}"
+    );
+    assert!(!err.contains("R5"), "{err}");
+    let plan = root().join("plans/demo-floor.dxf");
+    let out = plansight(
+        dir.path(),
+        &[
+            "inspect",
+            plan.to_str().unwrap(),
+            "--units",
+            "mm",
+            "--survey",
+            "survey.csv",
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("surveyed  3 reflectors"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.contains("R6") && l.contains("800.0")),
+        "{text}"
+    );
+}
+
+/// A surveyed reflector's σ reaches the fix's covariance (the map variance
+/// of each centre residual), and a survey equal to the drawing with the
+/// drawing's own σ changes nothing.
+#[test]
+fn issue_24_the_survey_sigma_is_in_the_fix_covariance() {
+    use plansight::localize::ReflectorStage;
+    let (_d, drawn) = project(None);
+    let k = drawn.task_index("S1").unwrap();
+    let truth: BTreeMap<String, Point> = (drawn.plan.reflectors.iter())
+        .map(|r| (r.id.clone(), r.center))
+        .collect();
+    let scan = &scans(&drawn, &truth, 7)[k];
+    let cov = |p: &Project| {
+        let stage = ReflectorStage::run(scan, &p.plan.reflectors, &p.tasks[k].planned, &p.lidar);
+        stage.fix.covariance.unwrap()
+    };
+    let all = |sigma_mm: f64| {
+        let rows: String = (drawn.plan.reflectors.iter())
+            .map(|r| {
+                format!(
+                    "{},{},{},{sigma_mm}\n",
+                    r.id,
+                    r.center.x * 1e3,
+                    r.center.y * 1e3
+                )
+            })
+            .collect();
+        project(Some(&rows)).1
+    };
+    let (c0, c1, c10) = (cov(&drawn), cov(&all(1.0)), cov(&all(10.0)));
+    assert!((c1 - c0).norm() <= 1e-9 * c0.norm(), "{c0} {c1}");
+    assert!(
+        c10[(0, 0)] > 4.0 * c0[(0, 0)] && c10[(1, 1)] > 4.0 * c0[(1, 1)],
+        "{c0} {c10}"
+    );
+}
+
+/// `simulate` on the site as it stands (a survey of every true position),
+/// then `map-reflectors` on the drawing with two reflectors surveyed: the
+/// default output folder, the survey it writes read back by the next run,
+/// the drawing copy with the mapped layer, and the table.
+#[test]
+fn issue_24_map_reflectors_writes_a_survey_the_next_run_reads() {
+    let (_d, drawn) = project(None);
+    let truth = mounted(&drawn, 99);
+    let ids: Vec<&str> = truth.keys().map(String::as_str).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let stands = tempfile::tempdir().unwrap();
+    let as_built = task_file(stands.path(), Some(&exact_survey(&truth, &ids)));
+    let out = plansight(
+        dir.path(),
+        &[
+            "simulate",
+            as_built.to_str().unwrap(),
+            "--out",
+            "scans",
+            "--seed",
+            "5",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tasks = task_file(dir.path(), Some(&exact_survey(&truth, &SURVEYED)));
+    let out = plansight(
+        dir.path(),
+        &[
+            "map-reflectors",
+            tasks.to_str().unwrap(),
+            "--scans",
+            "scans",
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let folder = dir.path().join("out/site/map-reflectors");
+    let table = std::fs::read_to_string(folder.join("map-reflectors.txt")).unwrap();
+    assert!(text.starts_with(&table), "{text}");
+    let csv = std::fs::read_to_string(folder.join("reflectors.csv")).unwrap();
+    // Every reflector the table calls mapped or surveyed is in the survey.
+    for line in table.lines().skip(1).take(truth.len()) {
+        let id = line.split_whitespace().next().unwrap();
+        let written = csv.lines().any(|l| l.starts_with(&format!("{id},")));
+        assert_eq!(
+            written,
+            line.contains("mapped") || line.contains("surveyed"),
+            "{line}\n{csv}"
+        );
+    }
+    // The next run reads it: each mapped reflector within 5 mm of where it stands.
+    std::fs::copy(folder.join("reflectors.csv"), dir.path().join("mapped.csv")).unwrap();
+    let next = std::fs::read_to_string(&tasks)
+        .unwrap()
+        .replace("survey.csv", "mapped.csv");
+    std::fs::write(&tasks, next).unwrap();
+    let p = Project::load(&tasks).unwrap();
+    assert!(p.plan.survey.len() >= 5, "{csv}");
+    for s in &p.plan.survey {
+        assert!(
+            (s.surveyed - truth[&s.id]).norm() < 0.005,
+            "{}: {csv}",
+            s.id
+        );
+        assert!(s.sigma_m > 0.0 && s.sigma_m < 0.005);
+    }
+    // The drawing copy: the drawn reflectors, plus the written ones on REFLECTORS-MAPPED.
+    let dxf = plansight::plan::SitePlan::load(
+        folder.join("demo-floor-mapped.dxf"),
+        &plansight::plan::ImportOptions::default(),
+    )
+    .unwrap();
+    let on_layer = |l: &str| {
+        dxf.reflectors
+            .iter()
+            .filter(|r| r.source.layer == l)
+            .count()
+    };
+    assert_eq!(on_layer("REFLECTORS"), drawn.plan.reflectors.len());
+    assert_eq!(on_layer("REFLECTORS-MAPPED"), p.plan.survey.len());
+    let mapped_r7 = (dxf.reflectors.iter())
+        // The reader renames the second `R7` in one drawing `R7~2`.
+        .find(|r| r.id == "R7~2" && r.source.layer == "REFLECTORS-MAPPED")
+        .expect("R7, seen from most stations, is mapped");
+    assert!((mapped_r7.center - truth["R7"]).norm() < 0.005);
+}

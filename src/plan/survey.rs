@@ -328,12 +328,21 @@ fn parse(text: &str) -> Result<Vec<Row>, (usize, SurveyErrorKind)> {
     Ok(rows)
 }
 
-/// Up to three ids close to `id` (case-insensitive Jaro–Winkler).
+/// Up to three ids close to `id`: equal but for case and leading zeros
+/// (`r07` for `R7`) first, then by Jaro–Winkler on that normal form.
 fn closest<'a>(id: &str, candidates: impl Iterator<Item = &'a str>) -> Vec<String> {
-    let lower = id.to_lowercase();
+    let key = normal_id(id);
     let mut scored: Vec<(f64, &str)> = candidates
-        .map(|c| (strsim::jaro_winkler(&lower, &c.to_lowercase()), c))
-        .filter(|(s, _)| *s > 0.7)
+        .map(|c| {
+            let k = normal_id(c);
+            let score = if k == key {
+                2.0
+            } else {
+                strsim::jaro_winkler(&key, &k)
+            };
+            (score, c)
+        })
+        .filter(|(s, _)| *s > 0.8)
         .collect();
     scored.sort_by(|a, b| b.0.total_cmp(&a.0));
     scored.dedup_by(|a, b| a.1 == b.1);
@@ -342,6 +351,22 @@ fn closest<'a>(id: &str, candidates: impl Iterator<Item = &'a str>) -> Vec<Strin
         .take(3)
         .map(|(_, c)| c.to_string())
         .collect()
+}
+
+/// Lower case, with leading zeros of each digit run dropped.
+fn normal_id(id: &str) -> String {
+    let mut out = String::with_capacity(id.len());
+    let mut prev_digit = false;
+    let chars: Vec<char> = id.to_lowercase().chars().collect();
+    for (i, &c) in chars.iter().enumerate() {
+        let next_digit = chars.get(i + 1).is_some_and(char::is_ascii_digit);
+        if c == '0' && !prev_digit && next_digit {
+            continue;
+        }
+        prev_digit = c.is_ascii_digit();
+        out.push(c);
+    }
+    out
 }
 
 /// The surveyed reflectors as a text table: id, line, surveyed position,
@@ -443,6 +468,14 @@ mod tests {
             assert_eq!(l, line, "{text}");
             assert!(k.to_string().contains(what), "{text}: {k}");
         }
+    }
+
+    #[test]
+    fn a_zero_padded_id_suggests_the_drawn_one() {
+        let ids = ["R1", "R7", "R10", "COL-3"];
+        assert_eq!(closest("r07", ids.into_iter()), ["R7"]);
+        assert_eq!(normal_id("R007-0"), "r7-0");
+        assert_eq!(closest("COL-03", ids.into_iter()), ["COL-3"]);
     }
 
     #[test]
