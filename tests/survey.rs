@@ -130,8 +130,17 @@ const SEEDS: std::ops::RangeInclusive<u64> = 1..=40;
 #[test]
 fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
     let (mut errors, mut nees) = (Vec::new(), Vec::new());
+    let mut squared: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut predicted = BTreeMap::new();
     for seed in SEEDS {
-        let (truth, map, _, _dir) = map_seed(seed);
+        let (truth, map, site, _dir) = map_seed(seed);
+        if predicted.is_empty() {
+            // check's prediction does not depend on the seed: the survey
+            // moves R1 and R3 by their seeded offsets, a few cm.
+            predicted = (plansight::check::check_project(&site).mapping.into_iter())
+                .map(|m| (m.id.clone(), m))
+                .collect();
+        }
         for r in &map.reflectors {
             if SURVEYED.contains(&r.id.as_str()) {
                 assert_eq!(r.status, MapStatus::Surveyed);
@@ -150,6 +159,10 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
             let e = r.position.unwrap() - truth[&r.id];
             let c = r.covariance.unwrap();
             errors.push(e.norm());
+            squared
+                .entry(r.id.clone())
+                .or_default()
+                .push(e.norm_squared());
             nees.push((e.transpose() * c.try_inverse().unwrap() * e)[0]);
             eprintln!(
                 "seed {seed} {} n={} err {:.2} mm σ {:.2} mm nees {:.2}",
@@ -172,6 +185,21 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
         errors.len(),
         med * 1e3
     );
+    // check's predicted σ (weakest direction) against the RMS error: for a
+    // 2D error of covariance Σ, RMS = √trace Σ, between σ_max and √2 σ_max.
+    for (id, sq) in &squared {
+        let p = &predicted[id];
+        let rms = (sq.iter().sum::<f64>() / sq.len() as f64).sqrt() * 1e3;
+        let ratio = rms / p.sigma_mm.unwrap();
+        eprintln!(
+            "{id}: predicted σ {:.2} mm ({}), RMS error {rms:.2} mm over {} seeds: {ratio:.2}",
+            p.sigma_mm.unwrap(),
+            p.status.word(),
+            sq.len()
+        );
+        assert_eq!(p.status, MapStatus::Mapped, "{id}");
+        assert!((0.5..=1.6).contains(&ratio), "{id}: {ratio}");
+    }
     assert!(errors.len() >= 40, "{}", errors.len());
     assert!(med < 0.002, "median {:.2} mm", med * 1e3);
     assert!((1.0..=4.0).contains(&mean_nees), "NEES {mean_nees}");

@@ -46,6 +46,6 @@ pub use accuracy::{Accuracy, Verdict, Weakest};
 pub use advise::{Advice, AdviseError, AdviseParams, AdvisedPosition, TaskVerdict, advise};
 pub use candidates::{CandidateSource, default_spacing};
 pub use reflector_info::{centre_to_pose_information, reflector_information};
-pub use report::{CheckReport, ReflectorLoss, StationCheck, check_project};
+pub use report::{CheckReport, MappingCheck, ReflectorLoss, StationCheck, check_project};
 pub use station::StationModel;
 pub use write::write_advice_dxf;

@@ -66,6 +66,25 @@ pub fn reflector_information(
     lidar: &LidarModel,
     min_cos: f64,
 ) -> Matrix3<f64> {
+    let mut fim = Matrix3::zeros();
+    for (i, ic) in centre_informations(reflectors, hits, world_from_robot, lidar, min_cos) {
+        let m = world_from_robot.inverse_transform_point(&reflectors[i].center);
+        fim += centre_to_pose_information(&ic, &m, world_from_robot);
+    }
+    fim
+}
+
+/// Per reflector with at least `lidar.min_reflector_hits` returns in `hits`:
+/// its index and the known-radius information of its centre, robot frame
+/// (1/m²). What [`reflector_information`] sums, and what `check` predicts
+/// the mapping of each reflector from.
+pub(crate) fn centre_informations(
+    reflectors: &[Reflector],
+    hits: &[Option<Hit>],
+    world_from_robot: &Pose,
+    lidar: &LidarModel,
+    min_cos: f64,
+) -> Vec<(usize, Matrix2<f64>)> {
     let sigma2 = lidar.range_sigma_m.powi(2).max(f64::MIN_POSITIVE);
     let mut fits = vec![CentreFit::default(); reflectors.len()];
     for h in hits.iter().flatten() {
@@ -78,15 +97,10 @@ pub fn reflector_information(
             fit.add(&p, &m, r.diameter / 2.0);
         }
     }
-    let mut fim = Matrix3::zeros();
-    for (fit, r) in fits.iter().zip(reflectors) {
-        if fit.hits() >= lidar.min_reflector_hits {
-            let m = world_from_robot.inverse_transform_point(&r.center);
-            let ic = fit.information(sigma2, min_cos);
-            fim += centre_to_pose_information(&ic, &m, world_from_robot);
-        }
-    }
-    fim
+    (fits.iter().enumerate())
+        .filter(|(_, fit)| fit.hits() >= lidar.min_reflector_hits)
+        .map(|(i, fit)| (i, fit.information(sigma2, min_cos)))
+        .collect()
 }
 
 /// Pose information of one reflector seen by the given beams only: `beams` are

@@ -3,6 +3,7 @@
 
 use super::accuracy::{Accuracy, Verdict, Weakest};
 use super::station::StationModel;
+use crate::mapping::{MapParams, MapStatus, PredictedStation, predict_map};
 use crate::sequence::Project;
 use crate::verify::Tolerance;
 use crate::visibility::{ReflectorState, ReflectorVisibility, WorkingCondition};
@@ -57,6 +58,20 @@ pub struct ReflectorLoss {
     pub seen_again: bool,
 }
 
+/// How well `map-reflectors` will fix one reflector from the planned stations.
+#[derive(Clone, Debug, Serialize)]
+pub struct MappingCheck {
+    /// Reflector id.
+    pub id: String,
+    /// Stations predicted to see it.
+    pub stations: usize,
+    /// Predicted σ along its weakest direction, millimetres (for a surveyed
+    /// reflector: its survey σ); `null` when no station sees it.
+    pub sigma_mm: Option<f64>,
+    /// The status the mapping is predicted to give it.
+    pub status: MapStatus,
+}
+
 /// The check of a whole sequence.
 #[derive(Clone, Debug, Serialize)]
 pub struct CheckReport {
@@ -66,6 +81,8 @@ pub struct CheckReport {
     pub tasks: Vec<StationCheck>,
     /// One entry per reflector of the drawing.
     pub reflectors_lost: Vec<ReflectorLoss>,
+    /// Per reflector: how well `map-reflectors` will fix it (issue 24).
+    pub mapping: Vec<MappingCheck>,
 }
 
 /// Predicts every station of `project` (see the module docs of `check`).
@@ -75,15 +92,30 @@ pub fn check_project(project: &Project) -> CheckReport {
     let n = project.tasks.len();
     let mut tasks = Vec::with_capacity(n);
     let mut seen = Vec::with_capacity(n);
+    let mut predicted = Vec::with_capacity(n);
     for k in 0..n {
         let s = StationModel::new(project, k);
         tasks.push(station_check(project, &s));
+        predicted.push(PredictedStation {
+            planned: s.planned,
+            wall_information: s.wall_info,
+            centres: s.reflector_centres,
+        });
         seen.push((s.task, s.prediction.reflectors));
     }
+    let map = predict_map(project, &predicted, &MapParams::for_project(project));
     CheckReport {
         tolerance: project.tolerance.clone(),
         tasks,
         reflectors_lost: reflector_losses(project, &seen),
+        mapping: (map.reflectors.into_iter())
+            .map(|r| MappingCheck {
+                id: r.id,
+                stations: r.stations,
+                sigma_mm: r.sigma_m.map(|s| s * 1000.0),
+                status: r.status,
+            })
+            .collect(),
     }
 }
 
@@ -223,6 +255,17 @@ impl CheckReport {
                     let _ = writeln!(s, "{:<10} {:<14} visible at every station", r.id, "-");
                 }
             }
+        }
+        s.push_str("\nmap-reflectors, predicted: reflector  stations  σ mm  status\n");
+        for m in &self.mapping {
+            let _ = writeln!(
+                s,
+                "{:<10} {:>8} {:>7} {}",
+                m.id,
+                m.stations,
+                m.sigma_mm.map_or("-".to_string(), |v| format!("{v:.2}")),
+                m.status.word()
+            );
         }
         let bad: Vec<&str> = self
             .tasks

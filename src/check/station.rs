@@ -3,13 +3,13 @@
 //! its reflector and wall hits. Both `check` and `advise` start from these.
 
 use super::accuracy::Accuracy;
-use super::reflector_info::reflector_information;
+use super::reflector_info::{centre_informations, reflector_information};
 use crate::geom::Pose;
 use crate::landmarks::{ExtractParams, nominal_diameter};
 use crate::localize::icp::wall_fisher_information;
 use crate::sequence::{Project, Scene};
 use crate::visibility::{self, Prediction, SceneCaster};
-use nalgebra::Matrix3;
+use nalgebra::{Matrix2, Matrix3};
 
 /// A station with everything predicted at its planned pose.
 pub struct StationModel {
@@ -25,6 +25,9 @@ pub struct StationModel {
     pub prediction: Prediction,
     /// Information of the visible reflectors' hits.
     pub reflector_info: Matrix3<f64>,
+    /// Per visible reflector (index into the scene's reflectors): the
+    /// information of its centre, robot frame (what `reflector_info` sums).
+    pub reflector_centres: Vec<(usize, Matrix2<f64>)>,
     /// Information of the wall and fixed-structure hits (gb-model uses both).
     pub wall_info: Matrix3<f64>,
 }
@@ -39,6 +42,8 @@ impl StationModel {
         let prediction = visibility::predict(&scene, &caster, &planned, lidar);
         let hits = caster.cast_scan(&planned, lidar);
         let min_cos = grazing_cap(project);
+        let reflector_centres =
+            centre_informations(&scene.reflectors, &hits, &planned, lidar, min_cos);
         let reflector_info =
             reflector_information(&scene.reflectors, &hits, &planned, lidar, min_cos);
         let wall_info = wall_fisher_information(&scene, &caster, &planned, lidar, true);
@@ -49,6 +54,7 @@ impl StationModel {
             planned,
             prediction,
             reflector_info,
+            reflector_centres,
             wall_info,
         }
     }

@@ -27,7 +27,7 @@ use crate::lidar::Scan;
 use crate::pipeline::{StationParams, estimate_scan};
 use crate::plan::SurveyRow;
 use crate::sequence::Project;
-use nalgebra::Matrix2;
+use nalgebra::{Matrix2, Matrix3};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -181,19 +181,88 @@ pub struct ReflectorMap {
     pub failure: Option<String>,
 }
 
-/// Maps the reflectors of `project` from one scan per task (`scans[k]` taken
-/// at task k's station). Never panics; a reflector nothing fixes is reported,
-/// not guessed.
-pub fn map_reflectors(project: &Project, scans: &[Scan], params: &MapParams) -> ReflectorMap {
-    let plan = &project.plan;
-    let lidar = &project.lidar;
-    let station_params = StationParams::new(lidar, &project.tolerance);
-    let priors: Vec<ReflectorPrior> = (plan.reflectors.iter())
+/// A station as `check` predicts it from the drawing, for [`predict_map`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PredictedStation {
+    /// The planned pose.
+    pub planned: Pose,
+    /// Fisher information of the pose from the standing walls and fixed
+    /// structures (1/m², 1/rad²).
+    pub wall_information: Matrix3<f64>,
+    /// Each reflector it will see (index into the plan's reflectors) with
+    /// the information of its centre, robot frame (1/m²).
+    pub centres: Vec<(usize, Matrix2<f64>)>,
+}
+
+/// The mapping's accuracy predicted before any scan: the same adjustment on
+/// the noise-free sightings the stations will make, with the covariances
+/// their Fisher information gives (and the beam quantization the reflector
+/// stage adds across the beam). Its σ and statuses are what
+/// [`map_reflectors`] should deliver; the positions are the priors.
+pub fn predict_map(
+    project: &Project,
+    stations: &[PredictedStation],
+    params: &MapParams,
+) -> ReflectorMap {
+    let priors = reflector_priors(project, params);
+    let spacing = project.lidar.angular_resolution_deg.to_radians();
+    let mut inputs = Vec::with_capacity(stations.len());
+    let mut uses = Vec::with_capacity(stations.len());
+    for (st, task) in stations.iter().zip(&project.tasks) {
+        // A free direction of the walls (a corridor) leaves no pose prior,
+        // as the wall fit's `unconstrained` does in a run.
+        let prior = st
+            .wall_information
+            .try_inverse()
+            .filter(|c| (0..3).all(|i| c[(i, i)] > 0.0 && c[(i, i)] < 1.0))
+            .map(|c| (st.planned, c));
+        let sightings = (st.centres.iter())
+            .filter_map(|&(j, info)| {
+                let m = st.planned.inverse_transform_point(&priors.get(j)?.center);
+                let r = m.coords.norm();
+                let across = nalgebra::Vector2::new(-m.y, m.x) / r.max(1e-9);
+                // arti_ref::beam_quantization: (r·s)²/24 across the beam.
+                let quantization = across * across.transpose() * (r * spacing).powi(2) / 24.0;
+                Some(Sighting {
+                    reflector: j,
+                    center: m,
+                    covariance: info.try_inverse()? + quantization,
+                })
+            })
+            .collect();
+        uses.push(StationUse {
+            task: task.id.clone(),
+            reflectors: Vec::new(),
+            unmatched: 0,
+            walls_prior: prior.is_some(),
+            pose: None,
+        });
+        inputs.push(StationInput {
+            init: st.planned,
+            prior,
+            sightings,
+        });
+    }
+    solve(project, inputs, uses, priors, params)
+}
+
+/// Each reflector's prior: surveyed (its σ) or drawn (the mounting tolerance).
+fn reflector_priors(project: &Project, params: &MapParams) -> Vec<ReflectorPrior> {
+    (project.plan.reflectors.iter())
         .map(|r| ReflectorPrior {
             center: r.center,
             sigma_m: r.sigma_m.unwrap_or(params.drawn_sigma_m),
         })
-        .collect();
+        .collect()
+}
+
+/// Maps the reflectors of `project` from one scan per task (`scans[k]` taken
+/// at task k's station). Never panics; a reflector nothing fixes is reported,
+/// not guessed.
+pub fn map_reflectors(project: &Project, scans: &[Scan], params: &MapParams) -> ReflectorMap {
+    let lidar = &project.lidar;
+    let station_params = StationParams::new(lidar, &project.tolerance);
+    let priors = reflector_priors(project, params);
 
     // Per station: its starting pose, its walls' pose, its sightings (plan indices).
     let mut inputs: Vec<StationInput> = Vec::new();

@@ -295,8 +295,7 @@ fn parse(text: &str) -> Result<Vec<Row>, (usize, SurveyErrorKind)> {
         let x = num("x", f[1])?;
         let y = num("y", f[2])?;
         let sigma_mm = match f.get(3) {
-            None => DEFAULT_SURVEY_SIGMA_MM,
-            Some(v) if v.is_empty() => DEFAULT_SURVEY_SIGMA_MM,
+            None | Some(&"") => DEFAULT_SURVEY_SIGMA_MM,
             Some(v) => {
                 let s = num("sigma_mm", v)?;
                 // Zero would claim an exact survey; over a metre is no survey.
@@ -309,8 +308,7 @@ fn parse(text: &str) -> Result<Vec<Row>, (usize, SurveyErrorKind)> {
             }
         };
         let new = match f.get(4) {
-            None => false,
-            Some(v) if v.is_empty() => false,
+            None | Some(&"") => false,
             Some(v) if v.eq_ignore_ascii_case("new") => true,
             Some(v) => {
                 return Err(bad(format!("the fifth field may only be `new`, got `{v}`")));
