@@ -312,13 +312,14 @@ mod tests {
             sigma_m: 0.05,
         };
         let a = adjust(&stations, &priors, 30).unwrap();
+        // The prior still pulls by 40 mm × σ²_post/σ²_prior, some 0.02 mm.
         assert!(
-            (a.centers[2] - truth[2]).norm() < 1e-5,
+            (a.centers[2] - truth[2]).norm() < 1e-4,
             "{:?}",
             a.centers[2]
         );
         for (p, t) in a.poses.iter().zip(&poses) {
-            assert!((p.translation.vector - t.translation.vector).norm() < 1e-5);
+            assert!((p.translation.vector - t.translation.vector).norm() < 1e-4);
         }
         // Seen from two stations at 1 mm: well under the 50 mm prior.
         let sigma = a.covariances[2].symmetric_eigenvalues().max().sqrt();
