@@ -132,6 +132,7 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
     let (mut errors, mut nees) = (Vec::new(), Vec::new());
     let mut squared: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut predicted = BTreeMap::new();
+    let mut chi2 = Vec::new();
     for seed in SEEDS {
         let (truth, map, site, _dir) = map_seed(seed);
         if predicted.is_empty() {
@@ -177,13 +178,16 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
             "seed {seed}: χ²/dof {:?} rejected {}",
             map.reduced_chi2, map.rejected
         );
+        chi2.push(map.reduced_chi2.unwrap());
     }
     let med = median(errors.clone());
     let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
     eprintln!(
-        "{} reflectors: median error {:.2} mm, mean NEES {mean_nees:.2}",
+        "{} reflectors: median error {:.2} mm, mean NEES {mean_nees:.2}; χ²/dof {:.2}–{:.2}",
         errors.len(),
-        med * 1e3
+        med * 1e3,
+        chi2.iter().copied().fold(f64::INFINITY, f64::min),
+        chi2.iter().copied().fold(0.0, f64::max)
     );
     // check's predicted σ (weakest direction) against the RMS error: for a
     // 2D error of covariance Σ, RMS = √trace Σ, between σ_max and √2 σ_max.
