@@ -11,11 +11,12 @@
 //! Priors: each reflector's position (surveyed: its σ; drawn: the mounting
 //! tolerance) and each station pose the walls fixed (their covariance). The
 //! minimum of the summed squared Mahalanobis residuals is found by
-//! Levenberg–Marquardt on the dense normal equations; the covariance is their
-//! inverse at the minimum.
+//! Levenberg–Marquardt, the poses eliminated per station (Schur complement);
+//! the reflectors' covariance is the inverse of the reduced information at
+//! the minimum.
 
 use crate::geom::{Point, Pose, Vec2, wrap_angle};
-use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 
 /// One detected reflector centre at a station.
 #[derive(Clone, Debug, PartialEq)]
@@ -69,55 +70,117 @@ pub struct Adjustment {
     pub iterations: usize,
 }
 
-/// The normal equations at one state.
+/// The normal equations at one state, by block: a pose couples only to the
+/// reflectors it saw, and a reflector to nothing but its prior, so poses are
+/// eliminated station by station (the Schur complement) and only the
+/// reflectors' 2R × 2R system is dense. A 10,000-station sequence then costs
+/// 10,000 3×3 inverses, not a 30,000-unknown factorization.
 struct Linear {
-    h: DMatrix<f64>,
-    g: DVector<f64>,
+    /// Per station: pose information (3×3) and gradient.
+    hpp: Vec<Matrix3<f64>>,
+    gp: Vec<Vector3<f64>>,
+    /// Per station: (reflector, pose–reflector information 3×2) per sighting.
+    hpr: Vec<Vec<(usize, Matrix3x2<f64>)>>,
+    /// Per reflector: its information (2×2) and gradient.
+    hrr: Vec<Matrix2<f64>>,
+    gr: Vec<Vector2<f64>>,
     cost: f64,
 }
 
-/// Adjusts; `None` when the information is singular (a reflector or pose
-/// nothing fixes) or an input is not finite.
+impl Linear {
+    /// The reduced reflector system (H_rr − H_rp H_pp⁻¹ H_pr) with `lambda`
+    /// Levenberg–Marquardt damping on every diagonal, its right-hand side,
+    /// and the damped inverse pose blocks.
+    fn reduce(&self, lambda: f64) -> Option<(DMatrix<f64>, DVector<f64>, Vec<Matrix3<f64>>)> {
+        let nr = self.hrr.len();
+        let mut s = DMatrix::zeros(2 * nr, 2 * nr);
+        let mut b = DVector::zeros(2 * nr);
+        for (j, (h, g)) in self.hrr.iter().zip(&self.gr).enumerate() {
+            s.view_mut((2 * j, 2 * j), (2, 2))
+                .add_assign(&damp2(h, lambda));
+            b.rows_mut(2 * j, 2).add_assign(g);
+        }
+        let mut inv = Vec::with_capacity(self.hpp.len());
+        for (st, (h, g)) in self.hpr.iter().zip(self.hpp.iter().zip(&self.gp)) {
+            let hi = damp3(h, lambda).try_inverse()?;
+            for &(a, ha) in st {
+                let t = ha.transpose() * hi;
+                b.rows_mut(2 * a, 2).add_assign(&(-(t * g)));
+                for &(c, hc) in st {
+                    s.view_mut((2 * a, 2 * c), (2, 2)).add_assign(&(-(t * hc)));
+                }
+            }
+            inv.push(hi);
+        }
+        Some((s, b, inv))
+    }
+}
+
+fn damp2(h: &Matrix2<f64>, lambda: f64) -> Matrix2<f64> {
+    let mut d = *h;
+    (0..2).for_each(|i| d[(i, i)] += lambda * h[(i, i)].max(1e-12));
+    d
+}
+
+fn damp3(h: &Matrix3<f64>, lambda: f64) -> Matrix3<f64> {
+    let mut d = *h;
+    (0..3).for_each(|i| d[(i, i)] += lambda * h[(i, i)].max(1e-12));
+    d
+}
+
+/// Adjusts; `None` when the information is singular (a station with neither
+/// a wall prior nor two sightings, whose pose nothing fixes) or an input is
+/// not finite.
 pub fn adjust(
     stations: &[StationInput],
     reflectors: &[ReflectorPrior],
     max_iterations: usize,
 ) -> Option<Adjustment> {
-    let n = 3 * stations.len() + 2 * reflectors.len();
-    let mut x = DVector::zeros(n);
-    for (s, st) in stations.iter().enumerate() {
-        let p = &st.init;
-        x[3 * s] = p.translation.x;
-        x[3 * s + 1] = p.translation.y;
-        x[3 * s + 2] = p.rotation.angle();
-    }
-    let r0 = 3 * stations.len();
-    for (j, r) in reflectors.iter().enumerate() {
-        x[r0 + 2 * j] = r.center.x;
-        x[r0 + 2 * j + 1] = r.center.y;
-    }
-    if !x.iter().all(|v| v.is_finite()) {
+    let mut poses: Vec<Vector3<f64>> = (stations.iter())
+        .map(|s| {
+            let p = &s.init;
+            Vector3::new(p.translation.x, p.translation.y, p.rotation.angle())
+        })
+        .collect();
+    let mut centers: Vec<Vec2> = reflectors.iter().map(|r| r.center.coords).collect();
+    let finite = poses.iter().all(|p| p.iter().all(|v| v.is_finite()))
+        && centers.iter().all(|c| c.iter().all(|v| v.is_finite()));
+    if !finite
+        || stations
+            .iter()
+            .flat_map(|s| &s.sightings)
+            .any(|o| o.reflector >= reflectors.len())
+    {
         return None;
     }
-    let mut lin = linearize(stations, reflectors, &x)?;
+    let mut lin = linearize(stations, reflectors, &poses, &centers)?;
     let mut lambda = 1e-6;
     let mut iterations = 0;
     for _ in 0..max_iterations.max(1) {
         iterations += 1;
-        let mut damped = lin.h.clone();
-        for i in 0..n {
-            damped[(i, i)] += lambda * lin.h[(i, i)].max(1e-12);
-        }
-        let step = damped.cholesky()?.solve(&lin.g);
-        let trial = &x + &step;
-        match linearize(stations, reflectors, &trial) {
+        let (s, b, inv) = lin.reduce(lambda)?;
+        let dr = s.cholesky()?.solve(&b);
+        let dr_of = |j: usize| Vector2::new(dr[2 * j], dr[2 * j + 1]);
+        let dp: Vec<Vector3<f64>> = (0..stations.len())
+            .map(|k| {
+                let back = lin.hpr[k]
+                    .iter()
+                    .fold(lin.gp[k], |acc, (a, h)| acc - h * dr_of(*a));
+                inv[k] * back
+            })
+            .collect();
+        let trial_p: Vec<Vector3<f64>> = poses.iter().zip(&dp).map(|(p, d)| p + d).collect();
+        let trial_c: Vec<Vec2> = (0..centers.len()).map(|j| centers[j] + dr_of(j)).collect();
+        let step = dr
+            .amax()
+            .max(dp.iter().map(|d| d.amax()).fold(0.0, f64::max));
+        match linearize(stations, reflectors, &trial_p, &trial_c) {
             Some(t) if t.cost <= lin.cost => {
-                x = trial;
                 let gain = lin.cost - t.cost;
-                lin = t;
+                (poses, centers, lin) = (trial_p, trial_c, t);
                 lambda = (lambda / 10.0).max(1e-12);
-                // Converged: the step moves nothing by more than a micrometre.
-                if step.amax() < 1e-7 || gain < 1e-10 * (1.0 + lin.cost) {
+                // Converged: the step moves nothing by more than 0.1 µm.
+                if step < 1e-7 || gain < 1e-10 * (1.0 + lin.cost) {
                     break;
                 }
             }
@@ -129,16 +192,13 @@ pub fn adjust(
             }
         }
     }
-    let cov = lin.h.clone().cholesky()?.inverse();
-    let poses = (0..stations.len())
-        .map(|s| Pose::new(Vec2::new(x[3 * s], x[3 * s + 1]), wrap_angle(x[3 * s + 2])))
-        .collect();
-    let centers = (0..reflectors.len())
-        .map(|j| Point::new(x[r0 + 2 * j], x[r0 + 2 * j + 1]))
-        .collect();
+    // The reflectors' marginal covariance is the inverse of the undamped
+    // reduced system.
+    let (s, _, _) = lin.reduce(0.0)?;
+    let cov = s.cholesky()?.inverse();
     let covariances = (0..reflectors.len())
         .map(|j| {
-            let k = r0 + 2 * j;
+            let k = 2 * j;
             Matrix2::new(
                 cov[(k, k)],
                 cov[(k, k + 1)],
@@ -149,12 +209,12 @@ pub fn adjust(
         .collect();
     let chi2 = stations
         .iter()
-        .enumerate()
-        .map(|(s, st)| {
+        .zip(&poses)
+        .map(|(st, p)| {
             st.sightings
                 .iter()
                 .map(|o| {
-                    let (e, _, _) = residual(&x, s, r0, o);
+                    let (e, _, _) = residual(p, &centers[o.reflector], o);
                     o.covariance
                         .try_inverse()
                         .map_or(f64::INFINITY, |w| (e.transpose() * w * e)[0])
@@ -167,28 +227,26 @@ pub fn adjust(
         .map(|s| 2 * s.sightings.len() + if s.prior.is_some() { 3 } else { 0 })
         .sum::<usize>()
         + 2 * reflectors.len();
+    let unknowns = 3 * stations.len() + 2 * reflectors.len();
     Some(Adjustment {
-        poses,
-        centers,
+        poses: poses
+            .iter()
+            .map(|p| Pose::new(Vec2::new(p[0], p[1]), wrap_angle(p[2])))
+            .collect(),
+        centers: centers.into_iter().map(Point::from).collect(),
         covariances,
         chi2,
         cost: lin.cost,
-        dof: measurements as i64 - n as i64,
+        dof: measurements as i64 - unknowns as i64,
         iterations,
     })
 }
 
-/// e = z − Rᵀ(c − t), with ∂h/∂(t, θ) and ∂h/∂c (h the prediction).
-fn residual(
-    x: &DVector<f64>,
-    s: usize,
-    r0: usize,
-    o: &Sighting,
-) -> (Vec2, Matrix2x3<f64>, Matrix2<f64>) {
-    let (t, th) = (Vec2::new(x[3 * s], x[3 * s + 1]), x[3 * s + 2]);
-    let k = r0 + 2 * o.reflector;
-    let c = Vec2::new(x[k], x[k + 1]);
-    let (sn, cs) = th.sin_cos();
+/// e = z − Rᵀ(c − t) for pose (x, y, θ), with ∂h/∂(t, θ) and ∂h/∂c (h the
+/// prediction).
+fn residual(p: &Vector3<f64>, c: &Vec2, o: &Sighting) -> (Vec2, Matrix2x3<f64>, Matrix2<f64>) {
+    let t = Vec2::new(p[0], p[1]);
+    let (sn, cs) = p[2].sin_cos();
     let rt = Matrix2::new(cs, sn, -sn, cs);
     let pred = rt * (c - t);
     // As in trilaterate::normal_equations: [−Rᵀ | −S·h], S the 90° turn.
@@ -203,64 +261,63 @@ fn residual(
     (o.center.coords - pred, jp, rt)
 }
 
-/// Gauss–Newton information H = JᵀWJ, gradient g = JᵀWe and cost eᵀWe at `x`.
+/// Gauss–Newton blocks (H = JᵀWJ, g = JᵀWe) and the cost eᵀWe at a state.
 fn linearize(
     stations: &[StationInput],
     reflectors: &[ReflectorPrior],
-    x: &DVector<f64>,
+    poses: &[Vector3<f64>],
+    centers: &[Vec2],
 ) -> Option<Linear> {
-    let n = x.len();
-    let r0 = 3 * stations.len();
-    let mut h = DMatrix::zeros(n, n);
-    let mut g = DVector::zeros(n);
-    let mut cost = 0.0;
+    let mut lin = Linear {
+        hpp: vec![Matrix3::zeros(); stations.len()],
+        gp: vec![Vector3::zeros(); stations.len()],
+        hpr: Vec::with_capacity(stations.len()),
+        hrr: vec![Matrix2::zeros(); reflectors.len()],
+        gr: vec![Vector2::zeros(); reflectors.len()],
+        cost: 0.0,
+    };
     for (s, st) in stations.iter().enumerate() {
-        let ps = 3 * s;
+        let mut couplings = Vec::with_capacity(st.sightings.len());
         for o in &st.sightings {
             let w = o.covariance.try_inverse()?;
-            let (e, jp, jc) = residual(x, s, r0, o);
-            let k = r0 + 2 * o.reflector;
+            let j = o.reflector;
+            let (e, jp, jc) = residual(&poses[s], &centers[j], o);
             let (wjp, wjc) = (w * jp, w * jc);
-            h.view_mut((ps, ps), (3, 3))
-                .add_assign(&(jp.transpose() * wjp));
-            h.view_mut((k, k), (2, 2))
-                .add_assign(&(jc.transpose() * wjc));
-            let cross = jp.transpose() * wjc;
-            h.view_mut((ps, k), (3, 2)).add_assign(&cross);
-            h.view_mut((k, ps), (2, 3)).add_assign(&cross.transpose());
+            lin.hpp[s] += jp.transpose() * wjp;
+            lin.hrr[j] += jc.transpose() * wjc;
+            couplings.push((j, jp.transpose() * wjc));
             let we = w * e;
-            g.rows_mut(ps, 3).add_assign(&(jp.transpose() * we));
-            g.rows_mut(k, 2).add_assign(&(jc.transpose() * we));
-            cost += e.dot(&we);
+            lin.gp[s] += jp.transpose() * we;
+            lin.gr[j] += jc.transpose() * we;
+            lin.cost += e.dot(&we);
         }
+        lin.hpr.push(couplings);
         if let Some((p, c)) = &st.prior {
             let w = c.try_inverse()?;
+            let x = &poses[s];
             // Residual prior − state; its Jacobian is −I, so H += W, g += W e.
             let e = Vector3::new(
-                p.translation.x - x[ps],
-                p.translation.y - x[ps + 1],
-                wrap_angle(p.rotation.angle() - x[ps + 2]),
+                p.translation.x - x[0],
+                p.translation.y - x[1],
+                wrap_angle(p.rotation.angle() - x[2]),
             );
-            h.view_mut((ps, ps), (3, 3)).add_assign(&w);
+            lin.hpp[s] += w;
             let we = w * e;
-            g.rows_mut(ps, 3).add_assign(&we);
-            cost += e.dot(&we);
+            lin.gp[s] += we;
+            lin.cost += e.dot(&we);
         }
     }
     for (j, r) in reflectors.iter().enumerate() {
-        let k = r0 + 2 * j;
         let w = 1.0 / (r.sigma_m * r.sigma_m);
         if !w.is_finite() {
             return None;
         }
-        let e = r.center.coords - Vec2::new(x[k], x[k + 1]);
-        h[(k, k)] += w;
-        h[(k + 1, k + 1)] += w;
-        g[k] += w * e.x;
-        g[k + 1] += w * e.y;
-        cost += w * e.norm_squared();
+        let e = r.center.coords - centers[j];
+        lin.hrr[j] += Matrix2::identity() * w;
+        lin.gr[j] += e * w;
+        lin.cost += w * e.norm_squared();
     }
-    cost.is_finite().then_some(Linear { h, g, cost })
+    lin.cost.is_finite().then_some(lin)
 }
 
 use std::ops::AddAssign;
@@ -325,5 +382,12 @@ mod tests {
         let sigma = a.covariances[2].symmetric_eigenvalues().max().sqrt();
         assert!(sigma < 0.003, "{sigma}");
         assert_eq!(a.dof, 2 * 6 + 2 * 3 - (3 * 2 + 2 * 3));
+
+        // A station with one sighting and no wall prior: its pose is free.
+        let mut lone = stations[0].clone();
+        lone.sightings.truncate(1);
+        assert!(adjust(&[lone.clone()], &priors, 30).is_none());
+        lone.prior = Some((poses[0], Matrix3::identity() * 1e-6));
+        assert!(adjust(&[lone], &priors, 30).is_some());
     }
 }

@@ -362,6 +362,13 @@ fn solve(
     let mut outcome = None;
     let mut failure = None;
     loop {
+        // A station with no wall prior and a single sighting has a pose
+        // nothing fixes (2 equations, 3 unknowns): its sighting cannot count.
+        for st in &mut inputs {
+            if st.prior.is_none() && st.sightings.len() < 2 {
+                st.sightings.clear();
+            }
+        }
         // Only what was seen takes part: an unseen reflector or a station
         // that saw none adds unknowns and nothing to fix them.
         let mut seen: Vec<usize> = (inputs.iter())
