@@ -145,12 +145,11 @@ pub fn adjust(
     let mut centers: Vec<Vec2> = reflectors.iter().map(|r| r.center.coords).collect();
     let finite = poses.iter().all(|p| p.iter().all(|v| v.is_finite()))
         && centers.iter().all(|c| c.iter().all(|v| v.is_finite()));
-    if !finite
-        || stations
-            .iter()
-            .flat_map(|s| &s.sightings)
-            .any(|o| o.reflector >= reflectors.len())
-    {
+    let bad_index =
+        (stations.iter().flat_map(|s| &s.sightings)).any(|o| o.reflector >= reflectors.len());
+    // Numerically a free pose may still invert (rounding); refuse it outright.
+    let free_pose = (stations.iter()).any(|s| s.prior.is_none() && s.sightings.len() < 2);
+    if !finite || bad_index || free_pose {
         return None;
     }
     let mut lin = linearize(stations, reflectors, &poses, &centers)?;
