@@ -91,7 +91,7 @@ impl Linear {
     /// The reduced reflector system (H_rr − H_rp H_pp⁻¹ H_pr) with `lambda`
     /// Levenberg–Marquardt damping on every diagonal, its right-hand side,
     /// and the damped inverse pose blocks.
-    fn reduce(&self, lambda: f64) -> Option<(DMatrix<f64>, DVector<f64>, Vec<Matrix3<f64>>)> {
+    fn reduce(&self, lambda: f64) -> Option<Reduced> {
         let nr = self.hrr.len();
         let mut s = DMatrix::zeros(2 * nr, 2 * nr);
         let mut b = DVector::zeros(2 * nr);
@@ -115,6 +115,10 @@ impl Linear {
         Some((s, b, inv))
     }
 }
+
+/// The reduced reflector system, its right-hand side, and the damped
+/// inverse pose blocks (for the back-substitution).
+type Reduced = (DMatrix<f64>, DVector<f64>, Vec<Matrix3<f64>>);
 
 fn damp2(h: &Matrix2<f64>, lambda: f64) -> Matrix2<f64> {
     let mut d = *h;
