@@ -3,6 +3,8 @@
 //! floor with its reflectors mounted 1–5 cm off their drawn spots (seeded)
 //! and two of them surveyed exactly.
 
+mod bags;
+
 use plansight::geom::Point;
 use plansight::lidar::Scan;
 use plansight::mapping::{MapParams, MapStatus, ReflectorMap, map_reflectors};
@@ -532,4 +534,81 @@ fn issue_24_map_reflectors_writes_a_survey_the_next_run_reads() {
         .find(|r| r.id == "R7~2" && r.source.layer == "REFLECTORS-MAPPED")
         .expect("R7, seen from most stations, is mapped");
     assert!((mapped_r7.center - truth["R7"]).norm() < 0.005);
+}
+
+/// `map-reflectors --bag --stations`: the scans as a rosbag2 MCAP (f32
+/// ranges and angles), one per task at the times a stations CSV names, map
+/// as the same scans do in memory.
+#[test]
+fn issue_24_map_reflectors_reads_a_bag() {
+    use plansight::lidar::bag::LaserScanMsg;
+    let (truth, _, site, dir) = map_seed(3);
+    let scans = scans(&site, &truth, 3);
+    let msgs: Vec<LaserScanMsg> = (scans.iter().enumerate())
+        .map(|(k, s)| LaserScanMsg {
+            sec: 10 * k as i32 + 1,
+            nanosec: 0,
+            frame_id: "laser".into(),
+            angle_min: s.angles[0] as f32,
+            angle_max: *s.angles.last().unwrap() as f32,
+            angle_increment: (s.angles[1] - s.angles[0]) as f32,
+            time_increment: 0.0,
+            scan_time: 0.1,
+            range_min: 0.05,
+            range_max: 30.0,
+            ranges: s.ranges.iter().map(|r| *r as f32).collect(),
+            intensities: s.intensities.iter().map(|i| *i as f32).collect(),
+        })
+        .collect();
+    bags::write_mcap(
+        &dir.path().join("run.mcap"),
+        &[bags::Channel::scans("/scan", &msgs, true)],
+    );
+    let stations: String = (site.tasks.iter().enumerate())
+        .map(|(k, t)| format!("{},{}\n", t.id, 10 * k + 5))
+        .collect();
+    std::fs::write(dir.path().join("stations.csv"), stations).unwrap();
+    let tasks = dir.path().join("site.toml");
+    let out = plansight(
+        dir.path(),
+        &[
+            "map-reflectors",
+            tasks.to_str().unwrap(),
+            "--bag",
+            "run.mcap",
+            "--stations",
+            "stations.csv",
+            "--out",
+            "bag",
+            "--json",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let want = map_reflectors(&site, &scans, &MapParams::for_project(&site));
+    let got = v["reflectors"].as_array().unwrap();
+    assert_eq!(got.len(), want.reflectors.len());
+    for (g, w) in got.iter().zip(&want.reflectors) {
+        assert_eq!(g["id"], w.id.as_str());
+        assert_eq!(
+            g["status"]["status"],
+            serde_json::to_value(&w.status).unwrap()["status"]
+        );
+        if let Some(p) = w.position {
+            let (x, y) = (
+                g["position"][0].as_f64().unwrap(),
+                g["position"][1].as_f64().unwrap(),
+            );
+            assert!(
+                (Point::new(x, y) - p).norm() < 1e-4,
+                "{}: {x} {y} vs {p}",
+                w.id
+            );
+        }
+    }
+    assert!(dir.path().join("bag/reflectors.csv").is_file());
 }
