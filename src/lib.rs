@@ -14,8 +14,8 @@
 //! `pipeline` is the glue where the stages meet: [`pipeline::estimate_scan`]
 //! is the one per-scan estimator (reflectors, walls, fusion, the scan check),
 //! [`pipeline::localize_station`] adds the paper's methods, and
-//! [`pipeline::Runner`] steps through the build. `check`, `eval` and `locate`
-//! sit on top of it.
+//! [`pipeline::Runner`] steps through the build. `check`, `eval`, `locate`
+//! and `mapping` (where the reflectors really stand, issue 24) sit on top of it.
 //!
 //! # Example
 //!

@@ -219,6 +219,7 @@ struct RunOutcome {
     errors: Vec<f64>,
     not_passed: usize,
     blamed: usize,
+    verdicts: BTreeMap<String, usize>,
 }
 
 fn run(p: &Project, truth: &BTreeMap<String, Point>, seed: u64, out: &mut RunOutcome) {
@@ -227,6 +228,9 @@ fn run(p: &Project, truth: &BTreeMap<String, Point>, seed: u64, out: &mut RunOut
         let rec: StationRecord = r.step(k).unwrap();
         out.errors.extend(rec.truth.and_then(|t| t.position_error));
         out.not_passed += usize::from(rec.verdict != Verdict::Pass);
+        *out.verdicts
+            .entry(format!("{:?}", rec.verdict))
+            .or_default() += 1;
         out.blamed += (rec.reflectors_excluded.iter())
             .filter(|e| e.reason.contains("moved or surveyed wrong"))
             .count();
@@ -270,6 +274,7 @@ fn issue_24_a_run_on_the_mapped_survey_is_as_good_as_on_a_right_drawing() {
         d.not_passed,
         d.blamed
     );
+    eprintln!("verdicts as drawn: {:?}", d.verdicts);
     assert_eq!(m.errors.len(), stations);
     assert_eq!(r.errors.len(), stations);
     let (em, er) = (rms(&m.errors), rms(&r.errors));
