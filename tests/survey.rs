@@ -617,3 +617,62 @@ fn issue_24_map_reflectors_reads_a_bag() {
     }
     assert!(dir.path().join("bag/reflectors.csv").is_file());
 }
+
+/// A reflector seen from one station, and one whose stations fix it only
+/// along one direction, are reported and not written; one seen twice is.
+#[test]
+fn issue_24_a_reflector_the_stations_do_not_fix_is_reported_not_written() {
+    use nalgebra::{Matrix2, Matrix3};
+    use plansight::mapping::{PredictedStation, predict_map};
+    let (_d, p) = project(None);
+    let index = |id: &str| p.plan.reflectors.iter().position(|r| r.id == id).unwrap();
+    // Walls fix each pose to 0.1 mm / 0.006°; centres seen to 1 mm, or (R7)
+    // to 1 mm along the world's x and 10 m along y.
+    let walls = Matrix3::identity() * 1e8;
+    let sees = |ids: &[(&str, Matrix2<f64>)]| -> Vec<(usize, Matrix2<f64>)> {
+        ids.iter().map(|(id, i)| (index(id), *i)).collect()
+    };
+    let round = Matrix2::identity() * 1e6;
+    let stations: Vec<PredictedStation> = (p.tasks.iter().enumerate())
+        .map(|(k, t)| {
+            // R7 fixed along the world's x only, seen from this robot frame.
+            let r = t.planned.rotation.to_rotation_matrix().into_inner();
+            let one_way = r.transpose() * Matrix2::new(1e6, 0.0, 0.0, 1e-2) * r;
+            PredictedStation {
+                planned: t.planned,
+                wall_information: walls,
+                centres: match k {
+                    0 => sees(&[("R5", round)]),
+                    1 | 2 => sees(&[("R6", round), ("R7", one_way)]),
+                    _ => Vec::new(),
+                },
+            }
+        })
+        .collect();
+    let map = predict_map(&p, &stations, &MapParams::for_project(&p));
+    let status = |id: &str| map.reflectors[index(id)].status.clone();
+    assert_eq!(status("R5"), MapStatus::TooFewStations);
+    assert_eq!(status("R6"), MapStatus::Mapped);
+    assert!(
+        matches!(status("R7"), MapStatus::DirectionNotFixed { sigma_m, .. } if sigma_m > 0.025)
+    );
+    assert_eq!(status("R1"), MapStatus::NotSeen);
+    let rows = map.survey_rows(&p);
+    assert_eq!(
+        rows.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
+        ["R6"]
+    );
+    let table = map.render_table();
+    for (id, why) in [
+        ("R5", "fewer than 2"),
+        ("R7", "do not fix it"),
+        ("R1", "no station saw it"),
+    ] {
+        assert!(
+            table
+                .lines()
+                .any(|l| l.contains(&format!("{id}:")) && l.contains(why)),
+            "{table}"
+        );
+    }
+}
