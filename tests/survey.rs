@@ -444,6 +444,21 @@ fn issue_24_the_survey_sigma_is_in_the_fix_covariance() {
         c10[(0, 0)] > 4.0 * c0[(0, 0)] && c10[(1, 1)] > 4.0 * c0[(1, 1)],
         "{c0} {c10}"
     );
+    // check predicts the same: the reflector fix alone at S1 loses accuracy.
+    let predicted = |p: &Project| {
+        let c = plansight::check::check_project(p);
+        c.tasks[k].reflectors.sigma_x_mm.unwrap()
+    };
+    let (s0, s1, s10) = (
+        predicted(&drawn),
+        predicted(&all(1.0)),
+        predicted(&all(10.0)),
+    );
+    // A 1 mm survey is what the fix assumes of the drawing: the same prediction.
+    assert!(
+        (s1 - s0).abs() < 1e-9 * s0 && s10 > 2.0 * s0,
+        "{s0} {s1} {s10}"
+    );
 }
 
 /// `simulate` on the site as it stands (a survey of every true position),

@@ -20,7 +20,9 @@
 //! - **Fused**: the sum of the two informations. Its inverse is the predicted
 //!   covariance; a singular information (one straight wall, a corridor with no
 //!   reflector) leaves the free axes `None`, never divides by zero.
-//! - The map (drawn reflector positions, walls) is taken as exact, and an advised
+//! - The map (drawn reflector positions, walls) is taken as exact (a surveyed
+//!   reflector's σ beyond the fix's 1 mm for drawn ones is added to its
+//!   centre's covariance), and an advised
 //!   reflector's own shadow on walls and other reflectors is neglected.
 //!
 //! # Verdict

@@ -68,10 +68,27 @@ pub fn reflector_information(
 ) -> Matrix3<f64> {
     let mut fim = Matrix3::zeros();
     for (i, ic) in centre_informations(reflectors, hits, world_from_robot, lidar, min_cos) {
-        let m = world_from_robot.inverse_transform_point(&reflectors[i].center);
-        fim += centre_to_pose_information(&ic, &m, world_from_robot);
+        let r = &reflectors[i];
+        let m = world_from_robot.inverse_transform_point(&r.center);
+        fim += centre_to_pose_information(&with_map_sigma(&ic, r.sigma_m), &m, world_from_robot);
     }
     fim
+}
+
+/// A surveyed or mapped reflector's own σ added to its centre's covariance
+/// ((I_c⁻¹ + Δσ²I)⁻¹). `check` was validated taking the drawn positions as
+/// exact while the fix gives them `LocalizeParams::map_sigma_m` (1 mm), so
+/// only what a survey σ adds beyond that is added: a 1 mm survey predicts
+/// as the drawing does, as it localizes.
+fn with_map_sigma(ic: &Matrix2<f64>, sigma_m: Option<f64>) -> Matrix2<f64> {
+    let drawn = crate::localize::LocalizeParams::default().map_sigma_m;
+    let extra = sigma_m.map_or(0.0, |s| (s * s - drawn * drawn).max(0.0));
+    if extra == 0.0 {
+        return *ic;
+    }
+    (ic.try_inverse())
+        .and_then(|c| (c + Matrix2::identity() * extra).try_inverse())
+        .unwrap_or(*ic)
 }
 
 /// Per reflector with at least `lidar.min_reflector_hits` returns in `hits`:
