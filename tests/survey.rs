@@ -344,6 +344,28 @@ fn issue_24_a_bad_survey_row_is_an_error_with_file_and_line() {
             );
         }
     }
+    // Not text, and a file that never ends: refused, not read forever.
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = task_file(dir.path(), Some(""));
+    std::fs::write(dir.path().join("survey.csv"), b"R1,1,2\nR2,\xff,3\n").unwrap();
+    let out = plansight(dir.path(), &["plan", tasks.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(2) && err.contains("survey.csv:2: not UTF-8"),
+        "{err}"
+    );
+    if Path::new("/dev/zero").exists() {
+        let text = std::fs::read_to_string(&tasks)
+            .unwrap()
+            .replace("survey.csv", "/dev/zero");
+        std::fs::write(&tasks, text).unwrap();
+        let out = plansight(dir.path(), &["plan", tasks.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.code() == Some(2) && err.contains("larger than"),
+            "{err}"
+        );
+    }
     // An unknown id names the drawn ids it may be a typo of.
     let dir = tempfile::tempdir().unwrap();
     let tasks = task_file(dir.path(), Some("R07,2000,7000\n"));

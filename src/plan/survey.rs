@@ -70,11 +70,9 @@ pub enum SurveyErrorKind {
     /// The file could not be read.
     #[error("cannot read the survey file")]
     Io(#[source] std::io::Error),
-    /// The file is too large to be a reflector list.
-    #[error(
-        "the survey file is {0} bytes; survey files above {MAX_SURVEY_BYTES} bytes are refused"
-    )]
-    TooLarge(u64),
+    /// The file is too large to be a reflector list (or never ends: a device).
+    #[error("the survey file is larger than {MAX_SURVEY_BYTES} bytes; a reflector list never is")]
+    TooLarge,
     /// A row has the wrong number of fields.
     #[error("expected `id,x,y[,sigma_mm[,new]]`, got {0} field(s)")]
     Fields(usize),
@@ -161,11 +159,29 @@ pub fn load_survey(path: &Path, plan: &mut SitePlan) -> Result<(), SurveyError> 
         line: None,
         kind,
     };
-    let meta = std::fs::metadata(path).map_err(|e| err(SurveyErrorKind::Io(e)))?;
-    if meta.len() > MAX_SURVEY_BYTES {
-        return Err(err(SurveyErrorKind::TooLarge(meta.len())));
+    // Read through a limit, not by the reported size: a device or a pipe
+    // (`/dev/zero`) reports 0 bytes and never ends.
+    let file = std::fs::File::open(path).map_err(|e| err(SurveyErrorKind::Io(e)))?;
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(
+        &mut std::io::Read::take(file, MAX_SURVEY_BYTES + 1),
+        &mut bytes,
+    )
+    .map_err(|e| err(SurveyErrorKind::Io(e)))?;
+    if bytes.len() as u64 > MAX_SURVEY_BYTES {
+        return Err(err(SurveyErrorKind::TooLarge));
     }
-    let text = std::fs::read_to_string(path).map_err(|e| err(SurveyErrorKind::Io(e)))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let line = 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
+            .iter()
+            .filter(|b| **b == b'\n')
+            .count();
+        SurveyError {
+            path: path.to_path_buf(),
+            line: Some(line),
+            kind: SurveyErrorKind::BadValue("not UTF-8 text".into()),
+        }
+    })?;
     apply_survey(path, &text, plan)
 }
 
