@@ -20,7 +20,9 @@
 //! - **Fused**: the sum of the two informations. Its inverse is the predicted
 //!   covariance; a singular information (one straight wall, a corridor with no
 //!   reflector) leaves the free axes `None`, never divides by zero.
-//! - The map (drawn reflector positions, walls) is taken as exact, and an advised
+//! - The map (drawn reflector positions, walls) is taken as exact (a surveyed
+//!   reflector's σ beyond the fix's 1 mm for drawn ones is added to its
+//!   centre's covariance), and an advised
 //!   reflector's own shadow on walls and other reflectors is neglected.
 //!
 //! # Verdict
@@ -46,6 +48,6 @@ pub use accuracy::{Accuracy, Verdict, Weakest};
 pub use advise::{Advice, AdviseError, AdviseParams, AdvisedPosition, TaskVerdict, advise};
 pub use candidates::{CandidateSource, default_spacing};
 pub use reflector_info::{centre_to_pose_information, reflector_information};
-pub use report::{CheckReport, ReflectorLoss, StationCheck, check_project};
+pub use report::{CheckReport, MappingCheck, ReflectorLoss, StationCheck, check_project};
 pub use station::StationModel;
 pub use write::write_advice_dxf;
