@@ -88,7 +88,8 @@ pub struct LocateRequest<'a> {
     pub scan: &'a Scan,
     /// The scan taken at the previous task's station, for the scan-to-scan methods.
     pub previous_scan: Option<&'a Scan>,
-    /// Prior pose for association and matching; `None`: the planned pose.
+    /// Prior pose of the robot for association and matching; `None`: the
+    /// planned pose.
     pub prior: Option<Pose>,
     /// The method reported.
     pub method: Method,
@@ -176,8 +177,9 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
         ),
     };
     let pose_m = pose.map(Pose::from);
+    // The detections are about the lidar: place them with its pose.
     let reflectors = match &pose_m {
-        Some(p) => residuals(&reflectors_used, &scene.reflectors, p),
+        Some(p) => residuals(&reflectors_used, &scene.reflectors, &lidar.lidar_pose(p)),
         None => Vec::new(),
     };
     let placement = placement_of(project, k, req.method, status, &reason, pose_m, covariance);
@@ -201,8 +203,8 @@ pub fn locate(project: &Project, req: &LocateRequest) -> Result<Located, LocateE
     })
 }
 
-/// How far each associated reflector's detected centre (robot frame), placed
-/// at `pose`, lies from the drawing's.
+/// How far each associated reflector's detected centre (lidar frame), placed
+/// at the lidar's `pose`, lies from the drawing's.
 fn residuals(
     used: &[(String, crate::geom::Point)],
     drawn: &[crate::plan::Reflector],

@@ -194,15 +194,17 @@ pub(crate) fn candidate_information(
     lidar: &LidarModel,
     min_cos: f64,
 ) -> Option<Matrix3<f64>> {
-    let m = s.planned.inverse_transform_point(c);
+    // The beams start at the lidar (`[lidar] mount`).
+    let at = &s.lidar_pose;
+    let m = at.inverse_transform_point(c);
     let d = m.coords.norm();
     if d <= radius || d - radius > lidar.max_range_m || d - radius < lidar.min_range_m {
         return None;
     }
     let bearing = m.y.atan2(m.x);
     let half = (radius / d).asin();
-    let origin = Point::from(s.planned.translation.vector);
-    let heading = s.planned.rotation.angle();
+    let origin = Point::from(at.translation.vector);
+    let heading = at.rotation.angle();
     let mut points = Vec::new();
     for i in beams_toward(lidar, bearing, half) {
         let a = lidar.beam_angle(i);
@@ -223,10 +225,11 @@ pub(crate) fn candidate_information(
         points.push(Point::from(v * r));
     }
     (points.len() >= lidar.min_reflector_hits)
-        .then(|| one_reflector_information(&points, c, radius, &s.planned, lidar, min_cos))
+        .then(|| one_reflector_information(&points, c, radius, at, lidar, min_cos))
+        .map(|i| lidar.mount.robot_information(at, &i))
 }
 
-/// Indices of the beams within `half` of `bearing` (robot frame).
+/// Indices of the beams within `half` of `bearing` (lidar frame).
 fn beams_toward(lidar: &LidarModel, bearing: f64, half: f64) -> Vec<usize> {
     let n = lidar.beam_count();
     let res = lidar.resolution_rad();

@@ -19,13 +19,16 @@ pub struct StationModel {
     pub scene: Scene,
     /// Its ray caster.
     pub caster: SceneCaster,
-    /// The planned pose.
+    /// The planned pose (the robot's).
     pub planned: Pose,
+    /// The lidar's pose there (`[lidar] mount`): where the beams start.
+    pub lidar_pose: Pose,
     /// The visibility prediction at the planned pose.
     pub prediction: Prediction,
-    /// Information of the visible reflectors' hits.
+    /// Information of the visible reflectors' hits, about the robot's pose.
     pub reflector_info: Matrix3<f64>,
-    /// Information of the wall and fixed-structure hits (gb-model uses both).
+    /// Information of the wall and fixed-structure hits (gb-model uses
+    /// both), about the robot's pose.
     pub wall_info: Matrix3<f64>,
 }
 
@@ -37,16 +40,26 @@ impl StationModel {
         let planned = project.tasks[k].planned;
         let lidar = &project.lidar;
         let prediction = visibility::predict(&scene, &caster, &planned, lidar);
-        let hits = caster.cast_scan(&planned, lidar);
+        // The beams start at the lidar; the information about its pose is
+        // carried over to the robot's, which the tolerance is about.
+        let at = lidar.lidar_pose(&planned);
+        let hits = caster.cast_scan(&at, lidar);
         let min_cos = grazing_cap(project);
-        let reflector_info =
-            reflector_information(&scene.reflectors, &hits, &planned, lidar, min_cos);
-        let wall_info = wall_fisher_information(&scene, &caster, &planned, lidar, true);
+        let to_robot = |i: Matrix3<f64>| lidar.mount.robot_information(&at, &i);
+        let reflector_info = to_robot(reflector_information(
+            &scene.reflectors,
+            &hits,
+            &at,
+            lidar,
+            min_cos,
+        ));
+        let wall_info = to_robot(wall_fisher_information(&scene, &caster, &at, lidar, true));
         StationModel {
             task: k,
             scene,
             caster,
             planned,
+            lidar_pose: at,
             prediction,
             reflector_info,
             wall_info,

@@ -3,14 +3,22 @@
 //! to tasks by [`stations`].
 //!
 //! # Units
-//! Beam angles in radians in the robot frame (0 = forward, counter-clockwise
-//! positive); ranges in metres.
+//! Beam angles in radians in the lidar's frame (0 = the lidar's forward,
+//! counter-clockwise positive; the robot's frame when `mount` is zero);
+//! ranges in metres from the lidar's origin.
+//!
+//! # Mount
+//! [`LidarModel::mount`] is the lidar's pose on the robot. Scans, the
+//! simulator ([`simulate_scan`]) and ray casting take the lidar's pose
+//! (`world_from_lidar`); the poses plansight reports are the robot's
+//! reference point. [`Mount`] converts between the two.
 
 pub mod bag;
 mod carmen;
 mod clutter;
 mod csv;
 pub mod drive;
+mod mount;
 mod scan;
 mod simulate;
 mod source;
@@ -19,6 +27,7 @@ pub mod stations;
 pub use bag::{BagError, BagScans, OdomSample, read_bag, read_timed_scans};
 pub use clutter::{ClutterItem, ClutterKind, ClutterParams, SiteClutter, site_clutter};
 pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv, write_scan_csv};
+pub use mount::{MAX_MOUNT_OFFSET_M, Mount};
 pub use scan::{Scan, ScanError};
 pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
 pub use source::{ScanSource, SimFaults, SourceError, task_seed};
@@ -33,7 +42,7 @@ use serde::{Deserialize, Serialize};
 pub struct LidarModel {
     /// Angle between adjacent beams, degrees.
     pub angular_resolution_deg: f64,
-    /// Angle of the first beam in the robot frame, degrees.
+    /// Angle of the first beam in the lidar's frame, degrees.
     pub first_beam_deg: f64,
     /// Field of view covered from the first beam counter-clockwise, degrees.
     pub fov_deg: f64,
@@ -47,6 +56,9 @@ pub struct LidarModel {
     pub intensity_threshold: f64,
     /// Beams that must hit a reflector first for it to count as visible.
     pub min_reflector_hits: usize,
+    /// The lidar's pose in the robot frame (`mount = { x_m, y_m, heading_deg }`;
+    /// default: at the robot's reference point, facing forward).
+    pub mount: Mount,
 }
 
 impl Default for LidarModel {
@@ -60,6 +72,7 @@ impl Default for LidarModel {
             range_sigma_m: 0.010,
             intensity_threshold: 200.0,
             min_reflector_hits: 3,
+            mount: Mount::default(),
         }
     }
 }
@@ -104,12 +117,28 @@ impl LidarModel {
         if self.min_reflector_hits == 0 {
             return Err("[lidar] min_reflector_hits must be at least 1".into());
         }
+        self.mount.validate()?;
         if self.beam_count() > 1_000_000 {
             return Err(
                 "[lidar] more than a million beams per scan: check angular_resolution_deg".into(),
             );
         }
         Ok(())
+    }
+
+    /// The lidar's pose in the robot frame (`robot_from_lidar`).
+    pub fn robot_to_lidar(&self) -> crate::geom::Pose {
+        self.mount.robot_from_lidar()
+    }
+
+    /// The lidar's pose in the world with the robot at `world_from_robot`.
+    pub fn lidar_pose(&self, world_from_robot: &crate::geom::Pose) -> crate::geom::Pose {
+        self.mount.lidar_pose(world_from_robot)
+    }
+
+    /// The robot's pose in the world with the lidar at `world_from_lidar`.
+    pub fn robot_pose(&self, world_from_lidar: &crate::geom::Pose) -> crate::geom::Pose {
+        self.mount.robot_pose(world_from_lidar)
     }
 
     /// Number of beams per scan. A 360° scan does not repeat its first beam.
@@ -120,7 +149,7 @@ impl LidarModel {
         if full { k.max(1) } else { k + 1 }
     }
 
-    /// Angle of beam `i` in the robot frame, radians.
+    /// Angle of beam `i` in the lidar's frame, radians.
     pub fn beam_angle(&self, i: usize) -> f64 {
         (self.first_beam_deg + i as f64 * self.angular_resolution_deg).to_radians()
     }

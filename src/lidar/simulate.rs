@@ -50,7 +50,8 @@ pub struct SimulatedScan {
     pub scan: Scan,
     /// What each beam really hit (`None` for no return).
     pub truth: Vec<Option<Target>>,
-    /// The true `world_from_robot`.
+    /// The true pose the scan was cast from: the lidar's (`world_from_lidar`;
+    /// the robot's when `[lidar] mount` is zero).
     pub true_pose: Pose,
 }
 
@@ -62,7 +63,9 @@ fn intensity(base: f64, range: f64, incidence: f64, film: bool) -> f64 {
     base * angular / (1.0 + 0.1 * range)
 }
 
-/// Simulates one scan of the scene `caster` was built from, seen from `true_pose`.
+/// Simulates one scan of the scene `caster` was built from, seen from
+/// `true_pose`, the lidar's pose (`world_from_lidar`: a robot pose times
+/// [`LidarModel::lidar_pose`] when the lidar is mounted off the reference point).
 pub fn simulate_scan(
     caster: &SceneCaster,
     true_pose: &Pose,

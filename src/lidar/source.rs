@@ -82,7 +82,8 @@ impl ScanSource {
     }
 
     /// The scan of task k of `project` (drawn with the run's `seed`), where it
-    /// came from, and the true pose when simulated.
+    /// came from, and the true pose when simulated (the robot's; the scan is
+    /// cast from its lidar, `[lidar] mount`).
     pub fn scan_for(
         &self,
         project: &Project,
@@ -104,7 +105,9 @@ impl ScanSource {
                 });
                 let scene = faults.apply(project.scene_at(k));
                 let caster = SceneCaster::new(&scene);
-                let sim = simulate_scan(&caster, &truth, &project.lidar, params, s);
+                // The truth is the robot's; the scan is cast from its lidar.
+                let at = project.lidar.lidar_pose(&truth);
+                let sim = simulate_scan(&caster, &at, &project.lidar, params, s);
                 Ok((sim.scan, "simulated".into(), Some(truth)))
             }
             ScanSource::CsvDir(dir) => {

@@ -6,10 +6,26 @@
 //! reflector stage (Arti-Ref-M) → the drawing's model around the station →
 //! gb-model from the reflector fix (else the prior) → information fusion with
 //! the integrity check → the scan against the drawing at the estimate.
+//!
+//! # Robot and lidar frames (`[lidar] mount`)
+//! A scan is polar about the lidar, so everything inside the estimator
+//! localizes the *lidar* (`world_from_lidar`): the reflector stage, the wall
+//! model's reach, gb-model, the fusion, the scan check. This module is the one
+//! boundary: the prior (a robot pose) becomes the lidar's on the way in
+//! ([`Mount::lidar_pose`](crate::lidar::Mount::lidar_pose)), and
+//! [`ScanEstimate::estimate`] is converted back to the robot's reference point
+//! (pose and covariance) on the way out. Every other pose in a
+//! [`ScanEstimate`] (`lidar_estimate`, `fused`, `reflectors`,
+//! `reflector_estimate`, `walls`, `wall_estimate`, `start`, `check`) stays in
+//! the lidar's frame, because later code pairs it with the scan's points
+//! (labelling the Gb points, the as-built wall deviations, the scan-to-scan
+//! methods); convert one for a report with [`ScanEstimate::robot_estimate`] or
+//! [`ScanEstimate::robot_pose`]. With a zero mount the two frames coincide and
+//! nothing is converted.
 
 use super::station::StationParams;
 use crate::geom::Pose;
-use crate::lidar::{LidarModel, Scan};
+use crate::lidar::{LidarModel, Mount, Scan};
 use crate::localize::fusion::PoseEstimate;
 use crate::localize::icp::{Registration, WallModel, building_points};
 use crate::localize::integrity::Evidence;
@@ -82,28 +98,37 @@ impl StageTimes {
 /// What [`estimate_scan`] makes of one scan.
 #[derive(Debug)]
 pub struct ScanEstimate {
-    /// The pose, when it can be trusted (`None`: LOST).
+    /// The robot's pose (its reference point, drawing frame) and covariance,
+    /// when it can be trusted (`None`: LOST). The estimator's output; every
+    /// other pose here is the lidar's.
     pub estimate: Option<PoseEstimate>,
+    /// [`estimate`](Self::estimate) as the lidar's pose: what goes with the
+    /// scan's points (the as-built check).
+    pub lidar_estimate: Option<PoseEstimate>,
+    /// The lidar's mount on the robot, for converting the lidar-frame fields.
+    pub mount: Mount,
     /// OK, DEGRADED (with `concerns`) or LOST.
     pub status: ScanStatus,
     /// Why the pose is weaker than it should be, or why there is none.
     pub concerns: Vec<String>,
-    /// The fused estimate before the scan check, and what the fusion left out.
+    /// The fused estimate before the scan check (lidar frame), and what the
+    /// fusion left out.
     pub fused: Integrity,
     /// The fused method's own status (`failed` when the scan check refused it).
     pub fused_status: MethodStatus,
     /// Why the scan check refused the fused estimate, if it did.
     pub misfit: Option<String>,
-    /// The scan against the drawing at the fused estimate.
+    /// The scan against the drawing at the fused estimate (the lidar's pose).
     pub check: ScanCheck,
-    /// The reflector stage.
+    /// The reflector stage (lidar frame: its fix is the lidar's pose, its
+    /// detections are in the scan's frame).
     pub reflectors: ReflectorStage,
-    /// The reflector fix as an estimate (`None` when there is none, or it is
-    /// ambiguous).
+    /// The reflector fix as an estimate of the lidar's pose (`None` when there
+    /// is none, or it is ambiguous).
     pub reflector_estimate: Option<PoseEstimate>,
-    /// gb-model's registration, after the walls it left out.
+    /// gb-model's registration (the lidar's pose), after the walls it left out.
     pub walls: Result<Registration, WallFitError>,
-    /// gb-model's registration judged.
+    /// gb-model's registration judged (lidar frame).
     pub wall_estimate: WallEstimate,
     /// The drawing's model of the scene around the station (its walls, and
     /// its fixed structures when matched), shared with the prepared scene.
@@ -116,7 +141,8 @@ pub struct ScanEstimate {
     pub walls_used: Vec<String>,
     /// Walls left out at this scan, and why.
     pub walls_excluded: Vec<Excluded>,
-    /// The pose the paper's methods start from: the reflector fix, else the prior.
+    /// The lidar pose the paper's methods start from: the reflector fix, else
+    /// the prior.
     pub start: Pose,
     /// Time per stage.
     pub times: StageTimes,
@@ -130,7 +156,8 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 
 /// Localizes `scan` against `drawing` (the scene standing when it was taken),
 /// leaving out the walls `off_plan` (found off the drawing earlier), from
-/// `prior` (where the robot should be: the planned pose at a station).
+/// `prior` (where the robot should be: the planned pose at a station; the
+/// robot's reference point, as is the returned `estimate`).
 ///
 /// The drawing's model is built around the prior (and the reflector fix) for
 /// this one scan; many scans of one scene state go through [`PreparedScene`].
@@ -142,6 +169,8 @@ pub fn estimate_scan(
     lidar: &LidarModel,
     params: &StationParams,
 ) -> ScanEstimate {
+    // The boundary: from here on, the lidar's pose.
+    let prior = &lidar.lidar_pose(prior);
     let scene = standing(drawing, off_plan);
     let mut times = StageTimes::default();
     let (reflectors, t) = timed(|| ReflectorStage::run(scan, &scene.reflectors, prior, lidar));
@@ -217,7 +246,7 @@ impl PreparedScene {
         &self.off_plan
     }
 
-    /// Localizes `scan` from `prior`, as [`estimate_scan`] does.
+    /// Localizes `scan` from `prior` (a robot pose), as [`estimate_scan`] does.
     pub fn estimate(
         &self,
         scan: &Scan,
@@ -240,6 +269,8 @@ impl PreparedScene {
         lidar: &LidarModel,
         params: &StationParams,
     ) -> ScanEstimate {
+        // The boundary: from here on, the lidar's pose.
+        let prior = &lidar.lidar_pose(prior);
         let mut times = StageTimes::default();
         let around = gated.then_some(prior);
         let (reflectors, t) =
@@ -328,6 +359,8 @@ impl SceneRef<'_> {
 
         let mut out = ScanEstimate {
             estimate: None,
+            lidar_estimate: None,
+            mount: lidar.mount,
             status: ScanStatus::Lost,
             concerns: Vec::new(),
             fused,
@@ -351,11 +384,26 @@ impl SceneRef<'_> {
         let skip: Vec<String> = self.off_plan.iter().chain(self.unjudged).cloned().collect();
         out.check_against(self.drawing, self.caster, &skip, scan, lidar);
         out.times.check_ms = t.elapsed().as_secs_f64() * 1000.0;
+        // The boundary, on the way out: the robot's reference point.
+        out.estimate = out.lidar_estimate.as_ref().map(|e| out.robot_estimate(e));
         out
     }
 }
 
 impl ScanEstimate {
+    /// The robot's pose at the lidar pose `world_from_lidar`.
+    pub fn robot_pose(&self, world_from_lidar: &Pose) -> Pose {
+        self.mount.robot_pose(world_from_lidar)
+    }
+
+    /// A lidar-frame estimate (pose and covariance) as the robot's.
+    pub fn robot_estimate(&self, e: &PoseEstimate) -> PoseEstimate {
+        PoseEstimate {
+            pose: self.mount.robot_pose(&e.pose),
+            covariance: self.mount.robot_covariance(&e.pose, &e.covariance),
+        }
+    }
+
     /// What the fused estimate uses and leaves out, and its status.
     fn account_for_fusion(&mut self, scene: &Scene) {
         let fused = &self.fused;
@@ -420,13 +468,13 @@ impl ScanEstimate {
         }
         self.concerns.extend(self.check.poor_fit());
         self.misfit = self.check.misfit();
-        self.estimate = self.fused.estimate.clone();
+        self.lidar_estimate = self.fused.estimate.clone();
         if let Some(m) = &self.misfit {
-            self.estimate = None;
+            self.lidar_estimate = None;
             self.concerns.push(m.clone());
             self.fused_status = MethodStatus::Failed(m.clone());
         }
-        if self.estimate.is_some() {
+        if self.lidar_estimate.is_some() {
             (self.walls_excluded).extend(self.check.walls_not_seen.iter().cloned());
             let not_seen: Vec<Excluded> = (self.check.reflectors_not_seen.iter())
                 .filter(|r| !self.reflectors_excluded.iter().any(|e| e.id == r.id))
@@ -434,7 +482,7 @@ impl ScanEstimate {
                 .collect();
             self.reflectors_excluded.extend(not_seen);
         }
-        self.status = match (&self.estimate, self.concerns.is_empty()) {
+        self.status = match (&self.lidar_estimate, self.concerns.is_empty()) {
             (None, _) => ScanStatus::Lost,
             (Some(_), false) => ScanStatus::Degraded,
             (Some(_), true) => ScanStatus::Ok,

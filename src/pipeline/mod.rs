@@ -115,7 +115,8 @@ impl<'a> Runner<'a> {
         // As-built check of the walls in view, at the final estimate, on the
         // station's model (a return off a fixed structure beside a wall then
         // counts for neither).
-        let as_built = match &est.estimate {
+        // The scan's points go with the lidar's pose.
+        let as_built = match &est.lidar_estimate {
             Some(e) => {
                 let pts = building_points(&scan, lidar.intensity_threshold);
                 wall_deviations(&est.model, &pts, &e.pose, self.params.as_built_tolerance_m)

@@ -1,11 +1,17 @@
 //! Localizing at one station: the per-scan estimator ([`estimate_scan`]:
 //! `arti-ref-m`, `gb-model`, `fused`), then the paper's scan-to-scan family
 //! and MALOBAL on the same scan, each recorded as a [`MethodResult`].
+//!
+//! Every method works with the lidar's pose (`[lidar] mount`): the scan's
+//! points, the labels of the Gb points and the previous station's points are
+//! all about the lidar, so the scan-to-scan methods relate two lidar poses.
+//! The records are the robot's: [`localize_station`] converts each method's
+//! pose and covariance once, after all have run.
 
 use super::estimate::{ScanEstimate, estimate_scan};
 use super::record::{MethodResult, rows};
 use crate::geom::{Pose, PoseXYT};
-use crate::lidar::{LidarModel, Scan};
+use crate::lidar::{LidarModel, Mount, Scan};
 use crate::localize::MethodStatus;
 use crate::localize::fusion::{Malobal, pose_difference};
 use crate::localize::icp::LabelTolerance;
@@ -15,6 +21,7 @@ use crate::localize::scan_to_scan::{
 };
 use crate::localize::walls::WallFitParams;
 use crate::sequence::Scene;
+use nalgebra::Matrix3;
 use std::time::Instant;
 
 /// Which of the paper's scan-to-scan methods to run besides the defaults
@@ -101,9 +108,20 @@ pub fn localize_station(
     params: &StationParams,
 ) -> StationFix {
     let est = estimate_scan(drawing, off_plan, scan, prior, lidar, params);
-    let fused_pose = est.fused.estimate.as_ref().map(|e| e.pose);
+    let mount = &lidar.mount;
+    // A mismatch is judged between robot poses, as the tolerance is.
+    let fused_pose = est
+        .fused
+        .estimate
+        .as_ref()
+        .map(|e| mount.robot_pose(&e.pose));
     let flag = |status: MethodStatus, pose: Option<&Pose>| match (pose, &fused_pose) {
-        (Some(p), Some(f)) => flag_mismatch(status, p, f, params.placement_tolerance_m),
+        (Some(p), Some(f)) => flag_mismatch(
+            status,
+            &mount.robot_pose(p),
+            f,
+            params.placement_tolerance_m,
+        ),
         _ => status,
     };
     // The Gb points, labelled at the best pose there is: the reflector fix
@@ -144,11 +162,16 @@ pub fn localize_station(
     methods.push(m);
     methods.push(gb_model(&est));
     methods.push(fused(&est));
+    // The boundary: every record is the robot's reference point.
+    for m in &mut methods {
+        to_robot(m, mount);
+    }
 
-    // The next station starts from this estimate: the fused pose, else the
-    // reflector fix or the prior (the prior when the scan check refused it).
+    // The next station starts from this estimate (the lidar's): the fused
+    // pose, else the reflector fix or the prior (the prior when the scan
+    // check refused it).
     let pose = match (&est.fused.estimate, &est.misfit) {
-        (_, Some(_)) => *prior,
+        (_, Some(_)) => lidar.lidar_pose(prior),
         (Some(e), None) => e.pose,
         (None, None) => est.start,
     };
@@ -156,6 +179,21 @@ pub fn localize_station(
         methods,
         previous: points.into_previous(pose, &est.model),
         scan: est,
+    }
+}
+
+/// A record's lidar pose and covariance, as the robot's.
+fn to_robot(m: &mut MethodResult, mount: &Mount) {
+    if mount.is_zero() {
+        return;
+    }
+    if let Some(p) = m.pose {
+        let lidar_pose = Pose::from(p);
+        m.pose = Some(PoseXYT::from(&mount.robot_pose(&lidar_pose)));
+        if let Some(c) = &m.covariance {
+            let c = Matrix3::from_fn(|i, j| c[i][j]);
+            m.covariance = Some(rows(&mount.robot_covariance(&lidar_pose, &c)));
+        }
     }
 }
 

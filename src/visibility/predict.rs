@@ -222,7 +222,9 @@ pub fn predict(
     )
 }
 
-/// Casts the scan at `world_from_robot` and predicts from it.
+/// Casts the scan from the lidar of a robot at `world_from_robot` (its
+/// `[lidar] mount`) and predicts from it; the prediction's `pose` is the
+/// robot's.
 pub fn predict_with(
     scene: &Scene,
     caster: &SceneCaster,
@@ -230,12 +232,16 @@ pub fn predict_with(
     lidar: &LidarModel,
     params: &PredictParams,
 ) -> Prediction {
-    let scan = caster.cast_scan(world_from_robot, lidar);
-    predict_from_scan(scene, &scan, world_from_robot, lidar, params)
+    let world_from_lidar = lidar.lidar_pose(world_from_robot);
+    let scan = caster.cast_scan(&world_from_lidar, lidar);
+    let mut p = predict_from_scan(scene, &scan, &world_from_lidar, lidar, params);
+    p.pose = *world_from_robot;
+    p
 }
 
 /// Predicts from a noise-free scan already cast at `world_from_robot` (one
-/// entry per beam of `lidar`, as [`SceneCaster::cast_scan`] returns).
+/// entry per beam of `lidar`, as [`SceneCaster::cast_scan`] returns): the
+/// pose the scan was cast from, the lidar's (no mount is applied here).
 pub fn predict_from_scan(
     scene: &Scene,
     scan: &[Option<Hit>],

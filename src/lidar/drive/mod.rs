@@ -348,10 +348,10 @@ impl Drive {
         self.rate_hz
     }
 
-    /// Simulates scan `i` (stamped) from its true pose in its scene.
-    /// Panics if `i >= len()`.
+    /// Simulates scan `i` (stamped) from its true pose in its scene (cast
+    /// from the lidar, `[lidar] mount` on the robot). Panics if `i >= len()`.
     pub fn scan(&self, i: usize) -> Scan {
-        self.scan_from(i, &self.truth[i].1)
+        self.scan_from(i, &self.lidar.lidar_pose(&self.truth[i].1))
     }
 
     /// Simulates scan `i`'s scene and noise from another pose (a kidnapped

@@ -1,0 +1,238 @@
+//! `[lidar] mount` (issue 17, item 4): a lidar off the robot's reference
+//! point. Scans are simulated from the lidar, every pose reported is the
+//! robot's; a project that ignores the mount is off by the mount.
+
+use plansight::geom::{Pose, PoseXYT, pose, wrap_angle};
+use plansight::lidar::{Mount, Scan, ScanSource};
+use plansight::pipeline::{Runner, StationParams, estimate_scan};
+use plansight::sequence::Project;
+use plansight::verify::Verdict;
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+const MOUNT: &str = "mount = { x_m = 0.08, y_m = 0.03, heading_deg = 2.0 }";
+
+fn mount() -> Mount {
+    Mount {
+        x_m: 0.08,
+        y_m: 0.03,
+        heading_deg: 2.0,
+    }
+}
+
+/// The demo floor in `dir` (plan path absolute), with `lidar_extra` added to
+/// `[lidar]` and the beam resolution `res` (degrees).
+fn demo(dir: &Path, name: &str, lidar_extra: &str, res: &str) -> Result<Project, String> {
+    let text = std::fs::read_to_string(root().join("tasks/demo-floor.toml")).unwrap();
+    let plan = root().join("plans/demo-floor.dxf");
+    let text = text
+        .replace(
+            "\"../plans/demo-floor.dxf\"",
+            &format!("{:?}", plan.display().to_string()),
+        )
+        .replace(
+            "angular_resolution_deg = 0.1 ",
+            &format!("angular_resolution_deg = {res}\n{lidar_extra}\n"),
+        );
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    Project::load(&p).map_err(|e| e.to_string())
+}
+
+/// Position (mm) and heading (°) of `p` against `truth`.
+fn error(p: &PoseXYT, truth: &Pose) -> (f64, f64) {
+    let d = (p.x - truth.translation.x).hypot(p.y - truth.translation.y);
+    (
+        d * 1000.0,
+        wrap_angle(p.theta - truth.rotation.angle()).to_degrees(),
+    )
+}
+
+struct Stations {
+    scans: Vec<Scan>,
+    truth: Vec<Pose>,
+    errors_mm: Vec<f64>,
+    verdicts: Vec<Verdict>,
+}
+
+/// Every station of `project`, simulated (seed 5) and localized.
+fn run(project: &Project) -> Stations {
+    let source = ScanSource::simulated(0.005, 0.25f64.to_radians());
+    let mut runner = Runner::new(project, source, 5);
+    let mut out = Stations {
+        scans: Vec::new(),
+        truth: Vec::new(),
+        errors_mm: Vec::new(),
+        verdicts: Vec::new(),
+    };
+    for k in 0..project.tasks.len() {
+        let (scan, truth) = runner.scan_at(k).unwrap();
+        let r = runner.step(k).unwrap();
+        let truth = truth.unwrap();
+        // The record's truth is the robot's, as is its estimate.
+        assert_eq!(PoseXYT::from(&truth), r.truth.as_ref().unwrap().pose);
+        out.errors_mm
+            .push(r.estimate.map_or(f64::INFINITY, |e| error(&e, &truth).0));
+        out.verdicts.push(r.verdict);
+        out.scans.push(scan);
+        out.truth.push(truth);
+    }
+    out
+}
+
+fn max(v: &[f64]) -> f64 {
+    v.iter().copied().fold(0.0, f64::max)
+}
+
+#[test]
+fn a_mounted_lidar_localizes_the_robot_and_ignoring_the_mount_is_off_by_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plain = demo(tmp.path(), "plain.toml", "", "0.1 ").unwrap();
+    let mounted = demo(tmp.path(), "mounted.toml", MOUNT, "0.1 ").unwrap();
+    assert_eq!(mounted.lidar.mount, mount());
+    assert!(plain.lidar.mount.is_zero());
+
+    let a = run(&plain);
+    let b = run(&mounted);
+    eprintln!(
+        "fused error, robot's reference point: unmounted max {:.2} mm, mean {:.2}; mounted (0.08, 0.03, 2°) max {:.2} mm, mean {:.2}",
+        max(&a.errors_mm),
+        a.errors_mm.iter().sum::<f64>() / a.errors_mm.len() as f64,
+        max(&b.errors_mm),
+        b.errors_mm.iter().sum::<f64>() / b.errors_mm.len() as f64,
+    );
+    assert_eq!(a.verdicts, vec![Verdict::Pass; plain.tasks.len()]);
+    assert_eq!(b.verdicts, vec![Verdict::Pass; mounted.tasks.len()]);
+    assert!(max(&b.errors_mm) <= max(&a.errors_mm) * 1.5 + 0.5);
+
+    // The mounted scans read by a project that puts the lidar at the
+    // reference point: the estimate is the lidar's pose, off the robot's by
+    // the mount (85 mm, 2°).
+    let params = StationParams::new(&plain.lidar, &plain.tolerance);
+    let m = mount().robot_from_lidar();
+    for k in 0..plain.tasks.len() {
+        let scene = plain.scene_at(k);
+        let prior = plain.tasks[k].planned;
+        let est = estimate_scan(&scene, &[], &b.scans[k], &prior, &plain.lidar, &params);
+        let e = PoseXYT::from(&est.estimate.as_ref().expect("a pose").pose);
+        let (d_robot, th_robot) = error(&e, &b.truth[k]);
+        let (d_lidar, th_lidar) = error(&e, &(b.truth[k] * m));
+        if k == 0 {
+            eprintln!(
+                "without the mount: {d_robot:.1} mm, {th_robot:.3}° off the robot; {d_lidar:.2} mm, {th_lidar:.4}° off its lidar"
+            );
+        }
+        assert!((d_robot - 85.4).abs() < 3.0, "task {k}: {d_robot:.1} mm");
+        assert!((th_robot - 2.0).abs() < 0.05, "task {k}: {th_robot:.3}°");
+        assert!(d_lidar < 3.0 && th_lidar.abs() < 0.05, "task {k}");
+    }
+}
+
+#[test]
+fn the_estimate_is_the_lidars_converted_pose_and_covariance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = demo(tmp.path(), "mounted.toml", MOUNT, "0.1 ").unwrap();
+    let source = ScanSource::simulated(0.005, 0.0);
+    let runner = Runner::new(&p, source, 9);
+    let (scan, truth) = runner.scan_at(0).unwrap();
+    let params = StationParams::new(&p.lidar, &p.tolerance);
+    let planned = p.tasks[0].planned;
+    let est = estimate_scan(&p.scene_at(0), &[], &scan, &planned, &p.lidar, &params);
+    let (robot, lidar) = (est.estimate.unwrap(), est.lidar_estimate.unwrap());
+    let back = p.lidar.lidar_pose(&robot.pose);
+    assert!((back.translation.vector - lidar.pose.translation.vector).norm() < 1e-12);
+    let j = p.lidar.mount.robot_jacobian(&lidar.pose);
+    assert!((robot.covariance - j * lidar.covariance * j.transpose()).norm() < 1e-18);
+    let (d, _) = error(&PoseXYT::from(&robot.pose), &truth.unwrap());
+    assert!(d < 3.0, "{d} mm");
+    // Heading uncertainty reaches the robot's position through the lever arm.
+    assert!(robot.covariance[(0, 2)] != lidar.covariance[(0, 2)]);
+
+    // The Jacobian against central differences, at the estimate.
+    let f = |x: [f64; 3]| {
+        let r = PoseXYT::from(&p.lidar.robot_pose(&pose(x[0], x[1], x[2])));
+        [r.x, r.y, r.theta]
+    };
+    let l = PoseXYT::from(&lidar.pose);
+    let x0 = [l.x, l.y, l.theta];
+    let h = 1e-6;
+    for k in 0..3 {
+        let (mut a, mut b) = (x0, x0);
+        a[k] += h;
+        b[k] -= h;
+        let (fa, fb) = (f(a), f(b));
+        for i in 0..3 {
+            let d = if i == 2 {
+                wrap_angle(fa[i] - fb[i])
+            } else {
+                fa[i] - fb[i]
+            };
+            assert!((d / (2.0 * h) - j[(i, k)]).abs() < 1e-7, "J[{i},{k}]");
+        }
+    }
+}
+
+#[test]
+fn a_drive_with_a_mounted_lidar_is_tracked_within_millimetres() {
+    use plansight::lidar::drive::{DriveParams, simulate_drive};
+    use plansight::track::{SceneSchedule, TrackParams, Tracker, track_scans};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut worst = Vec::new();
+    for (name, extra) in [("plain.toml", ""), ("mounted.toml", MOUNT)] {
+        let p = demo(tmp.path(), name, extra, "0.5").unwrap();
+        let drive = simulate_drive(&p, &DriveParams::default(), 2).unwrap();
+        let schedule = SceneSchedule::from_stations(&p, &drive.stations).unwrap();
+        let mut tracker = Tracker::new(&p, TrackParams::new(&p), &p.tasks[0].planned, (0.3, 0.1));
+        let n = 400.min(drive.len());
+        let points = track_scans(
+            &mut tracker,
+            drive.scans_in(0..n),
+            Some(&drive.odometry),
+            &schedule,
+            |_| {},
+        )
+        .unwrap();
+        let mut e: Vec<f64> = (points.iter().zip(&drive.truth))
+            .filter_map(|(q, (_, t))| q.pose.map(|q| error(&q, t).0))
+            .collect();
+        assert_eq!(e.len(), n, "{name}: a pose at every scan");
+        e.sort_by(f64::total_cmp);
+        let moved = drive.truth[..n]
+            .windows(2)
+            .map(|w| (w[1].1.translation.vector - w[0].1.translation.vector).norm())
+            .sum::<f64>();
+        eprintln!(
+            "{name}: {n} scans over {moved:.1} m, position median {:.2} p95 {:.2} max {:.2} mm",
+            e[n / 2],
+            e[n * 95 / 100],
+            e[n - 1]
+        );
+        assert!(moved > 5.0, "{moved} m");
+        worst.push(e[n - 1]);
+        assert!(e[n / 2] <= 3.0 && e[n - 1] <= 10.0, "{name}");
+    }
+    assert!(worst[1] <= worst[0] * 2.0 + 2.0, "{worst:?}");
+}
+
+#[test]
+fn a_bad_mount_is_an_error_naming_the_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (extra, key) in [
+        ("mount = { x_m = nan }", "x_m"),
+        ("mount = { x_m = 0.0, y_m = 10.0 }", "y_m"),
+        ("mount = { heading_deg = inf }", "heading_deg"),
+        ("mount = { x_mm = 80.0 }", "x_mm"),
+    ] {
+        let e = demo(tmp.path(), "bad.toml", extra, "1.0 ").unwrap_err();
+        assert!(e.contains(key), "{extra}: {e}");
+        // An unknown key: the parser names it, where it is, and the keys there are.
+        if key == "x_mm" {
+            assert!(e.contains("bad.toml:") && e.contains("`x_m`"), "{e}");
+        } else {
+            assert!(e.contains("[lidar] mount"), "{extra}: {e}");
+        }
+    }
+}
