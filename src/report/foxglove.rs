@@ -9,7 +9,7 @@
 //! |---|---|---|
 //! | `/drawing` | `foxglove.SceneUpdate` | one per station (the build state while the robot localizes there) and one after the last (everything built) |
 //! | `/scan` | `foxglove.LaserScan` (frame `laser`) | one per station whose scan the source gives again |
-//! | `/tf` | `foxglove.FrameTransforms` | one per station: `map → base_link` (the estimate; the planned pose when LOST) and `base_link → laser` (identity mount) |
+//! | `/tf` | `foxglove.FrameTransforms` | one per station: `map → base_link` (the estimate; the planned pose when LOST) and `base_link → laser` (`[lidar] mount`) |
 //! | `/pose` | `foxglove.PoseInFrame` (frame `map`) | one per station with an estimate |
 //! | `/pose_covariance` | `foxglove.SceneUpdate` | one per station: the 3σ ellipse of the x–y covariance, or its deletion when there is none |
 //! | `/verdict` | `foxglove.Log` | one per station: INFO for PASS, WARNING for DEGRADED and FAIL, ERROR for LOST, with the reasons |
@@ -154,6 +154,7 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         }
 
         let base = r.estimate.unwrap_or(r.planned);
+        let mount = &project.lidar.mount;
         ch.tf.log_with_time(
             &FrameTransforms {
                 transforms: vec![
@@ -168,8 +169,8 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
                         timestamp: Some(ts),
                         parent_frame_id: BASE_FRAME.into(),
                         child_frame_id: LASER_FRAME.into(),
-                        translation: Some(v3(0.0, 0.0, 0.0)),
-                        rotation: Some(yaw(0.0)),
+                        translation: Some(v3(mount.x_m, mount.y_m, 0.0)),
+                        rotation: Some(yaw(mount.heading_deg.to_radians())),
                     },
                 ],
             },

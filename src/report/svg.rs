@@ -165,7 +165,9 @@ pub fn station_svg(project: &Project, record: &StationRecord, scan: Option<&Scan
         doc = doc.add(reflector_mark(&view, r, record));
     }
     if let (Some(scan), Some(est)) = (scan, record.estimate) {
-        doc = doc.add(scan_path(&view, scan, &est.into()));
+        // The scan is about the lidar, on the robot at its mount.
+        let at = project.lidar.lidar_pose(&est.into());
+        doc = doc.add(scan_path(&view, scan, &at));
     }
     doc = doc.add(pose_arrow(
         &view,
