@@ -4,6 +4,8 @@
 
 use plansight::geom::{Pose, PoseXYT, pose, wrap_angle};
 use plansight::lidar::{Mount, Scan, ScanSource};
+use plansight::locate::{LocateRequest, locate};
+use plansight::pipeline::Method;
 use plansight::pipeline::{Runner, StationParams, estimate_scan};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
@@ -52,6 +54,8 @@ fn error(p: &PoseXYT, truth: &Pose) -> (f64, f64) {
 }
 
 struct Stations {
+    /// Worst position error per method (mm), in method order.
+    methods: Vec<(String, f64)>,
     scans: Vec<Scan>,
     truth: Vec<Pose>,
     errors_mm: Vec<f64>,
@@ -63,6 +67,7 @@ fn run(project: &Project) -> Stations {
     let source = ScanSource::simulated(0.005, 0.25f64.to_radians());
     let mut runner = Runner::new(project, source, 5);
     let mut out = Stations {
+        methods: Vec::new(),
         scans: Vec::new(),
         truth: Vec::new(),
         errors_mm: Vec::new(),
@@ -77,6 +82,13 @@ fn run(project: &Project) -> Stations {
         out.errors_mm
             .push(r.estimate.map_or(f64::INFINITY, |e| error(&e, &truth).0));
         out.verdicts.push(r.verdict);
+        for m in &r.methods {
+            let e = m.error_to_truth.map_or(0.0, |e| e[0] * 1000.0);
+            match out.methods.iter_mut().find(|(n, _)| *n == m.method) {
+                Some((_, w)) => *w = w.max(e),
+                None => out.methods.push((m.method.clone(), e)),
+            }
+        }
         out.scans.push(scan);
         out.truth.push(truth);
     }
@@ -107,6 +119,48 @@ fn a_mounted_lidar_localizes_the_robot_and_ignoring_the_mount_is_off_by_it() {
     assert_eq!(a.verdicts, vec![Verdict::Pass; plain.tasks.len()]);
     assert_eq!(b.verdicts, vec![Verdict::Pass; mounted.tasks.len()]);
     assert!(max(&b.errors_mm) <= max(&a.errors_mm) * 1.5 + 0.5);
+    // Every method's record is the robot's: the scan-to-scan methods relate
+    // two lidar poses, their results are converted like the rest.
+    for ((name, ea), (nb, eb)) in a.methods.iter().zip(&b.methods) {
+        assert_eq!(name, nb);
+        eprintln!("  {name}: worst {ea:.2} mm unmounted, {eb:.2} mm mounted");
+        assert!(*eb <= ea * 2.0 + 2.0, "{name}: {eb:.2} mm vs {ea:.2} mm");
+    }
+
+    // `locate` on the same scans: the robot's pose, and the reflectors placed
+    // by the lidar's (their residuals stay at the noise).
+    for k in [0, 5] {
+        let req = LocateRequest {
+            task: k,
+            scan: &b.scans[k],
+            previous_scan: None,
+            prior: None,
+            method: Method::Fused,
+        };
+        let l = locate(&mounted, &req).unwrap();
+        let (d, th) = error(&l.pose.unwrap(), &b.truth[k]);
+        assert!(
+            d < 3.0 && th.abs() < 0.05,
+            "locate task {k}: {d:.2} mm {th:.3}°"
+        );
+        let unmounted = locate(
+            &plain,
+            &LocateRequest {
+                scan: &a.scans[k],
+                ..req
+            },
+        )
+        .unwrap();
+        let worst = |l: &plansight::locate::Located| {
+            (l.reflectors.iter()).fold(0.0f64, |w, r| w.max(r.residual * 1000.0))
+        };
+        let (wa, wb) = (worst(&unmounted), worst(&l));
+        eprintln!(
+            "locate task {k}: worst reflector residual {wa:.2} mm unmounted, {wb:.2} mm mounted"
+        );
+        // Placed by the robot's pose instead, they would be ~85 mm off.
+        assert!(!l.reflectors.is_empty() && wb <= wa * 2.0 + 3.0);
+    }
 
     // The mounted scans read by a project that puts the lidar at the
     // reference point: the estimate is the lidar's pose, off the robot's by
@@ -235,4 +289,26 @@ fn a_bad_mount_is_an_error_naming_the_key() {
             assert!(e.contains("[lidar] mount"), "{extra}: {e}");
         }
     }
+}
+
+#[test]
+fn predict_sees_from_the_lidar_and_reports_the_robot() {
+    use plansight::visibility::{SceneCaster, predict};
+    let tmp = tempfile::tempdir().unwrap();
+    let plain = demo(tmp.path(), "plain.toml", "", "0.25").unwrap();
+    // A lidar 3 m ahead of the reference point sees what a robot 3 m ahead would.
+    let far = demo(tmp.path(), "far.toml", "mount = { x_m = 3.0 }", "0.25").unwrap();
+    let scene = plain.scene_at(0);
+    let caster = SceneCaster::new(&scene);
+    let at = plain.tasks[0].planned;
+    let ahead = at * pose(3.0, 0.0, 0.0);
+    let p = predict(&scene, &caster, &at, &far.lidar);
+    assert_eq!(p.pose, at);
+    let q = predict(&scene, &caster, &ahead, &plain.lidar);
+    assert_eq!(p.reflectors, q.reflectors);
+    assert_eq!(p.walls, q.walls);
+    assert_ne!(
+        predict(&scene, &caster, &at, &plain.lidar).reflectors,
+        q.reflectors
+    );
 }
