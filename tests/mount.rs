@@ -312,3 +312,29 @@ fn predict_sees_from_the_lidar_and_reports_the_robot() {
         q.reflectors
     );
 }
+
+#[test]
+fn check_predicts_from_the_lidar_and_the_accuracy_is_the_robots() {
+    use plansight::check::StationModel;
+    let tmp = tempfile::tempdir().unwrap();
+    let plain = demo(tmp.path(), "plain.toml", "", "0.25").unwrap();
+    let far = demo(tmp.path(), "far.toml", "mount = { x_m = 3.0 }", "0.25").unwrap();
+    let k = 0;
+    let m = StationModel::new(&far, k);
+    assert_eq!(m.planned, far.tasks[k].planned);
+    assert_eq!(m.lidar_pose, far.tasks[k].planned * pose(3.0, 0.0, 0.0));
+    // A lidar 3 m ahead sees the scene a robot 3 m ahead would: the same
+    // information about its pose, carried to the robot's by the Jacobian.
+    let mut moved = plain.clone();
+    moved.tasks[k].planned = m.lidar_pose;
+    let at_lidar = StationModel::new(&moved, k);
+    let c_lidar = at_lidar.fused().covariance.unwrap();
+    let c_robot = m.fused().covariance.unwrap();
+    let want = far.lidar.mount.robot_covariance(&m.lidar_pose, &c_lidar);
+    assert!(
+        (c_robot - want).norm() <= 1e-9 * want.norm(),
+        "{c_robot} vs {want}"
+    );
+    // The lever arm moves heading uncertainty into position.
+    assert!((c_robot - c_lidar).norm() > 1e-3 * c_lidar.norm());
+}

@@ -137,7 +137,8 @@ struct Count {
     missing: usize,
 }
 
-/// Compares `scan`, taken at `pose`, with the scene it should show (the
+/// Compares `scan`, taken at `pose` (the lidar's: `[lidar] mount` is the
+/// caller's to apply), with the scene it should show (the
 /// drawing's, with every standing wall). Beams toward the walls in `skip`
 /// (already reported off-plan) are not judged: their faults are named.
 pub fn check_scan(

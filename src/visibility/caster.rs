@@ -382,7 +382,8 @@ impl SceneCaster {
     }
 
     /// One simulated scan without noise: the first hit of every beam of `lidar`
-    /// from the robot at `world_from_robot`, within `max_range_m`, `None` where
+    /// from the lidar at `world_from_robot` (the lidar's pose: no `[lidar]
+    /// mount` is applied here), within `max_range_m`, `None` where
     /// a beam returns nothing. Hits closer than `min_range_m` are kept: they
     /// still block the beam; the caller decides whether they return.
     pub fn cast_scan(&self, world_from_robot: &Pose, lidar: &LidarModel) -> Vec<Option<Hit>> {
