@@ -338,3 +338,58 @@ fn check_predicts_from_the_lidar_and_the_accuracy_is_the_robots() {
     // The lever arm moves heading uncertainty into position.
     assert!((c_robot - c_lidar).norm() > 1e-3 * c_lidar.norm());
 }
+
+/// `simulate` writes scans from the mounted lidar and the robot's truth;
+/// `run --scans` on them reports the robot's pose.
+#[test]
+fn simulate_then_run_from_csv_scans_reports_the_robot() {
+    use std::process::Command;
+    let tmp = tempfile::tempdir().unwrap();
+    demo(tmp.path(), "mounted.toml", MOUNT, "0.25").unwrap();
+    let tasks = tmp.path().join("mounted.toml");
+    let (sim, out) = (tmp.path().join("sim"), tmp.path().join("run"));
+    let bin = env!("CARGO_BIN_EXE_plansight");
+    let st = Command::new(bin)
+        .arg("simulate")
+        .arg(&tasks)
+        .arg("--out")
+        .arg(&sim)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let st = Command::new(bin)
+        .arg("run")
+        .arg(&tasks)
+        .arg("--scans")
+        .arg(&sim)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let read = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let truth = read(sim.join("truth.json"));
+    let report = read(out.join("report.json"));
+    let mut worst = 0.0f64;
+    for s in report["stations"].as_array().unwrap() {
+        let id = s["task"].as_str().unwrap();
+        let t = &truth["true_poses"][id];
+        let e = &s["estimate"];
+        let d = (e["x"].as_f64().unwrap() - t["x"].as_f64().unwrap())
+            .hypot(e["y"].as_f64().unwrap() - t["y"].as_f64().unwrap());
+        worst = worst.max(d * 1000.0);
+        assert_eq!(s["verdict"], "PASS", "{id}");
+    }
+    eprintln!("run --scans of simulated mounted scans: worst {worst:.2} mm to the robot's truth");
+    assert!(worst < 5.0, "{worst:.2} mm");
+}
