@@ -40,7 +40,10 @@
 //! assert_eq!(prediction.condition.number(), 2); // reflectors and walls
 //!
 //! let truth = task.planned * pose(0.004, 0.0, 0.2f64.to_radians());
-//! let scan = simulate_scan(&caster, &truth, lidar, &SimParams::default(), 7).scan;
+//! // The scan is cast from the lidar (`[lidar] mount` on the robot); the
+//! // estimate is the robot's reference point again.
+//! let at = lidar.lidar_pose(&truth);
+//! let scan = simulate_scan(&caster, &at, lidar, &SimParams::default(), 7).scan;
 //! let params = StationParams::new(lidar, &project.tolerance);
 //! let fix = estimate_scan(&scene, &[], &scan, &task.planned, lidar, &params);
 //! assert_eq!(fix.status, ScanStatus::Ok, "{:?}", fix.concerns);
