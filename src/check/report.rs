@@ -96,9 +96,10 @@ pub fn check_project(project: &Project) -> CheckReport {
     for k in 0..n {
         let s = StationModel::new(project, k);
         tasks.push(station_check(project, &s));
+        // The mapping works in the lidar's frame, where the detections are.
         predicted.push(PredictedStation {
-            planned: s.planned,
-            wall_information: s.wall_info,
+            planned: s.lidar_pose,
+            wall_information: s.wall_info_at_lidar,
             centres: s.reflector_centres,
         });
         seen.push((s.task, s.prediction.reflectors));

@@ -158,7 +158,7 @@ pub struct StationUse {
     pub unmatched: usize,
     /// True when the walls fixed the pose (a prior in the adjustment).
     pub walls_prior: bool,
-    /// The adjusted pose, when the station took part.
+    /// The adjusted pose (the robot's), when the station took part.
     pub pose: Option<crate::geom::PoseXYT>,
 }
 
@@ -277,7 +277,7 @@ pub fn map_reflectors(project: &Project, scans: &[Scan], params: &MapParams) -> 
         let Some(scan) = scans.get(k) else {
             uses.push(use_);
             inputs.push(StationInput {
-                init: task.planned,
+                init: lidar.lidar_pose(&task.planned),
                 prior: None,
                 sightings: Vec::new(),
             });
@@ -289,10 +289,12 @@ pub fn map_reflectors(project: &Project, scans: &[Scan], params: &MapParams) -> 
         let prior = walls
             .filter(|_| est.wall_estimate.unconstrained == 0)
             .map(|e| (e.pose, e.covariance));
-        let init: Pose = (est.estimate.as_ref())
+        // The station poses of the adjustment are the lidar's: its detections
+        // are in its frame (the same as the robot's without a mount).
+        let init: Pose = (est.lidar_estimate.as_ref())
             .or(walls)
             .or(est.reflector_estimate.as_ref())
-            .map_or(task.planned, |e| e.pose);
+            .map_or(lidar.lidar_pose(&task.planned), |e| e.pose);
         let sightings = associate(
             &est.reflectors.detections,
             &est.reflectors.centre_extra,
@@ -508,7 +510,7 @@ fn solve(
         u.pose = active
             .iter()
             .position(|&x| x == s)
-            .map(|k| crate::geom::PoseXYT::from(&a.poses[k]));
+            .map(|k| crate::geom::PoseXYT::from(&project.lidar.robot_pose(&a.poses[k])));
     }
     map.stations = uses;
     map
