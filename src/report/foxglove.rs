@@ -21,7 +21,7 @@
 
 use super::RunReport;
 use crate::geom::PoseXYT;
-use crate::lidar::Scan;
+use crate::lidar::{Mount, Scan};
 use crate::pipeline::{ScanStatus, StationRecord};
 use crate::plan::Geometry;
 use crate::sequence::Project;
@@ -155,28 +155,8 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         }
 
         let base = r.estimate.unwrap_or(r.planned);
-        let mount = &project.lidar.mount;
-        ch.tf.log_with_time(
-            &FrameTransforms {
-                transforms: vec![
-                    FrameTransform {
-                        timestamp: Some(ts),
-                        parent_frame_id: MAP_FRAME.into(),
-                        child_frame_id: BASE_FRAME.into(),
-                        translation: Some(v3(base.x, base.y, 0.0)),
-                        rotation: Some(yaw(base.theta)),
-                    },
-                    FrameTransform {
-                        timestamp: Some(ts),
-                        parent_frame_id: BASE_FRAME.into(),
-                        child_frame_id: LASER_FRAME.into(),
-                        translation: Some(v3(mount.x_m, mount.y_m, 0.0)),
-                        rotation: Some(yaw(mount.heading_deg.to_radians())),
-                    },
-                ],
-            },
-            ts,
-        );
+        ch.tf
+            .log_with_time(&robot_frames(&base, &project.lidar.mount, ts), ts);
         n.tf += 1;
 
         if let Some(e) = &r.estimate {
@@ -245,7 +225,8 @@ pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
             n.scan += 1;
         }
         if let Some(q) = &p.pose {
-            ch.tf.log_with_time(&robot_frames(q, ts), ts);
+            ch.tf
+                .log_with_time(&robot_frames(q, &project.lidar.mount, ts), ts);
             ch.pose.log_with_time(&pose_in_map(q, ts), ts);
             ch.covariance
                 .log_with_time(&covariance_of(Some(q), p.covariance.as_ref(), ts), ts);
@@ -279,8 +260,8 @@ pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
     Ok((writer, n))
 }
 
-/// `map → base_link` at pose `q` and `base_link → laser` (mounted at the origin).
-fn robot_frames(q: &PoseXYT, ts: Timestamp) -> FrameTransforms {
+/// `map → base_link` at pose `q` and `base_link → laser` (the lidar's `mount`).
+fn robot_frames(q: &PoseXYT, mount: &Mount, ts: Timestamp) -> FrameTransforms {
     FrameTransforms {
         transforms: vec![
             FrameTransform {
@@ -294,8 +275,8 @@ fn robot_frames(q: &PoseXYT, ts: Timestamp) -> FrameTransforms {
                 timestamp: Some(ts),
                 parent_frame_id: BASE_FRAME.into(),
                 child_frame_id: LASER_FRAME.into(),
-                translation: Some(v3(0.0, 0.0, 0.0)),
-                rotation: Some(yaw(0.0)),
+                translation: Some(v3(mount.x_m, mount.y_m, 0.0)),
+                rotation: Some(yaw(mount.heading_deg.to_radians())),
             },
         ],
     }
