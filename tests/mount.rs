@@ -204,29 +204,7 @@ fn the_estimate_is_the_lidars_converted_pose_and_covariance() {
     assert!(d < 3.0, "{d} mm");
     // Heading uncertainty reaches the robot's position through the lever arm.
     assert!(robot.covariance[(0, 2)] != lidar.covariance[(0, 2)]);
-
-    // The Jacobian against central differences, at the estimate.
-    let f = |x: [f64; 3]| {
-        let r = PoseXYT::from(&p.lidar.robot_pose(&pose(x[0], x[1], x[2])));
-        [r.x, r.y, r.theta]
-    };
-    let l = PoseXYT::from(&lidar.pose);
-    let x0 = [l.x, l.y, l.theta];
-    let h = 1e-6;
-    for k in 0..3 {
-        let (mut a, mut b) = (x0, x0);
-        a[k] += h;
-        b[k] -= h;
-        let (fa, fb) = (f(a), f(b));
-        for i in 0..3 {
-            let d = if i == 2 {
-                wrap_angle(fa[i] - fb[i])
-            } else {
-                fa[i] - fb[i]
-            };
-            assert!((d / (2.0 * h) - j[(i, k)]).abs() < 1e-7, "J[{i},{k}]");
-        }
-    }
+    // J itself is checked against central differences in lidar::mount's tests.
 }
 
 #[test]

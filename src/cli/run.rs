@@ -14,7 +14,7 @@ use plansight::report::{
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
 use plansight::track::{
-    SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_stops, track_scans,
+    SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_station_times, track_scans,
 };
 use plansight::verify::Verdict;
 use std::fs::File;
@@ -161,7 +161,9 @@ fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Po
             // A robot's wheels know when it stands still; a scan's ranges do not
             // (driving along a wall changes few of them).
             let by_odometry = match (&a.stations, &rec.odometry) {
-                (None, Some(o)) => stop_scans(&scans, &odometry_stops(&o.samples, 2.0), ids.len()),
+                (None, Some(o)) => {
+                    stop_scans(&scans, &odometry_station_times(&o.samples), ids.len())
+                }
                 _ => None,
             };
             let at = match by_odometry {
@@ -182,21 +184,17 @@ fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Po
     })
 }
 
-/// The last scan at or before the middle of each stop, when there is one stop per task.
+/// The last scan at or before each station time, when there is one per task.
 fn stop_scans(
     scans: &[(f64, plansight::lidar::Scan)],
-    stops: &[(f64, f64)],
+    times: &[f64],
     tasks: usize,
 ) -> Option<Vec<usize>> {
-    if stops.len() != tasks {
+    if times.len() != tasks {
         return None;
     }
-    (stops.iter())
-        .map(|(s, e)| {
-            scans
-                .partition_point(|(t, _)| *t <= 0.5 * (s + e))
-                .checked_sub(1)
-        })
+    (times.iter())
+        .map(|&t| scans.partition_point(|(s, _)| *s <= t).checked_sub(1))
         .collect()
 }
 

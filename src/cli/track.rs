@@ -11,8 +11,8 @@ use plansight::localize::icp::InitPose;
 use plansight::report::write_track_mcap;
 use plansight::sequence::Project;
 use plansight::track::{
-    SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_stops, read_tum, track_scans,
-    track_svg, tum_text,
+    STATION_STILL_S, SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_station_times,
+    read_tum, track_scans, track_svg, tum_text,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -160,18 +160,16 @@ fn schedule(
             .map_err(|m| anyhow::anyhow!("{}: {m}", csv.display()));
     }
     if let Some(o) = odometry {
-        let stops = odometry_stops(o, StopParams::default().min_duration_s.max(2.0));
-        if stops.len() != project.tasks.len() {
+        let times = odometry_station_times(o);
+        if times.len() != project.tasks.len() {
             bail!(
-                "{}: the odometry stands still {} time(s) for 2 s or more, but there are {} task(s): give --stations",
+                "{}: the odometry stands still {} time(s) for {STATION_STILL_S} s or more, but there are {} task(s): give --stations",
                 a.bag.display(),
-                stops.len(),
+                times.len(),
                 project.tasks.len()
             );
         }
-        return Ok(SceneSchedule::from_times(
-            stops.iter().map(|(s, e)| 0.5 * (s + e)).collect(),
-        ));
+        return Ok(SceneSchedule::from_times(times));
     }
     let ids: Vec<String> = project.tasks.iter().map(|t| t.id.clone()).collect();
     let at = select_scan_indices(scans, &ids, &StationTiming::Stops(StopParams::default()))

@@ -229,11 +229,10 @@ impl PreparedScene {
         }
     }
 
-    /// The same scene, with the walls `ids` matched but not judged by the
-    /// scan check: walls just built, which may not stand yet.
-    pub fn with_unjudged(mut self, ids: Vec<String>) -> PreparedScene {
+    /// Walls `ids` are matched but not judged by the scan check: walls just
+    /// built, which may not stand yet (replaces the previous list).
+    pub fn set_unjudged(&mut self, ids: Vec<String>) {
         self.unjudged = ids;
-        self
     }
 
     /// The scene standing, as drawn (off-plan walls included).

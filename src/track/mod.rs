@@ -26,7 +26,7 @@ mod schedule;
 
 pub use motion::{Motion, MotionFilter, OdometryModel};
 pub use output::{ErrorSummary, TrackSummary, error_to_truth, read_tum, track_svg, tum_text};
-pub use schedule::{SceneSchedule, odometry_stops};
+pub use schedule::{STATION_STILL_S, SceneSchedule, odometry_station_times, odometry_stops};
 
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::Scan;
@@ -138,11 +138,11 @@ pub struct Tracker<'p> {
     project: &'p Project,
     params: TrackParams,
     station: StationParams,
-    filter: Option<MotionFilter>,
+    filter: MotionFilter,
     /// The scene step prepared, and its scene.
-    prepared: Option<(usize, bool, PreparedScene)>,
-    /// Walls just built and where the robot stood then.
-    pending: Option<(Vec<String>, Pose)>,
+    prepared: Option<(usize, PreparedScene)>,
+    /// Where the robot stood when the prepared scene's unjudged walls went up.
+    pending_at: Option<Pose>,
     lost: bool,
     candidate: Option<Candidate>,
     last: Option<(f64, Option<Pose>)>,
@@ -164,10 +164,10 @@ impl<'p> Tracker<'p> {
         Tracker {
             project,
             station: StationParams::new(&project.lidar, &project.tolerance),
-            filter: Some(MotionFilter::new(initial, &cov, &params.odometry)),
+            filter: MotionFilter::new(initial, &cov, &params.odometry),
             params,
             prepared: None,
-            pending: None,
+            pending_at: None,
             lost: true,
             candidate: None,
             last: None,
@@ -175,9 +175,10 @@ impl<'p> Tracker<'p> {
         }
     }
 
-    /// The filter, when the tracker has a pose.
-    pub fn filter(&self) -> Option<&MotionFilter> {
-        self.filter.as_ref()
+    /// The filter: the pose (the last one kept while LOST) and the
+    /// odometry's biases.
+    pub fn filter(&self) -> &MotionFilter {
+        &self.filter
     }
 
     /// Tracks one scan taken at `time` (s) with the scene of build `step`
@@ -194,10 +195,9 @@ impl<'p> Tracker<'p> {
         self.validate(time, scan)?;
         self.prepare(step);
         let used_odometry = self.predict(time, odom);
-        let (_, _, scene) = self.prepared.as_ref().expect("prepared above");
+        let (_, scene) = self.prepared.as_ref().expect("prepared above");
         let lidar = &self.project.lidar;
-        let prior = self.filter.as_ref().map(MotionFilter::pose);
-        let prior = prior.unwrap_or_else(|| self.planned(step));
+        let prior = self.filter.pose();
         // Around the prediction first (its reflector association falls back
         // to the global search itself when the gated one explains too little);
         // lost and without a pose there, the whole reflector layout.
@@ -235,44 +235,39 @@ impl<'p> Tracker<'p> {
         Ok(())
     }
 
-    fn planned(&self, step: usize) -> Pose {
-        let tasks = &self.project.tasks;
-        tasks[step.min(tasks.len() - 1)].planned
-    }
-
-    /// The scene of `step` prepared, with the walls just built unjudged.
+    /// The scene of `step` prepared, with the walls built since the last
+    /// step unjudged (they may not stand yet).
     fn prepare(&mut self, step: usize) {
-        let current = self.prepared.as_ref().map(|(s, _, _)| *s);
-        if current != Some(step) {
-            // Entering a later step: the walls of the tasks in between went up here.
-            if let (Some(c), Some(f)) = (current, &self.filter)
-                && step > c
-            {
-                let ids: Vec<String> = (c..step)
-                    .flat_map(|k| self.project.tasks[k].build.iter())
-                    .map(|&w| self.project.plan.walls[w].id.clone())
-                    .collect();
-                self.pending = Some((ids, f.pose()));
-            }
-        }
-        let pending = self.pending.is_some();
-        if current == Some(step) && self.prepared.as_ref().is_some_and(|p| p.1 == pending) {
+        let current = self.prepared.as_ref().map(|(s, _)| *s);
+        if current == Some(step) {
             return;
         }
-        let scene = self.project.scene_at(step.min(self.project.tasks.len()));
-        let mut prepared = PreparedScene::new(&scene, &[], &self.station);
-        if let Some((ids, _)) = &self.pending {
-            prepared = prepared.with_unjudged(ids.clone());
+        let mut scene = PreparedScene::new(
+            &self.project.scene_at(step.min(self.project.tasks.len())),
+            &[],
+            &self.station,
+        );
+        // Entering a later step: the walls of the tasks in between went up here.
+        if let Some(c) = current.filter(|&c| step > c) {
+            let ids: Vec<String> = (c..step)
+                .flat_map(|k| self.project.tasks[k].build.iter())
+                .map(|&w| self.project.plan.walls[w].id.clone())
+                .collect();
+            scene.set_unjudged(ids);
+            self.pending_at = Some(self.filter.pose());
         }
-        self.prepared = Some((step, pending, prepared));
+        self.prepared = Some((step, scene));
     }
 
+    /// Judges the walls just built once the robot has moved away from where
+    /// they went up.
     fn update_pending(&mut self) {
-        if let (Some((_, at)), Some(f)) = (&self.pending, &self.filter)
-            && (f.pose().translation.vector - at.translation.vector).norm()
+        if let (Some(at), Some((_, scene))) = (&self.pending_at, &mut self.prepared)
+            && (self.filter.pose().translation.vector - at.translation.vector).norm()
                 > self.params.pending_walls_m
         {
-            self.pending = None;
+            scene.set_unjudged(Vec::new());
+            self.pending_at = None;
         }
     }
 
@@ -287,9 +282,7 @@ impl<'p> Tracker<'p> {
             _ => Motion::ConstantVelocity(self.velocity),
         };
         let model = self.params.odometry;
-        if let Some(f) = &mut self.filter {
-            f.predict(&motion, dt, &model);
-        }
+        self.filter.predict(&motion, dt, &model);
         if let Motion::Odometry(u) = motion
             && dt > 0.0
         {
@@ -309,17 +302,15 @@ impl<'p> Tracker<'p> {
         let Some(z) = &est.estimate else {
             return self.no_fix(est, reasons);
         };
-        let filter = self.filter.as_ref().expect("a filter while tracking");
-        let d2 = filter.distance2(&z.pose, &z.covariance);
-        if d2 > self.params.gate && self.contradicts(filter, &z.pose) {
+        let d2 = self.filter.distance2(&z.pose, &z.covariance);
+        if d2 > self.params.gate && self.contradicts(&z.pose) {
             return self.relocalize(z, d2, time, odom, reasons);
         }
         // Outside the gate by less than the placement tolerance: the scan's
         // covariance was too small (innovations have heavier tails than χ²);
         // down-weight it to the gate rather than trust or drop it.
         let inflate = (d2 / self.params.gate).max(1.0);
-        let f = self.filter.as_mut().expect("checked");
-        f.update(&z.pose, &(z.covariance * inflate));
+        self.filter.update(&z.pose, &(z.covariance * inflate));
         self.lost = false;
         self.candidate = None;
         let partial = unmeasured_directions(&z.covariance) > 0;
@@ -341,9 +332,9 @@ impl<'p> Tracker<'p> {
 
     /// Whether a scan's pose outside the gate is also far from the track in
     /// absolute terms: beyond the placement tolerance in position or heading.
-    fn contradicts(&self, filter: &MotionFilter, z: &Pose) -> bool {
+    fn contradicts(&self, z: &Pose) -> bool {
         let tol = &self.project.tolerance;
-        let p = filter.pose();
+        let p = self.filter.pose();
         let dp = (z.translation.vector - p.translation.vector).norm();
         let dth = crate::geom::wrap_angle(z.rotation.angle() - p.rotation.angle()).abs();
         self.lost || dp > tol.position_mm / 1000.0 || dth > tol.heading_deg.to_radians()
@@ -359,10 +350,8 @@ impl<'p> Tracker<'p> {
             // The scan does not fit the drawing at the track's pose.
             self.lost = true;
         }
-        let sigma = self.filter.as_ref().map_or(f64::INFINITY, |f| {
-            let c = f.pose_covariance();
-            (c[(0, 0)] + c[(1, 1)]).sqrt()
-        });
+        let c = self.filter.pose_covariance();
+        let sigma = (c[(0, 0)] + c[(1, 1)]).sqrt();
         if sigma > self.params.lost_sigma_m {
             self.lost = true;
             reasons.push(format!(
@@ -401,11 +390,7 @@ impl<'p> Tracker<'p> {
         // A new pose only from a scan that fixes all of it.
         let whole = unmeasured_directions(&z.covariance) == 0;
         if agrees && whole {
-            self.filter = Some(MotionFilter::new(
-                &z.pose,
-                &z.covariance,
-                &self.params.odometry,
-            ));
+            self.filter = MotionFilter::new(&z.pose, &z.covariance, &self.params.odometry);
             self.lost = false;
             self.candidate = None;
             return (ScanStatus::Ok, reasons);
@@ -441,7 +426,7 @@ impl<'p> Tracker<'p> {
         odometry: bool,
     ) -> TrackPoint {
         let tasks = &self.project.tasks;
-        let filter = self.filter.as_ref().filter(|_| status != ScanStatus::Lost);
+        let filter = (status != ScanStatus::Lost).then_some(&self.filter);
         TrackPoint {
             time,
             step,

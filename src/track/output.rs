@@ -113,11 +113,12 @@ pub struct ErrorSummary {
     pub heading_median_deg: f64,
 }
 
+/// `eval::percentile` at `q` (0–1), NaN when there is nothing.
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    crate::eval::percentile(sorted, 100.0 * q)
 }
 
 impl TrackSummary {

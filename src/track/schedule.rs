@@ -97,3 +97,15 @@ pub fn odometry_stops(samples: &[OdomSample], min_still_s: f64) -> Vec<(f64, f64
     }
     stops
 }
+
+/// How long the wheels must stand still for a stop to count as a station, s.
+pub const STATION_STILL_S: f64 = 2.0;
+
+/// The station times the odometry shows: the middle of each stop of at least
+/// [`STATION_STILL_S`], in time order (one per task when the drive is a
+/// station-to-station drive).
+pub fn odometry_station_times(samples: &[OdomSample]) -> Vec<f64> {
+    (odometry_stops(samples, STATION_STILL_S).iter())
+        .map(|(s, e)| 0.5 * (s + e))
+        .collect()
+}
