@@ -14,7 +14,8 @@ use plansight::report::{
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
 use plansight::track::{
-    SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_station_times, track_scans,
+    START_SIGMA, SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_station_times,
+    track_scans,
 };
 use plansight::verify::Verdict;
 use std::fs::File;
@@ -209,7 +210,7 @@ fn tracked_at_stops(
 ) -> Result<Vec<Option<Pose>>> {
     let schedule = SceneSchedule::from_times(at.iter().map(|&i| scans[i].0).collect());
     let params = TrackParams::new(project);
-    let mut tracker = Tracker::new(project, params, &project.tasks[0].planned, (0.3, 0.1));
+    let mut tracker = Tracker::new(project, params, &project.tasks[0].planned, START_SIGMA);
     let n = scans.len();
     let points = track_scans(&mut tracker, scans, Some(odometry), &schedule, |_| {})
         .context("tracking the bag between the stations")?;

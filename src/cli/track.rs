@@ -11,8 +11,8 @@ use plansight::localize::icp::InitPose;
 use plansight::report::write_track_mcap;
 use plansight::sequence::Project;
 use plansight::track::{
-    STATION_STILL_S, SceneSchedule, TrackParams, TrackSummary, Tracker, odometry_station_times,
-    read_tum, track_scans, track_svg, tum_text,
+    START_SIGMA, STATION_STILL_S, SceneSchedule, TrackParams, TrackSummary, Tracker,
+    odometry_station_times, read_tum, track_scans, track_svg, tum_text,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -76,7 +76,7 @@ pub fn run(a: Args) -> Result<Outcome> {
     };
     let initial = a.initial.as_ref().map_or(project.tasks[0].planned, |p| p.0);
     let params = TrackParams::new(&project);
-    let mut tracker = Tracker::new(&project, params, &initial, (0.3, 5f64.to_radians()));
+    let mut tracker = Tracker::new(&project, params, &initial, START_SIGMA);
     let bar = progress_bar(
         scans.len() as u64,
         a.quiet || a.json,

@@ -38,6 +38,13 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 use std::time::Instant;
 
+/// The reason of a WEAK scan that fixed part of the pose.
+const PARTIAL: &str = "the scan fixes only part of the pose; the rest is odometry";
+
+/// How far off a start pose given by the plan or by hand may be: 1σ of
+/// position (m) and heading (rad). The first scans refine it.
+pub const START_SIGMA: (f64, f64) = (0.3, 5.0 * std::f64::consts::PI / 180.0);
+
 /// The tracker's settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackParams {
@@ -319,13 +326,13 @@ impl<'p> Tracker<'p> {
             ScanStatus::Ok => ScanStatus::Ok,
             // The odometry carries what the walls leave unconstrained.
             ScanStatus::Degraded if partial && only_unconstrained(&reasons) => {
-                reasons = vec!["the scan fixes only part of the pose; the rest is odometry".into()];
+                reasons = vec![PARTIAL.into()];
                 ScanStatus::Weak
             }
             other => other,
         };
         if status == ScanStatus::Weak && reasons.is_empty() {
-            reasons.push("the scan fixes only part of the pose; the rest is odometry".into());
+            reasons.push(PARTIAL.into());
         }
         (status, reasons)
     }
