@@ -50,7 +50,12 @@ const ROOM: [(f64, f64); 6] = [
 fn errors(scene: &Scene, plan: &Pose, runs: u64) -> Vec<f64> {
     let lidar = LidarModel::default();
     let caster = SceneCaster::new(scene);
-    let params = StationParams::new(&lidar, &Tolerance::default());
+    // The walls stand exactly where drawn: the matcher against them.
+    let exact = Tolerance {
+        wall_mm: 0.0,
+        ..Tolerance::default()
+    };
+    let params = StationParams::new(&lidar, &exact);
     let mut out: Vec<f64> = (0..runs)
         .map(|seed| {
             let a = seed as f64 * 2.4;

@@ -24,6 +24,14 @@ fn demo() -> Project {
     Project::load(format!("{}/tasks/demo-floor.toml", root())).unwrap()
 }
 
+/// The demo floor with its walls taken as exact (the simulator builds them
+/// where drawn): a reflector fault is then judged against walls of known place.
+fn demo_as_drawn() -> Project {
+    let mut p = demo();
+    p.tolerance.wall_mm = 0.0;
+    p
+}
+
 fn source(params: SimParams, truth: BTreeMap<String, Pose>, faults: SimFaults) -> ScanSource {
     // True poses within 2 mm / 0.06° of the plan: fault-free stations PASS.
     ScanSource::Simulate {
@@ -86,7 +94,7 @@ fn assert_sound(r: &StationRecord) {
 
 #[test]
 fn a_reflector_surveyed_5_cm_off_is_named_and_left_out() {
-    let p = demo();
+    let p = demo_as_drawn();
     // S1: six reflectors in view, the fix singles it out; S7: only two
     // reflectors, the walls carry the pose and name it.
     for (station, id) in [("S1", "R1"), ("S1", "R5"), ("S7", "R5")] {
@@ -115,7 +123,7 @@ fn a_reflector_surveyed_5_cm_off_is_named_and_left_out() {
 
 #[test]
 fn a_ghost_reflector_is_named_and_ignored() {
-    let p = demo();
+    let p = demo_as_drawn();
     for seed in 1..=3 {
         let f = SimFaults {
             ghost_reflectors: vec![(Point::new(6.0, 0.5), 0.1)],
@@ -238,7 +246,7 @@ fn a_wall_not_built_yet_is_named_and_left_out_from_then_on() {
 
 #[test]
 fn an_unplanned_pallet_in_view_is_noted_and_ignored() {
-    let p = demo();
+    let p = demo_as_drawn();
     let pallet = vec![
         Point::new(5.5, 0.8),
         Point::new(6.7, 0.8),
@@ -279,6 +287,7 @@ fn an_unplanned_pallet_in_view_is_noted_and_ignored() {
                 tolerance: [10.0, 0.5],
                 summary: Summary::of(std::slice::from_ref(&r)),
                 stations: vec![r.clone()],
+                as_built: Vec::new(),
             };
             let table = summary_table(&report);
             assert!(table.contains(&format!("note: {note}")), "{table}");

@@ -95,6 +95,9 @@ struct Limits {
 /// `resolution_deg`, on a lidar of that angular step instead of the site's.
 fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64>, limits: Limits) {
     let mut p = project(name);
+    // The simulator builds every wall where it is drawn: these are the
+    // figures against an exact drawing (tests/as_built.rs has the walls off it).
+    p.tolerance.wall_mm = 0.0;
     if let Some(d) = resolution_deg {
         p.lidar.angular_resolution_deg = d;
     }

@@ -322,7 +322,11 @@ fn station(k: usize, lidar: &LidarModel) -> Station {
         k as u64,
     )
     .scan;
-    let tol = Tolerance::default();
+    // The generator builds every wall exactly where it is drawn: say so.
+    let tol = Tolerance {
+        wall_mm: 0.0,
+        ..Tolerance::default()
+    };
     let fix = estimate_scan(
         &scene,
         &[],

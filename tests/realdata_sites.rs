@@ -281,7 +281,12 @@ fn run_site(site: &Site) {
         project.plan.warnings
     );
     let lidar = &project.lidar;
-    let params = StationParams::new(lidar, &project.tolerance);
+    // Simulated on the drawing itself: walls exactly where drawn.
+    let exact = plansight::verify::Tolerance {
+        wall_mm: 0.0,
+        ..project.tolerance.clone()
+    };
+    let params = StationParams::new(lidar, &exact);
 
     let mut errors_mm = Vec::new();
     let mut statuses = Vec::new();

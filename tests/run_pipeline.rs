@@ -495,6 +495,7 @@ fn report_html_links_the_pictures_when_they_are_too_big_to_inline() {
         tolerance: [10.0, 0.5],
         summary: Summary::of(&stations),
         stations,
+        as_built: Vec::new(),
     };
     for (budget, linked) in [(0, true), (usize::MAX, false)] {
         let dir = tempfile::tempdir().unwrap();

@@ -327,6 +327,10 @@ pub fn site() -> Site {
             ("max_range_m", "30.0".into(), "default"),
         ],
         tolerance: (10.0, 0.5),
+        wall_mm: Some((
+            10.0,
+            "a wall may stand this far off its drawn line (1σ); 0: exactly as drawn",
+        )),
         explicit_layers: false,
     }
 }

@@ -101,6 +101,7 @@ pub fn site() -> Site {
             ("range_sigma_m", "0.010".into(), "range noise, 1 sigma"),
         ],
         tolerance: (10.0, 0.5),
+        wall_mm: None,
         explicit_layers: false,
     }
 }

@@ -113,6 +113,8 @@ pub struct Site {
     pub lidar: Vec<(&'static str, String, &'static str)>,
     /// `[tolerance]`: position mm, heading degrees.
     pub tolerance: (f64, f64),
+    /// `[tolerance] wall_mm` and its comment, when written.
+    pub wall_mm: Option<(f64, &'static str)>,
     /// Write an explicit `[layers]` table (else the defaults are described).
     pub explicit_layers: bool,
 }

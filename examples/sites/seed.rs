@@ -138,6 +138,10 @@ pub fn site() -> Site {
             ),
         ],
         tolerance: (10.0, 0.5),
+        wall_mm: Some((
+            0.0,
+            "the lab's plates stand where drawn (the paper's setting)",
+        )),
         explicit_layers: true,
     }
 }

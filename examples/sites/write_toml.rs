@@ -70,6 +70,9 @@ pub fn task_file(site: &Site, handles: &BTreeMap<&str, String>) -> String {
         "{:<32}# heading error, degrees",
         format!("heading_deg = {:?}", site.tolerance.1)
     );
+    if let Some((mm, why)) = site.wall_mm {
+        let _ = writeln!(t, "{:<32}# {why}", format!("wall_mm = {mm:?}"));
+    }
 
     t.push_str(
         "\n# The build sequence, in order. At each task the robot localizes first (the scene\n",

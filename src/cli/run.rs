@@ -1,6 +1,6 @@
 //! `plansight run`: files in, files out, around `plansight::pipeline::Runner`.
 
-use super::example::{materialize_example, simulator};
+use super::example::{BuiltOff, materialize_example, simulator};
 use super::{Outcome, print_text, progress_bar, say, stem};
 use anyhow::{Context, Result, bail};
 use plansight::geom::Pose;
@@ -9,7 +9,8 @@ use plansight::lidar::stations::select_scan_indices;
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
 use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
-    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with, write_mcap,
+    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_as_built_dxf,
+    write_as_built_json, write_html_with, write_mcap,
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
@@ -58,6 +59,8 @@ pub struct Args {
     /// ... and up to this heading error, degrees (default: half the tolerance).
     #[arg(long, value_name = "DEG")]
     heading_deg: Option<f64>,
+    #[command(flatten)]
+    built: BuiltOff,
     /// Also run the paper's all-points scan-to-scan ICP (all-icp is slow).
     #[arg(long)]
     all_methods: bool,
@@ -115,8 +118,10 @@ pub fn run(a: Args) -> Result<Outcome> {
         tolerance: [project.tolerance.position_mm, project.tolerance.heading_deg],
         summary: Summary::of(&records),
         stations: records,
+        as_built: runner.as_built().walls(&project, &project.tolerance),
     };
     write_reports(&a, &out, &project, &runner, &report)?;
+    write_as_built(&a, &out, &project, &report)?;
     // Each station's scan is fetched again from its source, as for the pictures.
     let (w, _) = write_mcap(BufWriter::new(mcap_file), &project, &report, &|k| {
         runner.scan_at(k).ok().map(|s| s.0)
@@ -132,6 +137,32 @@ pub fn run(a: Args) -> Result<Outcome> {
     Ok(Outcome::passed(
         report.stations.iter().all(|r| r.verdict == Verdict::Pass),
     ))
+}
+
+/// `as-built.json` and `as-built.dxf` under `out`, when walls were measured.
+fn write_as_built(a: &Args, out: &Path, project: &Project, report: &RunReport) -> Result<()> {
+    if report.as_built.is_empty() {
+        return Ok(());
+    }
+    let json = out.join("as-built.json");
+    write_as_built_json(project, &report.as_built, &json)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let dxf = out.join("as-built.dxf");
+    write_as_built_dxf(project, &report.as_built, &dxf)?;
+    if !a.json {
+        let beyond = report
+            .as_built
+            .iter()
+            .filter(|w| !w.within_tolerance)
+            .count();
+        say!(
+            "as built: {} walls measured, {beyond} beyond the wall tolerance: {}, {}",
+            report.as_built.len(),
+            json.display(),
+            dxf.display()
+        )?;
+    }
+    Ok(())
 }
 
 /// Where the scans come from: a CSV directory, a bag or log, or the simulator;
@@ -179,7 +210,7 @@ fn scan_source(a: &Args, project: &Project) -> Result<(ScanSource, Vec<Option<Po
             (ScanSource::Given(given), priors)
         }
         (None, None) => (
-            simulator(project, (a.offset_mm, a.heading_deg))?,
+            simulator(project, (a.offset_mm, a.heading_deg), &a.built, a.seed)?,
             Vec::new(),
         ),
     })

@@ -2,7 +2,7 @@
 //! with `--drive` a robot driving the whole sequence: a rosbag2 of scans and
 //! wheel odometry, `stations.csv` and the truth as TUM.
 
-use super::example::simulator;
+use super::example::{BuiltOff, simulator};
 use super::{Outcome, say};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::drive::{DriveBagTopics, DriveParams, simulate_drive, write_stations_csv};
@@ -69,6 +69,8 @@ pub struct Args {
         allow_hyphen_values = true
     )]
     odom_drift_deg_per_m: f64,
+    #[command(flatten)]
+    built: BuiltOff,
 }
 
 /// Writes one simulated scan per task and `truth.json`, or the drive.
@@ -79,7 +81,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         return drive(&a, &project);
     }
     let (tasks, out, seed) = (&a.tasks, &a.out, a.seed);
-    let source = simulator(&project, (a.offset_mm, a.heading_deg))?;
+    let source = simulator(&project, (a.offset_mm, a.heading_deg), &a.built, seed)?;
     let runner = Runner::new(&project, source, seed);
 
     let mut truth = serde_json::Map::new();

@@ -3,7 +3,7 @@
 
 use super::{Scan, ScanFileError, SimParams, draw_true_pose, read_scan_csv, simulate_scan};
 use crate::geom::{Point, Pose, pose};
-use crate::plan::{Fixed, Geometry, Reflector, Source};
+use crate::plan::{Fixed, Geometry, Reflector, Source, WallFrame};
 use crate::sequence::{Project, Scene};
 use crate::visibility::SceneCaster;
 use std::collections::BTreeMap;
@@ -126,6 +126,33 @@ impl ScanSource {
 }
 
 impl SimFaults {
+    /// Every wall of `walls` built off its drawn line, as walls are: shifted
+    /// along its normal by N(0, `shift_sigma_m`) and turned about its centre
+    /// by N(0, `turn_sigma_rad`), seeded. Returns the faults and each wall's
+    /// true (normal shift, rotation) in its own frame ([`WallFrame`]).
+    pub fn walls_built_off(
+        walls: &[crate::plan::Wall],
+        shift_sigma_m: f64,
+        turn_sigma_rad: f64,
+        seed: u64,
+    ) -> (SimFaults, BTreeMap<String, (f64, f64)>) {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xa5_b1_17);
+        let shift = Normal::new(0.0, shift_sigma_m.max(0.0)).ok();
+        let turn = Normal::new(0.0, turn_sigma_rad.max(0.0)).ok();
+        let mut faults = SimFaults::default();
+        let mut truth = BTreeMap::new();
+        for w in walls {
+            let s = shift.map_or(0.0, |d| d.sample(&mut rng));
+            let th = turn.map_or(0.0, |d| d.sample(&mut rng));
+            let f = WallFrame::of(&w.geometry);
+            (faults.wall_offsets).insert(w.id.clone(), (s * f.normal.x, s * f.normal.y, th));
+            truth.insert(w.id.clone(), (s, th));
+        }
+        (faults, truth)
+    }
+
     /// The as-built site the simulator sees in place of the drawn `scene`.
     pub fn apply(&self, mut scene: Scene) -> Scene {
         let faults = self;

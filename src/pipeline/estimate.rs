@@ -23,12 +23,13 @@
 //! [`ScanEstimate::robot_pose`]. With a zero mount the two frames coincide and
 //! nothing is converted.
 
-use super::station::StationParams;
+use super::station::{OFF_PLAN_SIGMAS, StationParams};
 use crate::geom::Pose;
 use crate::lidar::{LidarModel, Mount, Scan};
 use crate::localize::fusion::PoseEstimate;
 use crate::localize::icp::{Registration, WallModel, building_points};
 use crate::localize::integrity::Evidence;
+use crate::localize::walls::joint::{MeasuredWall, fit_jointly};
 use crate::localize::walls::{
     GB_MODEL_GATE_M, WallEstimate, WallFitError, fit_walls_robust, lidar_reach, walls_matched,
 };
@@ -141,6 +142,10 @@ pub struct ScanEstimate {
     pub walls_used: Vec<String>,
     /// Walls left out at this scan, and why.
     pub walls_excluded: Vec<Excluded>,
+    /// What the scan measured of the walls (and fixed structures) in view,
+    /// at the final estimate, when the walls are estimated with the pose
+    /// (`[tolerance] wall_mm` > 0).
+    pub walls_measured: Vec<MeasuredWall>,
     /// The lidar pose the paper's methods start from: the reflector fix, else
     /// the prior.
     pub start: Pose,
@@ -287,6 +292,21 @@ impl PreparedScene {
     }
 }
 
+/// Walls left out of one pose as off-plan, at most.
+const MAX_OFF_PLAN: usize = 3;
+
+/// A wall left out of the pose because its offset is beyond its tolerance.
+fn off_plan_wall(id: &str, b: &crate::localize::walls::joint::OffsetBelief) -> Excluded {
+    Excluded {
+        id: id.to_string(),
+        reason: format!(
+            "it stands {:.1} mm and {:.2}° off the drawing, beyond {OFF_PLAN_SIGMAS}σ of the wall tolerance (or a gross error): built off-plan? (its offset is measured, but it does not place the robot)",
+            b.mean[0] * 1000.0,
+            b.mean[2].to_degrees(),
+        ),
+    }
+}
+
 /// `drawing` without the walls `off_plan`.
 fn standing(drawing: &Scene, off_plan: &[String]) -> Scene {
     let mut scene = drawing.clone();
@@ -331,13 +351,41 @@ impl SceneRef<'_> {
                 &walls_params,
             )
         });
-        times.walls_ms = t;
         let walls_used = fit
             .as_ref()
             .map(|(reg, m)| walls_matched(reg, m))
             .unwrap_or_default();
-        let walls = fit.map(|(reg, _)| reg);
-        let wall_estimate = WallEstimate::judge(walls.as_ref(), lidar);
+        // The walls as uncertain references: the pose and their offsets together,
+        // from gb-model's pose, on its model (gross errors already left out).
+        let (walls, fit_model) = match fit {
+            Ok((reg, m)) => (Ok(reg), Some(m)),
+            Err(e) => (Err(e), None),
+        };
+        let joint_fit = |start: &Pose, free: &[String]| match (&params.references, &fit_model) {
+            (Some(sigmas), Some(m)) => fit_jointly(
+                m,
+                scene,
+                &wall_points,
+                start,
+                lidar.range_sigma_m,
+                sigmas,
+                &params.beliefs,
+                free,
+            ),
+            _ => None,
+        };
+        let (mut joint, t_joint) = timed(|| {
+            walls
+                .as_ref()
+                .ok()
+                .and_then(|reg| joint_fit(&reg.pose, &[]))
+        });
+        times.walls_ms = t + t_joint;
+        let mut wall_estimate = WallEstimate::judge(walls.as_ref(), lidar);
+        if let Some(j) = &joint {
+            wall_estimate.rest_on(j);
+        }
+        let mut walls_left_out = walls_left_out;
 
         let evidence = Evidence {
             reflectors: &reflectors,
@@ -347,14 +395,39 @@ impl SceneRef<'_> {
             lidar,
             params: &walls_params,
         };
-        let (fused, t) = timed(|| {
+        let fuse = |w: &WallEstimate| {
             fuse_with_integrity(
                 reflector_estimate.as_ref(),
-                (wall_estimate.estimate.as_ref()).map(|e| (e, wall_estimate.unconstrained)),
+                (w.estimate.as_ref()).map(|e| (e, w.unconstrained)),
                 &evidence,
             )
-        });
+        };
+        let (mut fused, t) = timed(|| fuse(&wall_estimate));
         times.fusion_ms = t;
+        if let Some(sigmas) = &params.references {
+            // Walls off beyond their tolerance, measured at the fused pose (the
+            // control's, where reflectors are in view), leave the pose one by one.
+            let mut free: Vec<String> = Vec::new();
+            while free.len() < MAX_OFF_PLAN {
+                let (Some(j), Some(f)) = (&joint, &fused.estimate) else {
+                    break;
+                };
+                let gross = (params.wall_outlier_m, params.gross_wall_rad);
+                let Some((id, b)) =
+                    j.most_off_plan(&f.pose, &f.covariance, sigmas, OFF_PLAN_SIGMAS, gross)
+                else {
+                    break;
+                };
+                walls_left_out.push(off_plan_wall(&id, &b));
+                free.push(id);
+                let Some(again) = joint_fit(&j.pose, &free) else {
+                    break;
+                };
+                wall_estimate.rest_on(&again);
+                joint = Some(again);
+                fused = fuse(&wall_estimate);
+            }
+        }
 
         let mut out = ScanEstimate {
             estimate: None,
@@ -375,6 +448,7 @@ impl SceneRef<'_> {
             reflectors_excluded: Vec::new(),
             walls_used,
             walls_excluded: walls_left_out,
+            walls_measured: Vec::new(),
             start,
             times,
         };
@@ -383,6 +457,9 @@ impl SceneRef<'_> {
         let skip: Vec<String> = self.off_plan.iter().chain(self.unjudged).cloned().collect();
         out.check_against(self.drawing, self.caster, &skip, scan, lidar);
         out.times.check_ms = t.elapsed().as_secs_f64() * 1000.0;
+        if let (Some(j), Some(e)) = (&joint, &out.lidar_estimate) {
+            out.walls_measured = j.measured(&e.pose, &e.covariance);
+        }
         // The boundary, on the way out: the robot's reference point.
         out.estimate = out.lidar_estimate.as_ref().map(|e| out.robot_estimate(e));
         out

@@ -24,7 +24,7 @@ use crate::lidar::{Scan, SourceError};
 use crate::localize::fusion::Malobal;
 use crate::localize::icp::building_points;
 use crate::sequence::{Project, Scene};
-use crate::verify::verify_placement;
+use crate::verify::{AsBuiltMap, verify_placement};
 use crate::visibility::{ReflectorState, SceneCaster, predict};
 
 /// Why a run stopped.
@@ -49,6 +49,8 @@ pub struct Runner<'a> {
     previous: Option<PreviousStation>,
     /// Per task, the pose to localize from instead of the planned one.
     priors: Vec<Option<Pose>>,
+    /// What the stations so far measured of the walls.
+    as_built: AsBuiltMap,
 }
 
 impl<'a> Runner<'a> {
@@ -64,6 +66,7 @@ impl<'a> Runner<'a> {
             malobal: Malobal::default(),
             previous: None,
             priors: Vec::new(),
+            as_built: AsBuiltMap::default(),
         }
     }
 
@@ -85,6 +88,11 @@ impl<'a> Runner<'a> {
     /// building (what the next station's scan-to-scan methods match).
     pub fn previous(&self) -> Option<&PreviousStation> {
         self.previous.as_ref()
+    }
+
+    /// The walls measured so far (empty when the walls are taken as drawn).
+    pub fn as_built(&self) -> &AsBuiltMap {
+        &self.as_built
     }
 
     /// The scan of task k from this runner's source, with the true pose when
@@ -112,6 +120,7 @@ impl<'a> Runner<'a> {
             .copied()
             .flatten()
             .unwrap_or(task.planned);
+        self.params.beliefs = std::sync::Arc::new(self.as_built.beliefs());
         let fix = localize_station(
             &drawing,
             &self.flagged_walls,
@@ -142,6 +151,11 @@ impl<'a> Runner<'a> {
         };
         let walls_excluded = self.walls_excluded(&drawing, est);
         self.flag_off_plan(&as_built, est);
+        (self.as_built).update(
+            task.station.as_deref().unwrap_or(&task.id),
+            &est.walls_measured,
+            &project.tolerance,
+        );
 
         let notes = match &est.estimate {
             Some(_) => (est.check.notes.iter().cloned())
@@ -182,6 +196,7 @@ impl<'a> Runner<'a> {
             walls_used: est.walls_used.clone(),
             walls_excluded,
             as_built,
+            walls_measured: est.walls_measured.clone(),
             notes,
             scan_source,
             truth: truth.map(|t| {

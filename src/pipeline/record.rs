@@ -105,8 +105,13 @@ pub struct StationRecord {
     pub walls_used: Vec<String>,
     /// Walls left out (flagged off-plan earlier or now), with the reason.
     pub walls_excluded: Vec<Excluded>,
-    /// As-built deviations of the walls in view.
+    /// As-built deviations of the walls in view: their scanned faces against
+    /// the drawing at the final estimate.
     pub as_built: Vec<WallDeviation>,
+    /// The walls in view as estimated with the pose (`[tolerance] wall_mm` >
+    /// 0): each one's offset here, the earlier stations' included.
+    #[serde(default)]
+    pub walls_measured: Vec<crate::localize::walls::joint::MeasuredWall>,
     /// What the scan shows that the drawing does not explain, and the other
     /// way round, when it does not change the verdict: many empty beams, an
     /// unplanned obstacle in view (see `pipeline::scan_check`). Absent in

@@ -20,8 +20,10 @@ use crate::localize::scan_to_scan::{
     match_family,
 };
 use crate::localize::walls::WallFitParams;
+use crate::localize::walls::joint::{ReferenceSigmas, WallBeliefs};
 use crate::sequence::Scene;
 use nalgebra::Matrix3;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Which of the paper's scan-to-scan methods to run besides the defaults
@@ -47,18 +49,44 @@ pub struct StationParams {
     /// The placement tolerance, metres: a scan-to-scan result farther than
     /// this from the fused estimate is marked weak (a mismatch).
     pub placement_tolerance_m: f64,
+    /// The drawing's references as uncertain (`[tolerance] wall_mm` > 0):
+    /// the walls in view are estimated with the pose. `None`: exact.
+    pub references: Option<ReferenceSigmas>,
+    /// What earlier stations measured of the walls (their priors here).
+    pub beliefs: Arc<WallBeliefs>,
+    /// A wall turned by more than this is a gross error, radians.
+    pub gross_wall_rad: f64,
 }
+
+/// A wall whose offset, measured against the control, lies beyond this many
+/// of its tolerance σ is taken as built off-plan and left out of the pose
+/// (its offset is still measured): 2.5σ leaves out about 1 % of walls built
+/// within tolerance.
+pub const OFF_PLAN_SIGMAS: f64 = 2.5;
 
 impl StationParams {
     /// Defaults tied to the lidar noise and the placement tolerance.
     pub fn new(lidar: &LidarModel, tolerance: &crate::verify::Tolerance) -> Self {
         let tol = tolerance.position_mm / 1000.0;
+        let references = tolerance.reference_sigmas();
+        let (wall_outlier_m, as_built_tolerance_m) = match &references {
+            // Walls are estimated: only gross errors are left out by the
+            // robust fit, and a wall is flagged when it is off beyond its σ.
+            Some(r) => (tolerance.gross_wall_mm / 1000.0, OFF_PLAN_SIGMAS * r.wall_m),
+            None => (
+                (0.5 * tol).max(3.0 * lidar.range_sigma_m / 3.0).max(0.003),
+                tol,
+            ),
+        };
         StationParams {
             extra: ExtraMethods::default(),
             use_fixed: true,
-            wall_outlier_m: (0.5 * tol).max(3.0 * lidar.range_sigma_m / 3.0).max(0.003),
-            as_built_tolerance_m: tol,
+            wall_outlier_m,
+            as_built_tolerance_m,
             placement_tolerance_m: tol,
+            references,
+            beliefs: Arc::new(WallBeliefs::new()),
+            gross_wall_rad: tolerance.gross_wall_deg.to_radians(),
         }
     }
 

@@ -11,6 +11,7 @@
 //! Entities on other layers are counted but not used.
 
 mod error;
+mod frame;
 mod layers;
 mod read;
 mod survey;
@@ -18,6 +19,7 @@ mod units;
 mod write;
 
 pub use error::PlanError;
+pub use frame::WallFrame;
 pub use layers::{LayerRoles, Role, normalise_layer_name};
 pub(crate) use read::catch_reader_panic;
 pub use read::{ImportOptions, InspectIds, InspectReport, inspect};

@@ -13,7 +13,9 @@
 
 use super::{PlanError, Units};
 use crate::geom::Point;
-use dxf::entities::{Attribute, Circle, Entity, EntityType, Insert, Line, LwPolyline, ModelPoint};
+use dxf::entities::{
+    Attribute, Circle, Entity, EntityType, Insert, Line, LwPolyline, ModelPoint, Text,
+};
 use dxf::enums::{AcadVersion, Units as DxfUnits};
 use dxf::tables::Layer;
 use dxf::{Block, Color, Drawing, LwPolylineVertex};
@@ -54,6 +56,27 @@ pub enum WriteEntity {
     },
     /// A POINT.
     Point(Point),
+}
+
+/// dxf 0.6.2 reads an INSERT's (or POLYLINE's) SEQEND without its handle and
+/// writes it back as handle 0, which other readers (ezdxf) reject: each gets
+/// a fresh handle.
+fn give_seqends_handles(drawing: &mut Drawing) {
+    let mut next = drawing.header.next_available_handle;
+    for e in drawing.entities_mut() {
+        let seqend = match &mut e.specific {
+            EntityType::Insert(ins) if ins.attributes().next().is_some() => {
+                &mut ins.__seqend_handle
+            }
+            EntityType::Polyline(p) => &mut p.__seqend_handle,
+            _ => continue,
+        };
+        if seqend.0 == 0 {
+            *seqend = next;
+            next = next.next_handle_value();
+        }
+    }
+    drawing.header.next_available_handle = next;
 }
 
 /// Builds a DXF drawing entity by entity, in metres, and saves it as R2018.
@@ -100,6 +123,7 @@ impl PlanWriter {
         if drawing.header.version < AcadVersion::R2000 {
             drawing.header.version = AcadVersion::R2018;
         }
+        give_seqends_handles(&mut drawing);
         drawing.header.default_drawing_units = dxf_units(units);
         PlanWriter {
             drawing,
@@ -167,6 +191,38 @@ impl PlanWriter {
     pub fn polyline(&mut self, layer: &str, points: &[Point], closed: bool) -> String {
         let points = points.to_vec();
         self.add(layer, &WriteEntity::Polyline { points, closed })
+    }
+
+    /// An LWPOLYLINE in AutoCAD colour `aci` (not its layer's); returns its handle.
+    pub fn polyline_coloured(
+        &mut self,
+        layer: &str,
+        points: &[Point],
+        closed: bool,
+        aci: i16,
+    ) -> String {
+        let points = points.to_vec();
+        let specific = self.entity_type(&WriteEntity::Polyline { points, closed });
+        self.push_coloured(layer, specific, aci)
+    }
+
+    /// A single-line TEXT `value` at `at`, `height_m` high, in colour `aci`;
+    /// returns its handle.
+    pub fn text_coloured(
+        &mut self,
+        layer: &str,
+        at: Point,
+        value: &str,
+        height_m: f64,
+        aci: i16,
+    ) -> String {
+        let text = Text {
+            location: self.to_dxf(at),
+            text_height: self.len(height_m),
+            value: value.to_string(),
+            ..Default::default()
+        };
+        self.push_coloured(layer, EntityType::Text(text), aci)
     }
 
     /// A LINE; returns its handle.
@@ -283,6 +339,13 @@ impl PlanWriter {
         }
         let bytes = patch::single_line_attributes(&bytes);
         std::fs::write(path, bytes).map_err(|e| fail(e.to_string()))
+    }
+
+    fn push_coloured(&mut self, layer: &str, specific: EntityType, aci: i16) -> String {
+        let mut e = Entity::new(specific);
+        e.common.layer = layer.to_string();
+        e.common.color = Color::from_index(aci.clamp(1, 255) as u8);
+        format!("{:X}", self.drawing.add_entity(e).common.handle.0)
     }
 
     fn push(&mut self, layer: &str, specific: EntityType) -> String {

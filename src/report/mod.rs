@@ -1,12 +1,16 @@
 //! `report`: what a site engineer reads — the JSON report, the terminal table,
 //! and the HTML page with one SVG picture per station.
 
+mod as_built;
 mod foxglove;
 mod html;
 mod locate;
 mod log;
 mod svg;
 
+pub use as_built::{
+    AS_BUILT_LAYER, AsBuiltReport, as_built_outline, write_as_built_dxf, write_as_built_json,
+};
 pub use foxglove::{McapCounts, McapError, TrackMcapCounts, write_mcap, write_track_mcap};
 pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
 pub use log::{LogError, RunHeader, RunLog, read_log};
@@ -70,6 +74,9 @@ pub struct RunReport {
     pub summary: Summary,
     /// Per station, in sequence order.
     pub stations: Vec<StationRecord>,
+    /// The walls as built, over the whole run (`[tolerance] wall_mm` > 0).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub as_built: Vec<crate::verify::AsBuiltWall>,
 }
 
 fn mm(v: f64) -> String {

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub enum Verdict {
     /// Within tolerance, and the estimate is certain enough to say so.
     Pass,
-    /// Outside tolerance: apply the correction.
+    /// Outside tolerance, with confidence: apply the correction.
     Fail,
     /// A pose, but one source was excluded, a direction is weak, or the
     /// uncertainty is too large to verify the tolerance: see the reasons.
@@ -112,11 +112,24 @@ pub fn verify_placement(
     let mut reasons = concerns.to_vec();
     let within = dist <= tol_pos && e[2].abs() <= tol_th;
     let certain = 3.0 * sigma_pos <= tol_pos && 3.0 * sigma_th <= tol_th;
+    // Outside the tolerance even 3σ toward the plan: a FAIL needs no more certainty.
+    let surely_outside = dist - 3.0 * sigma_pos > tol_pos || e[2].abs() - 3.0 * sigma_th > tol_th;
     let finite = e.iter().all(|v| v.is_finite()) && sigma_pos.is_finite() && sigma_th.is_finite();
     let verdict = if !finite {
         reasons.push("the estimate is not finite".into());
         Verdict::Lost
     } else if !concerns.is_empty() {
+        Verdict::Degraded
+    } else if !within && !certain && !surely_outside {
+        reasons.push(format!(
+            "{:.1} mm and {:.3}° from the plan by the estimate, but its uncertainty (3σ = {:.1} mm, {:.3}°) is too large to be sure it is outside the tolerance ({} mm, {}°): the correction is given",
+            dist * 1000.0,
+            e[2].to_degrees(),
+            3000.0 * sigma_pos,
+            3.0 * sigma_th.to_degrees(),
+            tol.position_mm,
+            tol.heading_deg,
+        ));
         Verdict::Degraded
     } else if !within {
         reasons.push(format!(
@@ -195,6 +208,27 @@ mod tests {
         assert_relative_eq!(c.dx, 0.02, epsilon = 1e-12);
         assert_relative_eq!(c.dy, 0.0, epsilon = 1e-12);
         assert_relative_eq!(c.distance, 0.02, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn uncertain_estimates_outside_tolerance_are_degraded_unless_surely_outside() {
+        // 12 mm off with σ = 5 mm: could be within the 10 mm.
+        let p = verify_placement(
+            &pose(1.0, 1.0, 0.0),
+            Some(&est(1.012, 1.0, 0.0, 0.005)),
+            &[],
+            &Tolerance::default(),
+        );
+        assert_eq!(p.verdict, Verdict::Degraded, "{:?}", p.reasons);
+        assert!(p.correction.is_some());
+        // 40 mm off with σ = 5 mm: outside even at 3σ.
+        let p = verify_placement(
+            &pose(1.0, 1.0, 0.0),
+            Some(&est(1.04, 1.0, 0.0, 0.005)),
+            &[],
+            &Tolerance::default(),
+        );
+        assert_eq!(p.verdict, Verdict::Fail);
     }
 
     #[test]

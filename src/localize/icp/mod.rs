@@ -18,6 +18,7 @@ pub use model::{FaceKey, LabelTolerance, ModelOwner, WallModel, building_points,
 pub use point_to_line::{
     Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
 };
+pub(crate) use point_to_line::{covariance_and_degeneracy, scan_tangents};
 pub use point_to_point::{
     NeighbourSearch, PointIcpError, PointRegistration, PointToPointParams,
     register_points_to_points,

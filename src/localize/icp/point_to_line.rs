@@ -801,6 +801,26 @@ fn scan_points(
     range_sum
 }
 
+/// Per scan point (scan order), the direction of the local scan line (not
+/// normalised; zero where the neighbourhood is not a line) and the limit on
+/// (n·tangent)² for a face of normal n to run along it: the check
+/// [`register_points_to_lines`] makes, for other matchers of the same scan.
+pub(crate) fn scan_tangents(points: &[Point], sigma_m: f64) -> Vec<(Vec2, f64)> {
+    let sin_max = PointToLineParams::default().max_normal_angle_rad.sin();
+    let (mut pre, mut out) = (Vec::new(), Vec::new());
+    scan_points(
+        points,
+        (5.0 * sigma_m).max(0.03),
+        0.1,
+        sin_max * sin_max,
+        &mut pre,
+        &mut out,
+    );
+    out.into_iter()
+        .map(|sp| (sp.tangent, sp.tangent_limit2))
+        .collect()
+}
+
 /// The principal axis (not normalised) of a scatter matrix [[sxx, sxy], [sxy, syy]]
 /// that is a line: the minor eigenvalue at most a quarter of the major one.
 fn principal_axis(sxx: f64, sxy: f64, syy: f64) -> Option<Vec2> {
@@ -916,7 +936,7 @@ fn solve_truncated(h: &Matrix3<f64>, g: &Vector3<f64>, length: f64) -> Vector3<f
 
 /// Covariance (pseudo-inverse in the constrained subspace, a large variance
 /// along unconstrained directions) and the list of weak directions.
-pub(super) fn covariance_and_degeneracy(
+pub(crate) fn covariance_and_degeneracy(
     h: &Matrix3<f64>,
     length: f64,
     scale: f64,

@@ -3,6 +3,7 @@
 //! off-plan; and how far each wall's scanned faces sit from the drawing.
 
 mod as_built;
+pub mod joint;
 
 pub use as_built::{WallDeviation, wall_deviations};
 
@@ -115,6 +116,26 @@ impl WallEstimate {
                 MethodStatus::OK
             },
         }
+    }
+}
+
+impl WallEstimate {
+    /// The pose and covariance of the joint fit with the walls' offsets in
+    /// place of gb-model's (which takes the drawing as exact); the status
+    /// stays gb-model's judgement of the registration.
+    pub fn rest_on(&mut self, joint: &joint::JointFit) {
+        let Some(e) = &mut self.estimate else { return };
+        e.pose = joint.pose;
+        e.covariance = joint.covariance;
+        self.unconstrained = joint.degenerate.len();
+        self.status = if self.unconstrained > 0 {
+            MethodStatus::Weak(format!(
+                "{} direction(s) not constrained by the walls",
+                self.unconstrained
+            ))
+        } else {
+            MethodStatus::OK
+        };
     }
 }
 

@@ -1,0 +1,731 @@
+//! The walls as uncertain references: the lidar's pose estimated jointly
+//! with how far each wall in view stands off its drawn pose.
+//!
+//! Every wall (and fixed structure) matched gets an offset from its drawn
+//! pose, in its own frame: x = (normal shift, along shift, rotation about its
+//! centre, thickness change). Its prior is the wall tolerance (or, for a wall
+//! measured at earlier stations, its posterior there). A scan point on face f
+//! of wall o, at lidar pose (t, θ), has the residual
+//!
+//! r = n_f·(w − a_f) − n_f·(n v + t u + φ (w − c)^⊥) − ½ τ n_f·outward_f
+//!
+//! (w = R p + t; u, v the wall's axis and its left normal; c its centre; the
+//! thickness term only on the faces along the axis): the face moved by the
+//! wall's offset, to first order. Each point touches the pose and one wall,
+//! so the normal equations have an arrow shape and the walls are eliminated
+//! wall by wall (Schur complement): the pose's marginal covariance then
+//! includes the walls' own uncertainty. With walls only and no control in
+//! view it cannot be better than the walls' as-built tolerance, and it says so.
+//!
+//! Given a pose from elsewhere (the fusion with the reflectors), each wall's
+//! offset follows from its conditional: x_o | p = x̂_o − K_o (p − p̂),
+//! K_o = H_oo⁻¹ H_op, with covariance H_oo⁻¹ + K_o P Kᵀ_o. That is exact for
+//! the linearized problem, because the reflectors measure the pose only.
+
+use super::super::icp::{
+    Degeneracy, ModelOwner, ModelSegment, WallModel, covariance_and_degeneracy, scan_tangents,
+};
+use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
+use crate::plan::WallFrame;
+use crate::sequence::Scene;
+use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A wall's offset from its drawn pose, in its own frame: normal shift
+/// (metres, along its left normal), along shift (metres), rotation about its
+/// centre (radians), thickness change (metres).
+pub type Offset = Vector4<f64>;
+
+/// σ of a wall's thickness against the drawing, metres: set by the block or
+/// the formwork, far tighter than where the wall was laid out. It lets one
+/// face seen place the wall (seen from both sides, the thickness is measured).
+pub const THICKNESS_SIGMA_M: f64 = 0.002;
+
+/// What is known of one wall's offset: mean and covariance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OffsetBelief {
+    /// The mean offset.
+    pub mean: [f64; 4],
+    /// Its covariance, row-major 4 × 4.
+    pub covariance: [[f64; 4]; 4],
+}
+
+impl OffsetBelief {
+    /// The tolerance prior: zero mean, σ = (`shift_m`, `shift_m`, `rot_rad`,
+    /// [`THICKNESS_SIGMA_M`]).
+    pub fn tolerance(shift_m: f64, rot_rad: f64) -> OffsetBelief {
+        let d = Vector4::new(shift_m, shift_m, rot_rad, THICKNESS_SIGMA_M.min(shift_m));
+        OffsetBelief::from_parts(
+            &Offset::zeros(),
+            &Matrix4::from_diagonal(&d.component_mul(&d)),
+        )
+    }
+
+    /// From a mean and a covariance.
+    pub fn from_parts(mean: &Offset, cov: &Matrix4<f64>) -> OffsetBelief {
+        let mut c = [[0.0; 4]; 4];
+        for (i, row) in c.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = 0.5 * (cov[(i, j)] + cov[(j, i)]);
+            }
+        }
+        OffsetBelief {
+            mean: [mean[0], mean[1], mean[2], mean[3]],
+            covariance: c,
+        }
+    }
+
+    /// The mean as a vector.
+    pub fn mean(&self) -> Offset {
+        Offset::from_row_slice(&self.mean)
+    }
+
+    /// The covariance as a matrix.
+    pub fn cov(&self) -> Matrix4<f64> {
+        Matrix4::from_fn(|i, j| self.covariance[i][j])
+    }
+
+    /// σ of each component.
+    pub fn sigma(&self) -> [f64; 4] {
+        std::array::from_fn(|i| self.covariance[i][i].max(0.0).sqrt())
+    }
+}
+
+/// ∂(face displacement along its normal)/∂offset at point `w` of face `s`
+/// of the wall whose frame is `f`.
+fn face_jacobian(f: &WallFrame, s: &ModelSegment, w: &Point) -> Vector4<f64> {
+    let n = s.normal;
+    let rel = w - f.centre;
+    let thick = match s.outward {
+        // Only the faces along the wall's axis move with its thickness.
+        Some(out) if f.solid && out.dot(&f.normal).abs() > 0.9 => 0.5 * n.dot(&out),
+        _ => 0.0,
+    };
+    Vector4::new(
+        n.dot(&f.normal),
+        n.dot(&f.axis),
+        n.dot(&Vec2::new(-rel.y, rel.x)),
+        thick,
+    )
+}
+
+/// How uncertain the drawing's references are (`[tolerance]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceSigmas {
+    /// A wall's position, metres (1σ; `wall_mm`).
+    pub wall_m: f64,
+    /// A wall's rotation, radians (1σ; `wall_deg`).
+    pub wall_rad: f64,
+    /// A fixed structure's position, metres (1σ; `fixed_mm`).
+    pub fixed_m: f64,
+}
+
+impl ReferenceSigmas {
+    /// The tolerance prior of a wall or a fixed structure whose longest edge
+    /// is `length_m` long. The position tolerance holds at every point of
+    /// it, ends included: a long wall cannot turn by more than the shift at
+    /// its ends allows.
+    pub fn prior(&self, fixed: bool, length_m: f64) -> OffsetBelief {
+        let shift = if fixed { self.fixed_m } else { self.wall_m };
+        let turn = self.wall_rad.min(shift / (0.5 * length_m).max(1e-3));
+        OffsetBelief::tolerance(shift, turn)
+    }
+}
+
+/// Beliefs about the walls carried from station to station, by wall id.
+pub type WallBeliefs = BTreeMap<String, OffsetBelief>;
+
+/// One wall of a joint fit.
+#[derive(Clone, Debug)]
+pub struct JointWall {
+    /// The model owner.
+    pub owner: usize,
+    /// Wall or fixed-structure id.
+    pub id: String,
+    /// A fixed structure (survey control), not a wall.
+    pub fixed: bool,
+    /// Its frame.
+    pub frame: WallFrame,
+    /// Scan points on it.
+    pub points: usize,
+    /// The prior it entered with.
+    pub prior: OffsetBelief,
+    /// Left out of the pose: its prior is dropped, so it measures nothing of it.
+    pub free: bool,
+    h_oo: Matrix4<f64>,
+    h_po: Matrix3x4<f64>,
+    x: Offset,
+}
+
+/// The pose and the walls' offsets, fitted together.
+#[derive(Clone, Debug)]
+pub struct JointFit {
+    /// The lidar's pose.
+    pub pose: Pose,
+    /// The pose's marginal covariance (the walls' uncertainty included).
+    pub covariance: Matrix3<f64>,
+    /// Directions left unconstrained.
+    pub degenerate: Vec<Degeneracy>,
+    /// Points used.
+    pub inliers: usize,
+    /// RMS residual of the points used, metres.
+    pub rms_residual: f64,
+    /// The walls in view.
+    pub walls: Vec<JointWall>,
+    /// The pose part of the data's information (the walls' priors excluded).
+    h_pp: Matrix3<f64>,
+    /// χ² scale (≥ 1) the covariances are widened by.
+    scale: f64,
+    mean_range: f64,
+}
+
+/// Gauss–Newton iterations at most.
+const MAX_ITERATIONS: usize = 8;
+/// The first association's gate, metres: a wall 50 mm off plus the prior's error.
+const FIRST_GATE_M: f64 = 0.08;
+/// The gate never shrinks below this, metres.
+const MIN_GATE_M: f64 = 0.015;
+/// Huber's threshold, σ.
+const HUBER_K: f64 = 3.0;
+/// Floor of cos²β in the residual variance σ² cos²β (as gb-model's).
+const COS2_FLOOR: f64 = 0.01;
+/// Beams more grazing than this (|cos β|) are not matched (as gb-model's).
+const MIN_COS_INCIDENCE: f64 = 0.02;
+/// A wall with fewer points measures nothing.
+const MIN_POINTS: usize = 6;
+
+/// One wall's state during a fit.
+#[derive(Clone)]
+struct OwnerState {
+    x: Offset,
+    frame: WallFrame,
+    prior: OffsetBelief,
+    fixed: bool,
+    id: String,
+    free: bool,
+}
+
+/// One wall's share of the normal equations.
+#[derive(Clone, Copy)]
+struct Block {
+    h_oo: Matrix4<f64>,
+    h_po: Matrix3x4<f64>,
+    g_o: Vector4<f64>,
+    points: usize,
+}
+
+impl Default for Block {
+    fn default() -> Self {
+        Block {
+            h_oo: Matrix4::zeros(),
+            h_po: Matrix3x4::zeros(),
+            g_o: Vector4::zeros(),
+            points: 0,
+        }
+    }
+}
+
+/// The normal equations of one association: the pose block and, per wall,
+/// its blocks (the arrow shape).
+#[derive(Default)]
+struct Normal {
+    h_pp: Matrix3<f64>,
+    g_p: Vector3<f64>,
+    blocks: BTreeMap<usize, Block>,
+    chi2: f64,
+    n: usize,
+    abs: Vec<f64>,
+}
+
+/// What a joint fit works on.
+struct Problem<'a> {
+    model: &'a WallModel,
+    scene: &'a Scene,
+    points: &'a [Point],
+    tangents: Vec<(Vec2, f64)>,
+    sigma2: f64,
+    sigmas: &'a ReferenceSigmas,
+    beliefs: &'a WallBeliefs,
+    free: &'a [String],
+}
+
+impl Problem<'_> {
+    /// A wall's state on first sight: its belief, else its tolerance prior.
+    fn owner_state(&self, owner: usize) -> OwnerState {
+        let (id, fixed, g) = match self.model.owner(owner) {
+            ModelOwner::Wall(i, id) => (id.clone(), false, &self.scene.walls[*i].geometry),
+            ModelOwner::Fixed(i, id) => (id.clone(), true, &self.scene.fixed[*i].geometry),
+        };
+        let frame = WallFrame::of(g);
+        let prior = (self.beliefs.get(&id).cloned())
+            .unwrap_or_else(|| self.sigmas.prior(fixed, frame.length));
+        OwnerState {
+            x: prior.mean(),
+            frame,
+            fixed,
+            free: self.free.contains(&id),
+            id,
+            prior,
+        }
+    }
+
+    /// Associates every point at `at` and accumulates the normal equations
+    /// (Huber-weighted, residuals of `gate` or less).
+    fn accumulate(&self, at: &Pose, gate: f64, state: &mut BTreeMap<usize, OwnerState>) -> Normal {
+        let grid = self.model.grid();
+        let sensor = Point::from(at.translation.vector);
+        let enclosing = grid.enclosing(&sensor);
+        let mut out = Normal::default();
+        for (p, (tangent, limit2)) in self.points.iter().zip(&self.tangents) {
+            let w = at * p;
+            let tangent = at.rotation * tangent;
+            let beam = (w - sensor).try_normalize(1e-12).unwrap_or_default();
+            // As gb-model: a face seen from the sensor, not grazed, running
+            // along the local scan line (no corner point on the wrong face).
+            let accept = |s: &ModelSegment| {
+                let along = s.normal.dot(&tangent);
+                s.seen_from(&sensor, &enclosing)
+                    && s.normal.dot(&beam).abs() >= MIN_COS_INCIDENCE
+                    && along * along <= *limit2
+            };
+            let Some((k, d)) = grid.nearest_where(&w, accept) else {
+                continue;
+            };
+            let s = &grid.segments()[k];
+            // A point past the end of its face (a neighbour's corner) is near
+            // the face's line, not the face: it must not tilt it.
+            let across = s.normal.dot(&(w - s.segment.a));
+            if d * d - across * across > gate * gate {
+                continue;
+            }
+            let st = state
+                .entry(s.owner)
+                .or_insert_with(|| self.owner_state(s.owner));
+            let jo = face_jacobian(&st.frame, s, &w);
+            let r = across - jo.dot(&st.x);
+            if r.abs() > gate || !r.is_finite() {
+                continue;
+            }
+            let ml = 1.0 / (self.sigma2 * s.normal.dot(&beam).powi(2).max(COS2_FLOOR));
+            let z = r.abs() * ml.sqrt();
+            let wt = if z <= HUBER_K { ml } else { ml * HUBER_K / z };
+            let rel = w - sensor;
+            let jp = Vector3::new(
+                s.normal.x,
+                s.normal.y,
+                s.normal.dot(&Vec2::new(-rel.y, rel.x)),
+            );
+            let jo = -jo;
+            out.h_pp += jp * jp.transpose() * wt;
+            out.g_p += jp * (wt * r);
+            let b = out.blocks.entry(s.owner).or_default();
+            b.h_oo += jo * jo.transpose() * wt;
+            b.h_po += jp * jo.transpose() * wt;
+            b.g_o += jo * (wt * r);
+            b.points += 1;
+            out.chi2 += wt * r * r;
+            out.n += 1;
+            out.abs.push(r.abs());
+        }
+        out
+    }
+}
+
+/// One Gauss–Newton step with the walls eliminated (Schur complement):
+/// (H_pp − Σ H_po H_oo⁻¹ H_op) δp = −(g_p − Σ H_po H_oo⁻¹ g_o), then each
+/// wall's δo = −H_oo⁻¹ (g_o + H_op δp), priors included. Moves the walls in
+/// `state`; returns δp.
+fn schur_step(
+    normal: &Normal,
+    state: &mut BTreeMap<usize, OwnerState>,
+    length: f64,
+) -> Vector3<f64> {
+    let (mut s_pp, mut s_g) = (normal.h_pp, normal.g_p);
+    // Per wall: owner, H_oo⁻¹, H_po, its gradient with the prior.
+    type Solved = (usize, Matrix4<f64>, Matrix3x4<f64>, Vector4<f64>);
+    let mut solved: Vec<Solved> = Vec::new();
+    for (&owner, b) in &normal.blocks {
+        let st = &state[&owner];
+        let lam = prior_information(&st.prior, st.free);
+        let g = b.g_o + lam * (st.x - st.prior.mean());
+        let Some(hi) = (b.h_oo + lam).try_inverse() else {
+            continue;
+        };
+        s_pp -= b.h_po * hi * b.h_po.transpose();
+        s_g -= b.h_po * hi * g;
+        solved.push((owner, hi, b.h_po, g));
+    }
+    let dp = solve3(&s_pp, &s_g, length);
+    for (owner, hi, h_po, g) in solved {
+        if let Some(st) = state.get_mut(&owner) {
+            st.x -= hi * (g + h_po.transpose() * dp);
+        }
+    }
+    dp
+}
+
+/// Fits the lidar pose and the offsets of the walls of `model` jointly to
+/// `points` (lidar frame), from `start`. `beliefs` are what earlier stations
+/// measured; other walls enter with the tolerance prior `sigmas`. `None` when
+/// fewer than 6 points match. The walls `free` are left out of the pose:
+/// their layout prior is dropped, so they measure nothing of it (their
+/// offsets are still measured).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_jointly(
+    model: &WallModel,
+    scene: &Scene,
+    points: &[Point],
+    start: &Pose,
+    range_sigma_m: f64,
+    sigmas: &ReferenceSigmas,
+    beliefs: &WallBeliefs,
+    free: &[String],
+) -> Option<JointFit> {
+    let problem = Problem {
+        model,
+        scene,
+        points,
+        tangents: scan_tangents(points, range_sigma_m.max(1e-4)),
+        sigma2: range_sigma_m.max(1e-4).powi(2),
+        sigmas,
+        beliefs,
+        free,
+    };
+    let mean_range =
+        (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
+    let mut at = *start;
+    let mut state: BTreeMap<usize, OwnerState> = BTreeMap::new();
+    let mut gate = FIRST_GATE_M;
+    let mut last = None;
+    for _ in 0..MAX_ITERATIONS {
+        let mut normal = problem.accumulate(&at, gate, &mut state);
+        if normal.n < MIN_POINTS {
+            return None;
+        }
+        let dp = schur_step(&normal, &mut state, mean_range);
+        at = pose(
+            at.translation.x + dp.x,
+            at.translation.y + dp.y,
+            wrap_angle(at.rotation.angle() + dp.z),
+        );
+        // The gate follows a robust scale of the residuals (as gb-model's).
+        let mid = normal.abs.len() / 2;
+        let median = *normal.abs.select_nth_unstable_by(mid, f64::total_cmp).1;
+        gate = (6.0 * 1.4826 * median).clamp(MIN_GATE_M, FIRST_GATE_M);
+        last = Some(normal);
+        if dp.xy().norm() + mean_range * dp.z.abs() < 1e-6 {
+            break;
+        }
+    }
+    let normal = last?;
+    // Every wall with a point is in the fit: its points are in H_pp.
+    let walls: Vec<JointWall> = (normal.blocks.iter())
+        .map(|(&owner, b)| {
+            let st = state[&owner].clone();
+            JointWall {
+                owner,
+                id: st.id,
+                fixed: st.fixed,
+                frame: st.frame,
+                points: b.points,
+                free: st.free,
+                prior: st.prior,
+                h_oo: b.h_oo,
+                h_po: b.h_po,
+                x: st.x,
+            }
+        })
+        .collect();
+    let n = normal.n;
+    let mut fit = JointFit {
+        pose: at,
+        covariance: Matrix3::zeros(),
+        degenerate: Vec::new(),
+        inliers: n,
+        rms_residual: abs_rms(normal.chi2, n, problem.sigma2),
+        walls,
+        h_pp: normal.h_pp,
+        scale: (normal.chi2 / (n as f64 - 3.0).max(1.0)).max(1.0),
+        mean_range,
+    };
+    fit.marginalize();
+    Some(fit)
+}
+
+/// A rough RMS from the weighted χ² (weights ~ 1/σ²): for reports only.
+fn abs_rms(chi2: f64, n: usize, sigma2: f64) -> f64 {
+    (chi2 * sigma2 / n.max(1) as f64).sqrt()
+}
+
+/// The information of a covariance; a free (huge) direction gets none.
+fn information(cov: &Matrix4<f64>) -> Matrix4<f64> {
+    cov.try_inverse().unwrap_or_else(Matrix4::zeros)
+}
+
+/// Solves S δ = −g in the constrained subspace (directions S leaves free do not move).
+fn solve3(s: &Matrix3<f64>, g: &Vector3<f64>, length: f64) -> Vector3<f64> {
+    let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / length));
+    let eig = (d * s * d).symmetric_eigen();
+    let max = eig.eigenvalues.max().max(f64::MIN_POSITIVE);
+    let mut step = Vector3::zeros();
+    let gs = d * g;
+    for i in 0..3 {
+        let l = eig.eigenvalues[i];
+        if l > max * 1e-9 {
+            let v: Vector3<f64> = eig.eigenvectors.column(i).into();
+            step -= v * (v.dot(&gs) / l);
+        }
+    }
+    d * step
+}
+
+/// A prior's information; `free`: its layout part dropped (a weak prior keeps
+/// H_oo invertible where the data leave a component free), its thickness
+/// kept: the face seen still places the wall.
+fn prior_information(prior: &OffsetBelief, free: bool) -> Matrix4<f64> {
+    if free {
+        let mut m = Matrix4::from_diagonal_element(1.0);
+        m[(3, 3)] = 1.0 / (THICKNESS_SIGMA_M * THICKNESS_SIGMA_M);
+        m
+    } else {
+        information(&prior.cov())
+    }
+}
+
+impl JointWall {
+    /// Its prior's information (its layout part dropped when freed).
+    fn prior_information(&self) -> Matrix4<f64> {
+        prior_information(&self.prior, self.free)
+    }
+
+    /// Its offset given the lidar pose `p` with covariance `cov`, from the fit at `at`.
+    fn given(&self, at: &Pose, p: &Pose, cov: &Matrix3<f64>, scale: f64) -> OffsetBelief {
+        let h = self.h_oo / scale + self.prior_information();
+        let Some(hi) = h.try_inverse() else {
+            return self.prior.clone();
+        };
+        let k = hi * (self.h_po.transpose() / scale);
+        let dp = Vector3::new(
+            p.translation.x - at.translation.x,
+            p.translation.y - at.translation.y,
+            wrap_angle(p.rotation.angle() - at.rotation.angle()),
+        );
+        let mean = self.x - k * dp;
+        OffsetBelief::from_parts(&mean, &(hi + k * cov * k.transpose()))
+    }
+}
+
+impl JointFit {
+    /// The pose's marginal covariance from the data and the walls' priors
+    /// (the freed walls' left out).
+    fn marginalize(&mut self) {
+        let mut s = self.h_pp / self.scale;
+        for w in &self.walls {
+            let h = w.h_oo / self.scale + w.prior_information();
+            if let Some(hi) = h.try_inverse() {
+                let hpo = w.h_po / self.scale;
+                s -= hpo * hi * hpo.transpose();
+            }
+        }
+        let s = 0.5 * (s + s.transpose());
+        let (cov, degenerate) = covariance_and_degeneracy(&s, self.mean_range, 1.0);
+        self.covariance = cov;
+        self.degenerate = degenerate;
+    }
+
+    /// The walls' offsets given the lidar pose `p` (covariance `cov`): what
+    /// this station measured of each, its prior included.
+    pub fn offsets_at(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<(&JointWall, OffsetBelief)> {
+        self.walls
+            .iter()
+            .map(|w| (w, w.given(&self.pose, p, cov, self.scale)))
+            .collect()
+    }
+}
+
+/// What one scan measured of one wall (or fixed structure): its offset
+/// from the drawn pose at the final estimate, its prior included.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeasuredWall {
+    /// Wall or fixed-structure id.
+    pub id: String,
+    /// A fixed structure (survey control).
+    pub fixed: bool,
+    /// Scan points on it.
+    pub points: usize,
+    /// The drawing-frame direction of a positive normal shift (the left
+    /// normal of its longest edge).
+    pub normal: [f64; 2],
+    /// Its offset: normal shift, along shift, rotation, thickness change.
+    pub offset: OffsetBelief,
+    /// Left out of the pose as off-plan.
+    pub left_out: bool,
+}
+
+impl JointFit {
+    /// The walls measured at the lidar pose `p` (covariance `cov`).
+    pub fn measured(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<MeasuredWall> {
+        self.offsets_at(p, cov)
+            .into_iter()
+            .filter(|(w, _)| w.points >= MIN_POINTS)
+            .map(|(w, b)| MeasuredWall {
+                id: w.id.clone(),
+                fixed: w.fixed,
+                points: w.points,
+                normal: [w.frame.normal.x, w.frame.normal.y],
+                offset: b,
+                left_out: w.free,
+            })
+            .collect()
+    }
+
+    /// The wall whose offset at `p` is most beyond `limit_sigmas` × its
+    /// tolerance (or beyond the gross limits), if any: built off-plan. Walls
+    /// already left out and fixed structures are not judged.
+    pub fn most_off_plan(
+        &self,
+        p: &Pose,
+        cov: &Matrix3<f64>,
+        sigmas: &ReferenceSigmas,
+        limit_sigmas: f64,
+        gross: (f64, f64),
+    ) -> Option<(String, OffsetBelief)> {
+        self.offsets_at(p, cov)
+            .into_iter()
+            .filter(|(w, _)| !w.free && !w.fixed && w.points >= MIN_POINTS)
+            .map(|(w, b)| {
+                let (n, phi) = (b.mean[0].abs(), b.mean[2].abs());
+                let z = (n / sigmas.wall_m).max(phi / sigmas.wall_rad);
+                let gross = n > gross.0 || phi > gross.1;
+                (w, b, if gross { f64::INFINITY } else { z })
+            })
+            .filter(|(_, _, z)| *z > limit_sigmas)
+            .max_by(|a, b| a.2.total_cmp(&b.2))
+            .map(|(w, b, _)| (w.id.clone(), b))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{Geometry, Source, Wall};
+
+    fn wall(id: &str, pts: &[(f64, f64)]) -> Wall {
+        Wall {
+            id: id.into(),
+            source: Source {
+                layer: "W".into(),
+                handle: id.into(),
+            },
+            geometry: Geometry::Polyline {
+                points: pts.iter().map(|&(x, y)| Point::new(x, y)).collect(),
+                closed: true,
+            },
+        }
+    }
+
+    /// Points of the segment a→b seen from the origin, every `step` metres.
+    fn sample(a: (f64, f64), b: (f64, f64), step: f64) -> Vec<Point> {
+        let (a, b) = (Point::new(a.0, a.1), Point::new(b.0, b.1));
+        let n = ((b - a).norm() / step) as usize;
+        (0..=n)
+            .map(|i| a + (b - a) * (i as f64 / n as f64))
+            .collect()
+    }
+
+    #[test]
+    fn walls_where_drawn_give_the_pose_exactly() {
+        let scene = Scene {
+            task_index: 0,
+            fixed: vec![],
+            reflectors: vec![],
+            walls: vec![
+                wall("N", &[(-4.0, 3.0), (4.0, 3.0), (4.0, 3.2), (-4.0, 3.2)]),
+                wall("E", &[(4.0, -3.0), (4.2, -3.0), (4.2, 3.0), (4.0, 3.0)]),
+                wall("S", &[(-4.0, -3.2), (4.0, -3.2), (4.0, -3.0), (-4.0, -3.0)]),
+            ],
+        };
+        let model = WallModel::new(&scene, false, &[], 0.3);
+        // The lidar at (0.3, -0.2, 0.1): points in its frame.
+        let truth = pose(0.3, -0.2, 0.1);
+        let mut world = sample((-3.9, 3.0), (3.9, 3.0), 0.02);
+        world.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
+        world.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
+        let pts: Vec<Point> = world.iter().map(|w| truth.inverse() * w).collect();
+        let sig = ReferenceSigmas {
+            wall_m: 0.01,
+            wall_rad: 0.1f64.to_radians(),
+            fixed_m: 0.002,
+        };
+        let start = pose(0.31, -0.21, 0.102);
+        let fit = fit_jointly(
+            &model,
+            &scene,
+            &pts,
+            &start,
+            0.003,
+            &sig,
+            &WallBeliefs::new(),
+            &[],
+        )
+        .unwrap();
+        let e = fit.pose.inverse() * truth;
+        assert!(
+            e.translation.vector.norm() < 1e-6 && e.rotation.angle().abs() < 1e-8,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn a_wall_off_its_line_is_measured_and_widens_the_pose() {
+        // Three solid walls around the origin; the north wall stands 20 mm
+        // north of its drawn line. Scan noise-free from the true pose (0, 0, 0).
+        let scene = Scene {
+            task_index: 0,
+            fixed: vec![],
+            reflectors: vec![],
+            walls: vec![
+                wall("N", &[(-4.0, 3.0), (4.0, 3.0), (4.0, 3.2), (-4.0, 3.2)]),
+                wall("E", &[(4.0, -3.0), (4.2, -3.0), (4.2, 3.0), (4.0, 3.0)]),
+                wall("S", &[(-4.0, -3.2), (4.0, -3.2), (4.0, -3.0), (-4.0, -3.0)]),
+            ],
+        };
+        let model = WallModel::new(&scene, false, &[], 0.3);
+        let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
+        pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
+        pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
+        let sig = ReferenceSigmas {
+            wall_m: 0.01,
+            wall_rad: 0.1f64.to_radians(),
+            fixed_m: 0.002,
+        };
+        let fit = fit_jointly(
+            &model,
+            &scene,
+            &pts,
+            &pose(0.0, 0.0, 0.0),
+            0.003,
+            &sig,
+            &WallBeliefs::new(),
+            &[],
+        )
+        .unwrap();
+        // Walls only: the pose is as uncertain as the walls (σ ≈ 10 mm / √k),
+        // never the sub-millimetre of a drawing taken as exact.
+        let sy = fit.covariance[(1, 1)].sqrt();
+        assert!(sy > 0.004 && sy < 0.012, "σ_y {sy}");
+        // Given the true pose exactly, the north wall's offset is its 20 mm,
+        // the others' zero.
+        let at = fit.offsets_at(&pose(0.0, 0.0, 0.0), &Matrix3::zeros());
+        for (w, b) in at {
+            let shift_north = b.mean[0] * w.frame.normal.y;
+            let want = if w.id == "N" { 0.02 } else { 0.0 };
+            if w.id != "E" {
+                assert!((shift_north - want).abs() < 5e-4, "{} {:?}", w.id, b.mean);
+            }
+            // One face seen: the centreline is known to the thickness's σ.
+            assert!(b.sigma()[0] < 0.0015, "{} {:?}", w.id, b.sigma());
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! The as-built walls handed over: `as-built.json` (each wall's offset from
+//! the drawing with its σ) and `as-built.dxf` (a copy of the drawing with
+//! each measured wall added at its measured pose on layer `AS-BUILT`).
+
+use crate::geom::{Point, Pose, Vec2, pose};
+use crate::plan::WallFrame;
+use crate::plan::{Geometry, PlanError, PlanWriter};
+use crate::sequence::Project;
+use crate::verify::AsBuiltWall;
+use dxf::Drawing;
+use serde::Serialize;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+/// The layer the measured walls are drawn on in `as-built.dxf`.
+pub const AS_BUILT_LAYER: &str = "AS-BUILT";
+
+/// AutoCAD colour index of a wall within its tolerance (green) ...
+const WITHIN_ACI: i16 = 3;
+/// ... and of one beyond it or left out as off-plan (red).
+const BEYOND_ACI: i16 = 1;
+
+/// `as-built.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct AsBuiltReport<'a> {
+    /// The task file.
+    pub task_file: String,
+    /// The wall tolerance the walls were judged by: `wall_mm`, `wall_deg`.
+    pub tolerance: [f64; 2],
+    /// Every wall (and fixed structure) measured, by id.
+    pub walls: &'a [AsBuiltWall],
+}
+
+/// The outline of `g` moved by the offset of `w`: rigidly (normal and along
+/// shift, rotation about its centre), each long face moved out by half the
+/// thickness change.
+pub fn as_built_outline(g: &Geometry, w: &AsBuiltWall) -> Vec<Point> {
+    let f = WallFrame::of(g);
+    let m = &w.estimate.mean;
+    let shift = f.normal * m[0] + f.axis * m[1];
+    let t: Pose = pose(shift.x, shift.y, 0.0)
+        * Pose::translation(f.centre.x, f.centre.y)
+        * pose(0.0, 0.0, m[2])
+        * Pose::translation(-f.centre.x, -f.centre.y);
+    let points: Vec<Point> = match g {
+        Geometry::Polyline { points, .. } => points.clone(),
+        Geometry::Circle { center, radius } => (0..=32)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 32.0;
+                Point::new(center.x + radius * a.cos(), center.y + radius * a.sin())
+            })
+            .collect(),
+    };
+    points
+        .iter()
+        .map(|p| {
+            let side = (p - f.centre).dot(&f.normal).signum();
+            let thick: Vec2 = if f.solid {
+                f.normal * (0.5 * m[3] * side)
+            } else {
+                Vec2::zeros()
+            };
+            t * (p + thick)
+        })
+        .collect()
+}
+
+/// Writes `as-built.json` for `walls` to `out`.
+pub fn write_as_built_json(
+    project: &Project,
+    walls: &[AsBuiltWall],
+    out: &Path,
+) -> std::io::Result<()> {
+    let report = AsBuiltReport {
+        task_file: project.task_file.display().to_string(),
+        tolerance: [project.tolerance.wall_mm, project.tolerance.wall_deg],
+        walls,
+    };
+    let text = serde_json::to_string_pretty(&report).map_err(std::io::Error::other)?;
+    std::fs::write(out, text + "\n")
+}
+
+/// Writes a copy of `project`'s drawing with each of `walls` added on
+/// [`AS_BUILT_LAYER`] at its measured pose (green within tolerance, red
+/// beyond), labelled with its offset, to `out` (never over the original).
+/// The original entities are unchanged.
+pub fn write_as_built_dxf(
+    project: &Project,
+    walls: &[AsBuiltWall],
+    out: &Path,
+) -> Result<(), PlanError> {
+    let src = &project.plan.path;
+    let fail = |message: String| PlanError::Write {
+        path: out.to_path_buf(),
+        message,
+    };
+    if let (Ok(a), Ok(b)) = (src.canonicalize(), out.canonicalize())
+        && a == b
+    {
+        return Err(fail(format!(
+            "refusing to overwrite the original drawing {}",
+            src.display()
+        )));
+    }
+    // The dxf crate panics on some headers (notes/rust-stack.md).
+    let drawing = match catch_unwind(AssertUnwindSafe(|| Drawing::load_file(src))) {
+        Ok(Ok(d)) => d,
+        Ok(Err(e)) => return Err(fail(format!("reading {}: {e}", src.display()))),
+        Err(_) => return Err(fail(format!("the DXF reader crashed on {}", src.display()))),
+    };
+    let mut w = PlanWriter::from_drawing(drawing, project.plan.units);
+    w.add_layer_coloured(AS_BUILT_LAYER, WITHIN_ACI as u8);
+    let geometry = |id: &str| {
+        (project.plan.walls.iter().map(|w| (&w.id, &w.geometry)))
+            .chain(project.plan.fixed.iter().map(|f| (&f.id, &f.geometry)))
+            .find(|(wid, _)| wid.as_str() == id)
+            .map(|(_, g)| g)
+    };
+    for wall in walls {
+        let Some(g) = geometry(&wall.id) else {
+            continue;
+        };
+        let outline = as_built_outline(g, wall);
+        let closed = matches!(
+            g,
+            Geometry::Polyline { closed: true, .. } | Geometry::Circle { .. }
+        );
+        let aci = if wall.within_tolerance {
+            WITHIN_ACI
+        } else {
+            BEYOND_ACI
+        };
+        w.polyline_coloured(AS_BUILT_LAYER, &outline, closed, aci);
+        let f = WallFrame::of(g);
+        let label = format!(
+            "{} {:+.1} mm {:+.2}°{}",
+            wall.id,
+            wall.offset_mm,
+            wall.rotation_deg,
+            if wall.within_tolerance { "" } else { " BEYOND" }
+        );
+        let at = f.centre + f.normal * (wall.estimate.mean[0] + 0.15);
+        w.text_coloured(AS_BUILT_LAYER, at, &label, 0.1, aci);
+    }
+    w.save(out)
+}

@@ -1,0 +1,339 @@
+//! Walls built off the drawing, as they always are: the pose and the walls'
+//! offsets estimated together (`[tolerance] wall_mm`), on the demo floor and
+//! the seed site, seeded Monte Carlo against the simulator's truth.
+
+use plansight::geom::{Pose, pose};
+use plansight::lidar::SimParams;
+use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
+use plansight::plan::WallFrame;
+use plansight::sequence::Project;
+use plansight::verify::Verdict;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::collections::BTreeMap;
+
+/// The site with its walls as uncertain references: the default 10 mm and
+/// 0.1° (the seed site's task file takes its lab plates as exact).
+fn project(name: &str) -> Project {
+    let mut p = Project::load(format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    p.tolerance.wall_mm = 10.0;
+    p
+}
+
+/// Each wall's true offset in its own frame: (normal shift m, rotation rad).
+type Truth = BTreeMap<String, (f64, f64)>;
+
+/// The site as built: every wall shifted N(0, 8 mm) along its normal and
+/// turned N(0, 0.1°), two of them 20–30 mm off.
+fn built_off(p: &Project, seed: u64) -> (SimFaults, Truth) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let shift = Normal::new(0.0, 0.008).unwrap();
+    let turn = Normal::new(0.0, 0.1f64.to_radians()).unwrap();
+    let n = p.plan.walls.len();
+    let far = [rng.random_range(0..n), rng.random_range(0..n)];
+    let mut faults = SimFaults::default();
+    let mut truth = Truth::new();
+    for (i, w) in p.plan.walls.iter().enumerate() {
+        let mut s: f64 = shift.sample(&mut rng);
+        if far.contains(&i) {
+            s = rng.random_range(0.020..0.030) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        }
+        let th: f64 = turn.sample(&mut rng);
+        let f = WallFrame::of(&w.geometry);
+        faults
+            .wall_offsets
+            .insert(w.id.clone(), (s * f.normal.x, s * f.normal.y, th));
+        truth.insert(w.id.clone(), (s, th));
+    }
+    (faults, truth)
+}
+
+/// True poses `off_m` from each plan (a seeded direction) and within 0.25°.
+fn stops(p: &Project, seed: u64, off_m: f64) -> BTreeMap<String, Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    (p.tasks.iter())
+        .map(|t| {
+            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let r = if off_m > 0.0 {
+                off_m
+            } else {
+                rng.random_range(0.0..0.005)
+            };
+            let th: f64 = rng.random_range(-0.25f64..0.25).to_radians();
+            let pl = t.planned;
+            let at = pose(
+                pl.translation.x + r * a.cos(),
+                pl.translation.y + r * a.sin(),
+                pl.rotation.angle() + th,
+            );
+            (t.id.clone(), at)
+        })
+        .collect()
+}
+
+struct Run {
+    records: Vec<StationRecord>,
+    walls: Vec<plansight::verify::AsBuiltWall>,
+    truth: Truth,
+}
+
+fn run(p: &Project, seed: u64, off_m: f64) -> Run {
+    let (faults, truth) = built_off(p, seed);
+    let src = ScanSource::Simulate {
+        params: SimParams::default(),
+        max_offset_m: 0.0,
+        max_heading_rad: 0.0,
+        true_poses: stops(p, seed, off_m),
+        faults,
+    };
+    let mut r = Runner::new(p, src, seed);
+    let records = (0..p.tasks.len()).map(|k| r.step(k).unwrap()).collect();
+    let walls = r.as_built().walls(p, &p.tolerance);
+    Run {
+        records,
+        walls,
+        truth,
+    }
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn said(r: &StationRecord) -> String {
+    let mut s = format!("{} {}: ", r.task, r.verdict.name());
+    s += &r.reasons.join("; ");
+    for e in r.walls_excluded.iter().chain(&r.reflectors_excluded) {
+        s += &format!(" | {}: {}", e.id, e.reason);
+    }
+    s
+}
+
+const SEEDS: std::ops::Range<u64> = 1..5;
+
+#[test]
+fn walls_off_the_drawing_never_fail_a_robot_on_its_mark() {
+    for site in ["demo-floor", "seed-site"] {
+        let p = project(site);
+        let (mut errors, mut verdicts) = (Vec::new(), BTreeMap::<&str, usize>::new());
+        let mut misses = Vec::new();
+        for seed in SEEDS {
+            for r in run(&p, seed, 0.0).records {
+                *verdicts.entry(r.verdict.name()).or_default() += 1;
+                assert!(
+                    matches!(r.verdict, Verdict::Pass | Verdict::Degraded),
+                    "{site}/{seed} {}",
+                    said(&r)
+                );
+                let (Some(t), Some(e), Some(c)) = (&r.truth, &r.estimate, &r.covariance) else {
+                    continue;
+                };
+                let err = [
+                    e.x - t.pose.x,
+                    e.y - t.pose.y,
+                    plansight::geom::wrap_angle(e.theta - t.pose.theta),
+                ];
+                errors.push(err[0].hypot(err[1]));
+                if (0..3).any(|i| err[i].abs() > 3.0 * c[i][i].sqrt()) {
+                    misses.push(format!(
+                        "{site}/{seed} {} {}: {err:?} {c:?}",
+                        r.task,
+                        r.verdict.name()
+                    ));
+                }
+            }
+        }
+        let (med, p95) = (quantile(&mut errors, 0.5), quantile(&mut errors, 0.95));
+        println!(
+            "{site}: {verdicts:?}; fused error median {:.2} mm, p95 {:.2} mm over {} stations; 3σ misses the truth at {}",
+            med * 1e3,
+            p95 * 1e3,
+            errors.len(),
+            misses.len()
+        );
+        assert!(med <= 0.002 && p95 <= 0.005, "{site}: {med} {p95}");
+        // The seed site's 30 mm plates, 0.2 m from a 10 mm lidar, give their
+        // rotation with a bias its covariance does not cover: at its two
+        // walls-only stations (i, k: DEGRADED) the heading can miss by 3–5σ.
+        let allowed = if site == "seed-site" { 2 } else { 0 };
+        assert!(
+            misses.len() <= allowed && misses.iter().all(|m| m.contains("DEGRADED")),
+            "3σ misses the truth:\n{}",
+            misses.join("\n")
+        );
+    }
+}
+
+#[test]
+fn the_walls_offsets_are_recovered() {
+    for site in ["demo-floor", "seed-site"] {
+        let p = project(site);
+        let (mut en, mut er, mut nees) = (Vec::new(), Vec::new(), Vec::new());
+        for seed in SEEDS {
+            let run = run(&p, seed, 0.0);
+            for w in run
+                .walls
+                .iter()
+                .filter(|w| w.kind == "wall" && w.stations.len() >= 2)
+            {
+                let (s, th) = run.truth[&w.id];
+                let e = [
+                    w.estimate.mean[0] - s,
+                    w.estimate.mean[1],
+                    w.estimate.mean[2] - th,
+                ];
+                en.push(e[0].abs());
+                er.push(e[2].abs());
+                let c = nalgebra::Matrix3::from_fn(|i, j| {
+                    let k = [0, 1, 2];
+                    w.estimate.covariance[k[i]][k[j]]
+                });
+                let v = nalgebra::Vector3::from(e);
+                if let Some(ci) = c.try_inverse() {
+                    nees.push((v.transpose() * ci * v)[0]);
+                }
+            }
+        }
+        let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
+        let (mn, mr) = (quantile(&mut en, 0.5), quantile(&mut er, 0.5));
+        println!(
+            "{site}: {} walls seen from ≥ 2 stations; offset error median {:.2} mm, rotation {:.4}°; NEES {mean_nees:.2} (3 dof)",
+            en.len(),
+            mn * 1e3,
+            mr.to_degrees()
+        );
+        // The seed site's plates are 0.4–0.5 m long: the scans give their
+        // rotation to about 0.3°, so it stays at its 0.1° prior.
+        let (max_n, max_r) = match site {
+            "seed-site" => (0.0015, 0.1),
+            _ => (0.001, 0.02),
+        };
+        assert!(mn <= max_n && mr.to_degrees() <= max_r, "{site}");
+        assert!((2.0..=4.0).contains(&mean_nees), "{site}: NEES {mean_nees}");
+    }
+}
+
+#[test]
+fn stops_15_mm_off_fail_with_the_right_correction() {
+    for site in ["demo-floor", "seed-site"] {
+        let p = project(site);
+        let (mut fails, mut n) = (0, 0);
+        for seed in SEEDS {
+            for r in run(&p, seed, 0.015).records {
+                n += 1;
+                assert_ne!(r.verdict, Verdict::Pass, "{site}/{seed} {}", said(&r));
+                if r.verdict != Verdict::Fail {
+                    continue;
+                }
+                fails += 1;
+                let t = r.truth.as_ref().unwrap().pose;
+                let c = r.correction.unwrap();
+                let truth = pose(t.x, t.y, t.theta).inverse()
+                    * pose(r.planned.x, r.planned.y, r.planned.theta);
+                let miss = (c.dx - truth.translation.x).hypot(c.dy - truth.translation.y);
+                // The seed site: a 10 mm lidar, fixes from two reflectors 2 m apart.
+                let bound = if site == "seed-site" { 0.005 } else { 0.003 };
+                assert!(
+                    miss <= bound,
+                    "{site}/{seed} {}: correction {:.1} mm off",
+                    r.task,
+                    miss * 1e3
+                );
+            }
+        }
+        println!("{site}: {fails}/{n} stations 15 mm off FAIL, the rest DEGRADED");
+        assert!(fails * 2 >= n, "{site}: only {fails}/{n} FAIL");
+    }
+}
+
+/// `plansight run --walls-off-mm` writes as-built.json and as-built.dxf; the
+/// DXF reads back with `plansight inspect` and with Python ezdxf, the drawing's
+/// own entities unchanged and each measured wall on layer AS-BUILT, green
+/// within tolerance and red beyond.
+#[test]
+fn run_hands_over_the_walls_as_built() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let bin = env!("CARGO_BIN_EXE_plansight");
+    let tasks = format!("{}/tasks/demo-floor.toml", env!("CARGO_MANIFEST_DIR"));
+    let run = Command::new(bin)
+        .args([
+            "run",
+            &tasks,
+            "--walls-off-mm",
+            "8",
+            "--walls-off-deg",
+            "0.1",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.code().is_some_and(|c| c <= 1),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("as-built.json")).unwrap()).unwrap();
+    let walls = json["walls"].as_array().unwrap();
+    assert!(walls.len() >= 20, "{} walls", walls.len());
+    for w in walls {
+        let s = w["offset_sigma_mm"].as_f64().unwrap();
+        assert!(s > 0.0 && s < 10.0, "{w}");
+        assert!(!w["stations"].as_array().unwrap().is_empty());
+    }
+    let dxf = out.join("as-built.dxf");
+    let inspect = Command::new(bin).arg("inspect").arg(&dxf).output().unwrap();
+    let text = String::from_utf8_lossy(&inspect.stdout);
+    assert!(inspect.status.success(), "{text}");
+    assert!(text.contains("AS-BUILT"), "{text}");
+    let has_ezdxf = Command::new("python3")
+        .args(["-c", "import ezdxf"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_ezdxf {
+        plansight_skip("python3 with ezdxf is absent (pip install ezdxf==1.4.5; .ci/run does)");
+        return;
+    }
+    let read = |path: &std::path::Path| -> serde_json::Value {
+        let script = format!("{}/tests/as_built_dxf_check.py", env!("CARGO_MANIFEST_DIR"));
+        let o = Command::new("python3")
+            .arg(script)
+            .arg(path)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let copy = read(&dxf);
+    let original = read(&project("demo-floor").plan.path);
+    // The drawing's own entities are all there, layer by layer.
+    for (layer, n) in original["layers"].as_object().unwrap() {
+        assert_eq!(&copy["layers"][layer], n, "layer {layer}");
+    }
+    // One outline and one label per measured wall, coloured by its verdict.
+    let polylines = copy["polylines"].as_array().unwrap();
+    assert_eq!(polylines.len(), walls.len());
+    assert_eq!(copy["texts"].as_array().unwrap().len(), walls.len());
+    let red = polylines.iter().filter(|p| p["color"] == 1).count();
+    let beyond = walls
+        .iter()
+        .filter(|w| w["within_tolerance"] == false)
+        .count();
+    assert_eq!(red, beyond);
+    assert!(polylines.iter().all(|p| p["color"] == 1 || p["color"] == 3));
+}
+
+/// A test cannot run: under PLANSIGHT_STRICT=1 a failure, else a printed skip.
+fn plansight_skip(reason: &str) {
+    assert!(
+        std::env::var("PLANSIGHT_STRICT").map_or(true, |v| v != "1"),
+        "PLANSIGHT_STRICT=1 and {reason}: the test cannot run"
+    );
+    eprintln!("skipped: {reason}");
+}
