@@ -287,6 +287,12 @@ fn run_hands_over_the_walls_as_built() {
         assert!(s > 0.0 && s < 10.0, "{w}");
         assert!(!w["stations"].as_array().unwrap().is_empty());
     }
+    // The report shows them: the exaggerated picture and one row per wall.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("Walls as built") && html.contains("20× exaggerated"));
+    let table = &html[html.find("id=\"as-built-walls\"").unwrap()..];
+    let table = &table[..table.find("</table>").unwrap()];
+    assert_eq!(table.matches("<tr>").count(), walls.len() + 1);
     let dxf = out.join("as-built.dxf");
     let inspect = Command::new(bin).arg("inspect").arg(&dxf).output().unwrap();
     let text = String::from_utf8_lossy(&inspect.stdout);

@@ -110,14 +110,8 @@ pub fn write_as_built_dxf(
     };
     let mut w = PlanWriter::from_drawing(drawing, project.plan.units);
     w.add_layer_coloured(AS_BUILT_LAYER, WITHIN_ACI as u8);
-    let geometry = |id: &str| {
-        (project.plan.walls.iter().map(|w| (&w.id, &w.geometry)))
-            .chain(project.plan.fixed.iter().map(|f| (&f.id, &f.geometry)))
-            .find(|(wid, _)| wid.as_str() == id)
-            .map(|(_, g)| g)
-    };
     for wall in walls {
-        let Some(g) = geometry(&wall.id) else {
+        let Some(g) = geometry_of(project, &wall.id) else {
             continue;
         };
         let outline = as_built_outline(g, wall);
@@ -143,4 +137,125 @@ pub fn write_as_built_dxf(
         w.text_coloured(AS_BUILT_LAYER, at, &label, 0.1, aci);
     }
     w.save(out)
+}
+
+/// How much the site picture of the walls as built exaggerates their offsets.
+pub const EXAGGERATION: f64 = 20.0;
+
+/// An SVG of the site: the drawing's walls in grey, each measured wall at
+/// its offset × [`EXAGGERATION`] (green within tolerance, red beyond), so
+/// that millimetres show on a site tens of metres across.
+pub fn as_built_svg(project: &Project, walls: &[AsBuiltWall], width_px: f64) -> String {
+    let mut b = crate::geom::Aabb::empty();
+    for w in &project.plan.walls {
+        let g = w.geometry.aabb();
+        b.extend(&g.min);
+        b.extend(&g.max);
+    }
+    for f in &project.plan.fixed {
+        let g = f.geometry.aabb();
+        b.extend(&g.min);
+        b.extend(&g.max);
+    }
+    let (w_m, h_m) = ((b.max.x - b.min.x).max(1e-3), (b.max.y - b.min.y).max(1e-3));
+    let pad = 0.05 * w_m.max(h_m);
+    let scale = width_px / (w_m + 2.0 * pad);
+    let height_px = (h_m + 2.0 * pad) * scale;
+    let px = |p: &Point| {
+        format!(
+            "{:.1},{:.1}",
+            (p.x - b.min.x + pad) * scale,
+            (b.max.y - p.y + pad) * scale
+        )
+    };
+    let poly = |pts: &[Point], closed: bool, style: &str, title: &str| {
+        let tag = if closed { "polygon" } else { "polyline" };
+        let points: Vec<String> = pts.iter().map(px).collect();
+        let title = title
+            .replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;");
+        format!(
+            "<{tag} points=\"{}\" style=\"{style}\"><title>{title}</title></{tag}>\n",
+            points.join(" ")
+        )
+    };
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width_px:.0}\" height=\"{height_px:.0}\" viewBox=\"0 0 {width_px:.0} {height_px:.0}\">\n"
+    );
+    let drawn = (project.plan.walls.iter().map(|w| (&w.id, &w.geometry)))
+        .chain(project.plan.fixed.iter().map(|f| (&f.id, &f.geometry)));
+    for (id, g) in drawn {
+        let closed = matches!(
+            g,
+            Geometry::Polyline { closed: true, .. } | Geometry::Circle { .. }
+        );
+        let pts = match g {
+            Geometry::Polyline { points, .. } => points.clone(),
+            Geometry::Circle { .. } => as_built_outline(g, &unmoved(id)),
+        };
+        s += &poly(&pts, closed, "fill:#eee;stroke:#999;stroke-width:1", id);
+    }
+    for w in walls {
+        let Some(g) = geometry_of(project, &w.id) else {
+            continue;
+        };
+        let mut big = w.clone();
+        for v in big.estimate.mean.iter_mut() {
+            *v *= EXAGGERATION;
+        }
+        let closed = matches!(
+            g,
+            Geometry::Polyline { closed: true, .. } | Geometry::Circle { .. }
+        );
+        let colour = if w.within_tolerance {
+            "#1a8f3a"
+        } else {
+            "#d62728"
+        };
+        let title = format!(
+            "{} {:+.1} mm {:+.3}°{}",
+            w.id,
+            w.offset_mm,
+            w.rotation_deg,
+            if w.within_tolerance {
+                ""
+            } else {
+                " beyond tolerance"
+            }
+        );
+        let style = format!("fill:none;stroke:{colour};stroke-width:2");
+        s += &poly(&as_built_outline(g, &big), closed, &style, &title);
+    }
+    s + "</svg>\n"
+}
+
+/// A wall with no offset (to outline a drawn circle the same way).
+fn unmoved(id: &str) -> AsBuiltWall {
+    AsBuiltWall {
+        id: id.to_string(),
+        layer: String::new(),
+        kind: String::new(),
+        offset_mm: 0.0,
+        offset_sigma_mm: 0.0,
+        rotation_deg: 0.0,
+        rotation_sigma_deg: 0.0,
+        along_mm: None,
+        along_sigma_mm: None,
+        thickness_mm: None,
+        thickness_sigma_mm: None,
+        normal: [0.0, 1.0],
+        stations: Vec::new(),
+        within_tolerance: true,
+        left_out: false,
+        estimate: crate::localize::walls::joint::OffsetBelief::tolerance(0.0, 0.0),
+    }
+}
+
+/// The drawn outline of wall or fixed structure `id`.
+fn geometry_of<'p>(project: &'p Project, id: &str) -> Option<&'p Geometry> {
+    (project.plan.walls.iter().map(|w| (&w.id, &w.geometry)))
+        .chain(project.plan.fixed.iter().map(|f| (&f.id, &f.geometry)))
+        .find(|(wid, _)| wid.as_str() == id)
+        .map(|(_, g)| g)
 }

@@ -53,6 +53,7 @@ pub fn write_html_with(
     write_head(&mut h, report);
     write_check_strip(&mut h, project);
     write_verdict_table(&mut h, report);
+    write_as_built(&mut h, project, report);
     // The pictures go in the page while they are small in total: a single
     // file to mail. A big site's pictures (hundreds of stations over
     // thousands of walls: 300 kB each) are linked instead and load as they
@@ -192,6 +193,56 @@ fn write_verdict_table(h: &mut String, report: &RunReport) {
             esc(&r.reflectors_used.join(", ")),
             esc(&r.walls_used.len().to_string()),
             reasons_and_notes(r)
+        );
+    }
+    h.push_str("</table>\n");
+}
+
+/// The walls as built: a site picture with the offsets exaggerated and a
+/// table, when walls were measured.
+fn write_as_built(h: &mut String, project: &Project, report: &RunReport) {
+    let walls = &report.as_built;
+    if walls.is_empty() {
+        return;
+    }
+    let beyond = walls.iter().filter(|w| !w.within_tolerance).count();
+    let _ = writeln!(
+        h,
+        "<h2 id=\"as-built\">Walls as built</h2>\n<p>{} walls and fixed structures measured, {beyond} beyond the tolerance ({} mm, {}°). \
+         Offsets drawn <b>{:.0}× exaggerated</b>: green within tolerance, red beyond; the drawing in grey. \
+         Also in as-built.json and as-built.dxf (layer AS-BUILT).</p>",
+        walls.len(),
+        project.tolerance.wall_mm,
+        project.tolerance.wall_deg,
+        super::as_built::EXAGGERATION
+    );
+    h.push_str(&super::as_built::as_built_svg(project, walls, 900.0));
+    h.push_str(
+        "<table id=\"as-built-walls\"><tr><th class=\"l\">wall</th><th class=\"l\">layer</th><th>offset [mm]</th><th>rotation [°]</th>\
+         <th>along [mm]</th><th>thickness [mm]</th><th class=\"l\">stations</th><th class=\"l\">verdict</th></tr>\n",
+    );
+    let opt = |v: Option<f64>, s: Option<f64>, digits: usize| match (v, s) {
+        (Some(v), Some(s)) => format!("{v:+.digits$} ± {s:.digits$}"),
+        _ => "–".to_string(),
+    };
+    for w in walls {
+        let verdict = match (w.within_tolerance, w.left_out) {
+            (_, true) => "<span class=\"FAIL\">off-plan, left out</span>",
+            (true, _) => "within",
+            (false, _) => "<span class=\"FAIL\">beyond tolerance</span>",
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{:+.1} ± {:.1}</td><td>{:+.3} ± {:.3}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{verdict}</td></tr>",
+            esc(&w.id),
+            esc(&w.layer),
+            w.offset_mm,
+            w.offset_sigma_mm,
+            w.rotation_deg,
+            w.rotation_sigma_deg,
+            opt(w.along_mm, w.along_sigma_mm, 1),
+            opt(w.thickness_mm, w.thickness_sigma_mm, 1),
+            esc(&w.stations.join(" ")),
         );
     }
     h.push_str("</table>\n");
