@@ -96,6 +96,22 @@ impl<'a> Runner<'a> {
 
     /// Localizes and verifies at task k (call for k = 0, 1, 2, ... in order).
     pub fn step(&mut self, k: usize) -> Result<StationRecord, PipelineError> {
+        let (scan, scan_source, truth) = self.source.scan_for(self.project, self.seed, k)?;
+        let prior = self.priors.get(k).copied().flatten();
+        Ok(self.step_scan(k, scan, scan_source, truth, prior))
+    }
+
+    /// Localizes and verifies at task k from a scan given here (a live
+    /// lidar's), from `prior` (default: the planned pose); `scan_source`
+    /// names it in the record. The runner's source is not used.
+    pub fn step_scan(
+        &mut self,
+        k: usize,
+        scan: Scan,
+        scan_source: String,
+        truth: Option<Pose>,
+        prior: Option<Pose>,
+    ) -> StationRecord {
         let project = self.project;
         let task = &project.tasks[k];
         let lidar = &project.lidar;
@@ -104,14 +120,7 @@ impl<'a> Runner<'a> {
         let mut scene = drawing.clone();
         scene.walls.retain(|w| !self.flagged_walls.contains(&w.id));
         let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
-        let (scan, scan_source, truth) = self.source.scan_for(project, self.seed, k)?;
-
-        let prior = self
-            .priors
-            .get(k)
-            .copied()
-            .flatten()
-            .unwrap_or(task.planned);
+        let prior = prior.unwrap_or(task.planned);
         let fix = localize_station(
             &drawing,
             &self.flagged_walls,
@@ -194,7 +203,7 @@ impl<'a> Runner<'a> {
             }),
         };
         self.previous = Some(fix.previous);
-        Ok(record)
+        record
     }
 
     /// The walls left out at this station: by the estimator, and those

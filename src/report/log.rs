@@ -83,6 +83,12 @@ impl RunLog {
         self.append_line(&line)
     }
 
+    /// Appends any JSON line (the node's events), flushed and synced.
+    pub fn append_value<T: Serialize>(&mut self, value: &T) -> Result<(), LogError> {
+        let line = serde_json::to_string(value).map_err(|e| log_err(&self.path, e))?;
+        self.append_line(&line)
+    }
+
     fn append_line(&mut self, line: &str) -> Result<(), LogError> {
         let mut buf = line.as_bytes().to_vec();
         buf.push(b'\n');
