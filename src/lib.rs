@@ -62,6 +62,7 @@ pub mod lidar;
 pub mod localize;
 pub mod locate;
 pub mod mapping;
+pub mod node;
 pub mod pipeline;
 pub mod plan;
 pub mod report;

@@ -64,6 +64,9 @@ enum Command {
     /// Track a driving robot: a pose at every scan of a ROS 2 bag, with its
     /// odometry, against the walls standing then (exit 1 when a scan is LOST).
     Track(cli::track::Args),
+    /// Run as a ROS 2 node on the robot: LaserScan (and Odometry) in, the pose,
+    /// map → odom and diagnostics out, services ~/verify and ~/built.
+    Node(cli::node::Args),
     /// Register two point clouds (`x,y` CSV), or a scan against model segments
     /// (`x0,y0,x1,y1` CSV), and time it: the pose maps SOURCE into TARGET's frame.
     Icp(cli::icp::Args),
@@ -87,6 +90,7 @@ fn main() -> ExitCode {
         Command::MapReflectors(a) => cli::map_reflectors::run(a),
         Command::Scans(a) => cli::scans::run(a),
         Command::Track(a) => cli::track::run(a),
+        Command::Node(a) => cli::node::run(a),
         Command::Icp(a) => cli::icp::run(a),
     };
     match result {

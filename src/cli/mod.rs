@@ -9,6 +9,7 @@ pub mod icp;
 pub mod inspect;
 pub mod locate;
 pub mod map_reflectors;
+pub mod node;
 pub mod plan;
 pub mod predict;
 pub mod run;
