@@ -1,0 +1,474 @@
+//! `plansight node` on the wire, against another DDS: the Cyclone DDS peer
+//! (tests/ros2_peer.py) replays the demo floor's simulated drive as ROS 2
+//! drivers would, and a `ros2-client` client in this test calls the services.
+//!
+//! Every DDS participant runs in a private network namespace: each test below
+//! re-runs this binary under `unshare -n` (loopback up, multicast on, a
+//! 224.0.0.0/4 route on `lo`) for its `inner_*` half, so no packet leaves the
+//! namespace; where the namespace cannot be made the test skips and says why
+//! (a failure under PLANSIGHT_STRICT=1, as in CI).
+
+use plansight::node::msg::{StringMsg, TriggerRequest, TriggerResponse};
+use plansight::node::{SERVICE_MAPPING, service_qos, trigger_type};
+use plansight::sequence::Project;
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions};
+use serde_json::Value;
+use std::collections::HashSet;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+#[path = "common/mod.rs"]
+mod common;
+
+/// Set in the namespace for the inner half.
+const INNER: &str = "PLANSIGHT_NODE_TEST_NETNS";
+/// The DDS domain the tests use (no other participant is in the namespace).
+const DOMAIN: &str = "42";
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Runs the `inner` test of this binary inside a private network namespace.
+fn in_namespace(inner: &str) {
+    let py = Command::new("python3")
+        .args(["-c", "import cyclonedds, rosbags"])
+        .output();
+    if !py.is_ok_and(|o| o.status.success()) {
+        return common::skip(
+            "python3 with cyclonedds and rosbags is absent (pip install cyclonedds==11.0.1 rosbags==0.11.9; .ci/run does)",
+        );
+    }
+    let probe = Command::new("unshare")
+        .args(["-n", "sh", "-c", "ip link set lo up"])
+        .output();
+    match probe {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => {
+            return common::skip(&format!(
+                "cannot make a private network namespace (unshare -n … ip link set lo up: {})",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ));
+        }
+        Err(e) => return common::skip(&format!("cannot run unshare: {e}")),
+    }
+    let script = "ip link set lo up && ip link set lo multicast on && \
+                  ip route add 224.0.0.0/4 dev lo && \
+                  exec \"$0\" --exact \"$1\" --ignored --nocapture --test-threads=1";
+    let exe = std::env::current_exe().unwrap();
+    let status = Command::new("unshare")
+        .args(["-n", "sh", "-c", script, s(&exe), inner])
+        .env(INNER, "1")
+        .env("ROS_DOMAIN_ID", DOMAIN)
+        .status()
+        .unwrap();
+    assert!(status.success(), "{inner} failed in its namespace");
+}
+
+/// Panics unless this process is in the namespace [`in_namespace`] made:
+/// only `lo`, so no DDS packet can leave the machine.
+fn assert_private_namespace() {
+    assert!(
+        std::env::var_os(INNER).is_some(),
+        "run by its outer test only: it starts DDS participants"
+    );
+    // /proc/self/net is this process's namespace (/sys/class/net is the
+    // one sysfs was mounted in).
+    let dev = std::fs::read_to_string("/proc/self/net/dev").unwrap();
+    let ifaces: Vec<&str> = (dev.lines().skip(2))
+        .filter_map(|l| l.split(':').next())
+        .map(str::trim)
+        .collect();
+    assert_eq!(ifaces, ["lo"], "not a private network namespace");
+}
+
+fn plansight(args: &[&str]) -> String {
+    plansight_exits(args, &[0])
+}
+
+/// Runs plansight, which must exit with one of `codes`; its stdout.
+fn plansight_exits(args: &[&str], codes: &[i32]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_plansight"))
+        .args(args)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.code().is_some_and(|c| codes.contains(&c)),
+        "plansight {args:?}: {text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
+/// The demo floor driven at 15 Hz into `dir` (bag `dir/drive`, `stations.csv`).
+fn drive(dir: &Path) -> PathBuf {
+    let tasks = root().join("tasks/demo-floor.toml");
+    plansight(&[
+        "simulate",
+        s(&tasks),
+        "--drive",
+        "--rate-hz",
+        "15",
+        "--out",
+        s(dir),
+    ]);
+    tasks
+}
+
+/// A running `plansight node`, stopped (SIGKILL) when dropped.
+struct NodeProcess {
+    child: Child,
+    lines: std::sync::mpsc::Receiver<String>,
+}
+
+impl NodeProcess {
+    fn start(tasks: &Path, out: &Path, extra: &[&str]) -> NodeProcess {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_plansight"))
+            .args(["node", s(tasks), "--out", s(out)])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(stdout).lines().map_while(Result::ok) {
+                eprintln!("node: {l}");
+                let _ = tx.send(l);
+            }
+        });
+        let n = NodeProcess { child, lines };
+        let first = n.lines.recv_timeout(Duration::from_secs(30)).unwrap();
+        assert!(first.contains("ready"), "{first}");
+        n
+    }
+
+    /// SIGTERM, then the exit status and the last line.
+    fn terminate(mut self) -> (std::process::ExitStatus, String) {
+        let pid = self.child.id().to_string();
+        Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+        let status = self.child.wait().unwrap();
+        let last = self.lines.iter().last().unwrap_or_default();
+        (status, last)
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Replays `[start, start + duration)` s of the bag with the Cyclone DDS
+/// peer; what came back.
+fn peer(bag: &Path, start: f64, duration: f64, bad: bool, out: &Path) -> Value {
+    let mut cmd = Command::new("python3");
+    cmd.arg(root().join("tests/ros2_peer.py")).args([
+        s(bag),
+        "--start",
+        &start.to_string(),
+        "--duration",
+        &duration.to_string(),
+        "--out",
+        s(out),
+    ]);
+    if bad {
+        cmd.arg("--bad");
+    }
+    let o = cmd.output().unwrap();
+    assert!(
+        o.status.success(),
+        "ros2_peer.py: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+#[test]
+fn the_pose_stream_over_cyclone_dds_is_tracks_and_bad_input_is_counted() {
+    in_namespace("inner_interop");
+}
+
+#[test]
+#[ignore = "run inside a private network namespace by the_pose_stream_over_cyclone_dds_is_tracks_and_bad_input_is_counted"]
+fn inner_interop() {
+    assert_private_namespace();
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = drive(dir.path());
+    let bag = dir.path().join("drive");
+    // The node stays at the first task (no `built`): so does `track` when
+    // every station lies after the drive.
+    let csv = dir.path().join("later.csv");
+    let project = Project::load(&tasks).unwrap();
+    let rows: String = (project.tasks.iter())
+        .map(|t| format!("{},9999999999\n", t.id))
+        .collect();
+    std::fs::write(&csv, format!("task_id,time\n{rows}")).unwrap();
+    let track = dir.path().join("track");
+    let node = NodeProcess::start(&tasks, &dir.path().join("node"), &[]);
+    // The first 40 s: the stop at S1 and the drive to S2.
+    let got = peer(&bag, 0.0, 40.0, true, &dir.path().join("peer.json"));
+    let (status, last) = node.terminate();
+    assert!(status.success(), "{status}");
+    assert!(last.contains("stopped"), "{last}");
+
+    // Exit 1: later in the drive, at the first task's scene, scans are LOST.
+    plansight_exits(
+        &[
+            "track",
+            s(&tasks),
+            "--bag",
+            s(&bag),
+            "--stations",
+            s(&csv),
+            "--out",
+            s(&track),
+            "--quiet",
+        ],
+        &[0, 1],
+    );
+    let expected: Vec<Value> = (std::fs::read_to_string(track.join("track.jsonl")).unwrap())
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let poses = got["poses"].as_array().unwrap();
+    let sent = got["scans_sent"].as_u64().unwrap() as usize;
+    assert!(sent >= 590, "{sent} scans sent");
+    // A pose for every scan (none is LOST on this drive).
+    assert_eq!(poses.len(), sent, "poses received for {sent} scans");
+    let mut worst = (0.0f64, 0.0f64);
+    for p in poses {
+        assert_eq!(p["frame_id"], "map");
+        let t = p["sec"].as_f64().unwrap() + p["nanosec"].as_f64().unwrap() * 1e-9;
+        let e = (expected.iter())
+            .find(|e| (e["time"].as_f64().unwrap() - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no track point at {t}"));
+        let (x, y, th) = (
+            e["pose"]["x"].as_f64().unwrap(),
+            e["pose"]["y"].as_f64().unwrap(),
+            e["pose"]["theta"].as_f64().unwrap(),
+        );
+        let d = (p["x"].as_f64().unwrap() - x).hypot(p["y"].as_f64().unwrap() - y);
+        let dth = plansight::geom::wrap_angle(p["yaw"].as_f64().unwrap() - th).abs();
+        worst = (worst.0.max(d), worst.1.max(dth));
+        // ROS's 6×6 layout: x, y at 0, 7; yaw at 35.
+        let c = p["covariance"].as_array().unwrap();
+        let cov = &e["covariance"];
+        assert!((c[0].as_f64().unwrap() - cov[0][0].as_f64().unwrap()).abs() < 1e-12);
+        assert!((c[35].as_f64().unwrap() - cov[2][2].as_f64().unwrap()).abs() < 1e-12);
+    }
+    assert!(
+        worst.0 <= 1e-4,
+        "the node's poses differ from track's by up to {} mm",
+        worst.0 * 1e3
+    );
+    assert!(worst.1 <= 1e-6, "heading off by {} rad", worst.1);
+
+    let diag = &got["diagnostics"];
+    let v = &diag["values"];
+    for kind in ["ranges_length", "angles", "future_stamp", "empty_frame_id"] {
+        assert_eq!(v[format!("bad_input.{kind}")], "1", "{diag}");
+    }
+    assert_eq!(v["bad_input"], "4", "{diag}");
+    assert_eq!(v["dropped"], "0", "{diag}");
+    assert_eq!(v["task"], "S1");
+    let num = |k: &str| v[k].as_str().unwrap().parse::<f64>().unwrap();
+    let (median, p99) = (num("latency_median_ms"), num("latency_p99_ms"));
+    let mut rt: Vec<f64> = (poses.iter())
+        .map(|p| p["round_trip_ms"].as_f64().unwrap())
+        .collect();
+    let (rt50, rt99) = (percentile(&mut rt, 0.5), percentile(&mut rt, 0.99));
+    println!(
+        "node latency, scan received → pose sent, {} scans at 15 Hz: median {median:.2} ms, p99 {p99:.2} ms; \
+         Cyclone peer's scan sent → pose received: median {rt50:.2} ms, p99 {rt99:.2} ms; \
+         largest difference to track {:.2e} mm",
+        poses.len(),
+        worst.0 * 1e3
+    );
+    // Loose: the machine may be busy (the issue's targets are 2 and 10 ms).
+    assert!(
+        median <= 10.0 && p99 <= 50.0,
+        "latency median {median} ms, p99 {p99} ms"
+    );
+}
+
+/// A `ros2-client` participant calling the node's services.
+struct ServiceClient {
+    node: ros2_client::Node,
+    verify: ros2_client::Client<TriggerRequest, TriggerResponse>,
+    built: ros2_client::Client<TriggerRequest, TriggerResponse>,
+    verdicts: ros2_client::Subscription<StringMsg>,
+}
+
+impl ServiceClient {
+    fn new() -> ServiceClient {
+        let domain = DOMAIN.parse().unwrap();
+        let ctx = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "plansight_test_client").unwrap(),
+                NodeOptions::new().enable_rosout(false),
+            )
+            .unwrap();
+        let mut client = |base: &str| {
+            node.create_client::<TriggerRequest, TriggerResponse>(
+                SERVICE_MAPPING,
+                &Name::new("/plansight", base).unwrap(),
+                &trigger_type(),
+                service_qos(),
+                service_qos(),
+            )
+            .unwrap()
+        };
+        let (verify, built) = (client("verify"), client("built"));
+        let qos = ros2_client::QosProfile::subscription_default()
+            .reliability_reliable(ros2_client::qos::WhenFull::DEFAULT)
+            .durability(ros2_client::qos::Durability::TransientLocal)
+            .history(ros2_client::qos::History::KeepLast { depth: 1 });
+        let topic = node
+            .create_topic(
+                &Name::new("/plansight", "verdict").unwrap(),
+                MessageTypeName::new("std_msgs", "String"),
+                &qos,
+            )
+            .unwrap();
+        let verdicts = node.create_subscription(&topic, Some(qos)).unwrap();
+        smol::spawn(node.spinner().unwrap().spin()).detach();
+        ServiceClient {
+            node,
+            verify,
+            built,
+            verdicts,
+        }
+    }
+
+    /// Calls `~/verify` (or `~/built`), waiting up to 30 s.
+    fn call(&self, verify: bool) -> TriggerResponse {
+        let c = if verify { &self.verify } else { &self.built };
+        smol::block_on(async {
+            let timeout = async {
+                smol::Timer::after(Duration::from_secs(30)).await;
+                None
+            };
+            let call = async {
+                c.wait_for_service(&self.node).await;
+                Some(c.async_call_service(TriggerRequest::default()).await)
+            };
+            smol::future::or(call, timeout).await
+        })
+        .expect("no answer within 30 s")
+        .expect("the call failed")
+    }
+
+    /// The latched verdict, waiting up to 10 s.
+    fn verdict(&self) -> String {
+        use futures::StreamExt;
+        smol::block_on(async {
+            let timeout = async {
+                smol::Timer::after(Duration::from_secs(10)).await;
+                None
+            };
+            let next = async {
+                let stream = self.verdicts.async_stream();
+                futures::pin_mut!(stream);
+                stream.next().await
+            };
+            smol::future::or(next, timeout).await
+        })
+        .expect("no verdict within 10 s")
+        .unwrap()
+        .0
+        .data
+    }
+}
+
+#[test]
+fn a_node_killed_after_two_builts_resumes_at_the_third_task() {
+    in_namespace("inner_restart");
+}
+
+#[test]
+#[ignore = "run inside a private network namespace by a_node_killed_after_two_builts_resumes_at_the_third_task"]
+fn inner_restart() {
+    assert_private_namespace();
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = drive(dir.path());
+    let out = dir.path().join("node");
+    let project = Project::load(&tasks).unwrap();
+    let client = ServiceClient::new();
+
+    let node = NodeProcess::start(&tasks, &out, &[]);
+    // No scan yet: nothing to verify, and nothing logged.
+    let r = client.call(true);
+    assert!(!r.success && r.message.contains("no scan"), "{r:?}");
+    for (k, next) in [("S1", "S2"), ("S2", "S3")] {
+        let r = client.call(false);
+        assert!(r.success, "{r:?}");
+        assert_eq!(r.message, format!("task {k} built; task {next} is current"));
+    }
+    drop(node); // SIGKILL
+
+    let node = NodeProcess::start(&tasks, &out, &["--resume"]);
+    // The robot standing at S3, before S3's walls go up.
+    let csv = std::fs::read_to_string(dir.path().join("stations.csv")).unwrap();
+    let time = |id: &str| -> f64 {
+        (csv.lines())
+            .find_map(|l| l.strip_prefix(&format!("{id},")))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    // The drive's first scan is at its default start time.
+    let start = time("S3") - 1_700_000_000.0 - 1.5;
+    peer(
+        &dir.path().join("drive"),
+        start,
+        1.5,
+        false,
+        &dir.path().join("peer.json"),
+    );
+    let r = client.call(true);
+    let record: Value = serde_json::from_str(&r.message).unwrap_or_else(|e| panic!("{e}: {r:?}"));
+    assert_eq!(record["task"], "S3", "{record}");
+    assert_eq!(record["index"], 2);
+    assert_eq!(r.success, record["verdict"] == "PASS");
+    assert_eq!(record["verdict"], "PASS", "{record}");
+    // Walls 1–2 stand (tasks S1 and S2's), and no later one.
+    let walls = |ks: std::ops::Range<usize>| -> HashSet<String> {
+        ks.flat_map(|k| project.tasks[k].build.clone())
+            .map(|w| project.plan.walls[w].id.clone())
+            .collect()
+    };
+    let (standing, later) = (walls(0..2), walls(2..project.tasks.len()));
+    let used: Vec<&str> = (record["walls_used"].as_array().unwrap().iter())
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(used.iter().any(|w| standing.contains(*w)), "{used:?}");
+    assert!(!used.iter().any(|w| later.contains(*w)), "{used:?}");
+    // The same record, latched on ~/verdict.
+    assert_eq!(client.verdict(), r.message);
+
+    let (status, last) = node.terminate();
+    assert!(status.success(), "{status}");
+    assert!(last.contains("current task S3"), "{last}");
+    let log = plansight::node::read_node_log(&out.join("run.jsonl")).unwrap();
+    assert_eq!(log.built(), Ok(2));
+    assert!(matches!(
+        log.events.last(),
+        Some(plansight::node::NodeEvent::Verdict(r)) if r.task == "S3"
+    ));
+}
