@@ -517,3 +517,186 @@ fn check_scan(msg: &LaserScan, now: f64) -> Result<(), BadInput> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lidar::{SimParams, simulate_scan};
+    use crate::node::msg::{Covariance, PoseWithCovariance, Time, Twist, TwistWithCovariance};
+    use crate::visibility::SceneCaster;
+
+    fn project() -> Project {
+        Project::load(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/seed-site.toml")).unwrap()
+    }
+
+    /// The lidar's scan at task k's planned pose, as a driver sends it.
+    fn scan_msg(project: &Project, k: usize, stamp: f64) -> LaserScan {
+        let scene = project.scene_at(k);
+        let lidar = &project.lidar;
+        let at = lidar.lidar_pose(&project.tasks[k].planned);
+        let s = simulate_scan(
+            &SceneCaster::new(&scene),
+            &at,
+            lidar,
+            &SimParams::default(),
+            7,
+        )
+        .scan;
+        let (a0, da) = (s.angles[0] as f32, (s.angles[1] - s.angles[0]) as f32);
+        LaserScan {
+            header: Header {
+                stamp: Time::from_secs(stamp),
+                frame_id: "laser".into(),
+            },
+            angle_min: a0,
+            angle_max: a0 + da * (s.len() - 1) as f32,
+            angle_increment: da,
+            scan_time: 0.1,
+            range_min: 0.05,
+            range_max: lidar.max_range_m as f32,
+            ranges: s.ranges.iter().map(|&r| r as f32).collect(),
+            intensities: s.intensities.iter().map(|&v| v as f32).collect(),
+            ..LaserScan::default()
+        }
+    }
+
+    fn odometry(stamp: f64, p: &crate::geom::Pose) -> Odometry {
+        Odometry {
+            header: Header {
+                stamp: Time::from_secs(stamp),
+                frame_id: "odom".into(),
+            },
+            child_frame_id: "base_link".into(),
+            pose: PoseWithCovariance {
+                pose: pose_with_covariance(p, &[[0.0; 3]; 3]).pose,
+                covariance: Covariance::default(),
+            },
+            twist: TwistWithCovariance {
+                twist: Twist::default(),
+                covariance: Covariance::default(),
+            },
+        }
+    }
+
+    const T0: f64 = 1_700_000_000.0;
+
+    #[test]
+    fn a_scan_gives_the_pose_in_map_and_map_to_odom_that_composes_with_the_odometry() {
+        let p = project();
+        let dir = tempfile::tempdir().unwrap();
+        let mut core = NodeCore::new(&p, &dir.path().join("run.jsonl"), false, "/scan").unwrap();
+        let odom_pose = pose(3.0, -1.0, 0.4);
+        for t in [T0 - 0.05, T0 + 0.05] {
+            core.odometry(&odometry(t, &odom_pose), T0);
+        }
+        let out = core.scan(&scan_msg(&p, 0, T0), T0 + 0.1).unwrap();
+        let pose_msg = out.pose.expect("a pose");
+        assert_eq!(pose_msg.header.frame_id, "map");
+        assert_eq!(pose_msg.header.stamp, Time::from_secs(T0));
+        let planned = p.tasks[0].planned;
+        let q = pose_msg.pose.pose;
+        let (x, y) = (q.position.x, q.position.y);
+        assert!((x - planned.translation.x).hypot(y - planned.translation.y) < 0.01);
+        let tf = &out.tf.expect("map → odom").transforms[0];
+        assert_eq!(
+            (tf.header.frame_id.as_str(), tf.child_frame_id.as_str()),
+            ("map", "odom")
+        );
+        // map → odom → base_link is the pose.
+        let r = tf.transform;
+        let m_o = pose(
+            r.translation.x,
+            r.translation.y,
+            2.0 * r.rotation.z.atan2(r.rotation.w),
+        );
+        let m_b = m_o * odom_pose;
+        assert!((m_b.translation.x - x).abs() < 1e-9 && (m_b.translation.y - y).abs() < 1e-9);
+        let d = core.diagnostics(T0, 0);
+        assert_eq!(d.status[0].level, 0, "{:?}", d.status[0]);
+    }
+
+    #[test]
+    fn without_odometry_base_link_hangs_off_map() {
+        let p = project();
+        let dir = tempfile::tempdir().unwrap();
+        let mut core = NodeCore::new(&p, &dir.path().join("run.jsonl"), false, "/scan").unwrap();
+        let out = core.scan(&scan_msg(&p, 0, T0), T0).unwrap();
+        assert_eq!(out.tf.unwrap().transforms[0].child_frame_id, "base_link");
+    }
+
+    #[test]
+    fn bad_scans_are_counted_by_kind_and_the_next_good_one_is_tracked() {
+        let p = project();
+        let dir = tempfile::tempdir().unwrap();
+        let mut core = NodeCore::new(&p, &dir.path().join("run.jsonl"), false, "/scan").unwrap();
+        let good = scan_msg(&p, 0, T0);
+        let mut short = good.clone();
+        short.ranges.truncate(100);
+        let mut nan = good.clone();
+        nan.angle_increment = f32::NAN;
+        let mut future = good.clone();
+        future.header.stamp = Time::from_secs(T0 + 60.0);
+        let mut frameless = good.clone();
+        frameless.header.frame_id.clear();
+        let mut intensities = good.clone();
+        intensities.intensities.truncate(3);
+        for (m, kind) in [
+            (short, "ranges_length"),
+            (nan, "angles"),
+            (future, "future_stamp"),
+            (frameless, "empty_frame_id"),
+            (intensities, "malformed"),
+        ] {
+            let e = core.scan(&m, T0).unwrap_err();
+            assert_eq!(e.kind(), kind, "{e}");
+        }
+        assert!(core.scan(&good, T0).is_ok());
+        let older = scan_msg(&p, 0, T0 - 1.0);
+        assert_eq!(core.scan(&older, T0).unwrap_err().kind(), "out_of_order");
+        let c = &core.counters;
+        assert_eq!((c.scans, c.tracked, c.bad_total()), (7, 1, 6));
+        let d = core.diagnostics(T0, 3);
+        let v = |k: &str| {
+            (d.status[0].values.iter())
+                .find(|kv| kv.key == k)
+                .map(|kv| kv.value.clone())
+        };
+        assert_eq!(v("bad_input.future_stamp").as_deref(), Some("1"));
+        assert_eq!(v("bad_input").as_deref(), Some("6"));
+        assert_eq!(v("dropped").as_deref(), Some("3"));
+    }
+
+    #[test]
+    fn verify_and_built_step_through_the_tasks_and_the_log_resumes() {
+        let p = project();
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("run.jsonl");
+        let mut core = NodeCore::new(&p, &log, false, "/scan").unwrap();
+        let refused = core.verify();
+        assert!(!refused.success && refused.verdict_json.is_none());
+        core.scan(&scan_msg(&p, 0, T0), T0).unwrap();
+        let a = core.verify();
+        let record: serde_json::Value = serde_json::from_str(&a.message).unwrap();
+        assert_eq!(record["task"], p.tasks[0].id.as_str());
+        assert_eq!(a.success, record["verdict"] == "PASS");
+        assert_eq!(a.verdict_json.as_deref(), Some(a.message.as_str()));
+        assert!(core.built().success);
+        assert_eq!(core.step(), 1);
+        drop(core);
+
+        let mut core = NodeCore::new(&p, &log, true, "/scan").unwrap();
+        assert_eq!(core.step(), 1);
+        for _ in 1..p.tasks.len() {
+            assert!(core.built().success);
+        }
+        let past = core.built();
+        assert!(
+            !past.success && past.message.contains("every task"),
+            "{past:?}"
+        );
+        assert!(!core.verify().success);
+        let c = super::super::read_node_log(&log).unwrap();
+        assert_eq!(c.built(), Ok(p.tasks.len()));
+        assert_eq!(c.events.len(), p.tasks.len() + 1);
+    }
+}
