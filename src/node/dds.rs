@@ -126,6 +126,36 @@ pub fn unix_now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+/// The drop policy: one scan in the worker at a time; a scan offered while
+/// one is in is dropped and counted.
+#[derive(Debug, Default)]
+struct ScanGate {
+    busy: AtomicBool,
+    dropped: AtomicU64,
+}
+
+impl ScanGate {
+    /// Whether the scan may go to the worker (else it is counted as dropped).
+    fn offer(&self) -> bool {
+        let free = (self.busy)
+            .compare_exchange(false, true, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok();
+        if !free {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        free
+    }
+
+    /// The worker is done with its scan.
+    fn done(&self) {
+        self.busy.store(false, Ordering::Release);
+    }
+
+    fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
 enum Cmd {
     Scan(Box<LaserScan>, Instant),
     Odom(Box<Odometry>),
@@ -208,11 +238,10 @@ pub fn run_node(
     let built = server(&mut node, "built")?;
     let spinner = node.spinner().map_err(dds("spinner"))?;
 
-    let busy = AtomicBool::new(false);
-    let dropped = AtomicU64::new(0);
+    let gate = ScanGate::default();
     let (tx, rx) = mpsc::channel::<Cmd>();
     std::thread::scope(|s| {
-        let worker = s.spawn(|| work(core, pubs, rx, &busy, &dropped));
+        let worker = s.spawn(|| work(core, pubs, rx, &gate));
         let ex = smol::LocalExecutor::new();
         ex.spawn(spinner.spin()).detach();
         ready(&names);
@@ -232,12 +261,8 @@ pub fn run_node(
                     r = scans.select_next_some() => match r {
                         Ok((m, _)) => {
                             let received = Instant::now();
-                            if busy.compare_exchange(false, true, Ordering::AcqRel, Ordering::Acquire).is_ok() {
-                                tx.send(Cmd::Scan(Box::new(m), received)).is_ok()
-                            } else {
-                                dropped.fetch_add(1, Ordering::Relaxed);
-                                true
-                            }
+                            // Refused by the gate: dropped (and counted) here.
+                            !gate.offer() || tx.send(Cmd::Scan(Box::new(m), received)).is_ok()
                         }
                         Err(e) => tx.send(Cmd::Bad(BadInput::Undecodable(format!("{e:?}")))).is_ok(),
                     },
@@ -339,8 +364,7 @@ fn work(
     mut core: NodeCore,
     pubs: Publishers,
     rx: mpsc::Receiver<Cmd>,
-    busy: &AtomicBool,
-    dropped: &AtomicU64,
+    gate: &ScanGate,
 ) -> NodeSummary {
     let mut next_diagnostics = Instant::now();
     let mut level = None;
@@ -372,7 +396,7 @@ fn work(
                     status_changed = level != now;
                     level = now;
                 }
-                busy.store(false, Ordering::Release);
+                gate.done();
             }
             Ok(Cmd::Odom(m)) => core.odometry(&m, unix_now()),
             Ok(Cmd::Bad(b)) => core.count_bad(&b),
@@ -393,7 +417,7 @@ fn work(
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
         if status_changed || Instant::now() >= next_diagnostics {
-            let d = core.diagnostics(unix_now(), dropped.load(Ordering::Relaxed));
+            let d = core.diagnostics(unix_now(), gate.dropped());
             if let Err(e) = pubs.diagnostics.publish(d) {
                 failed("diagnostics", format!("{e:?}"));
             }
@@ -402,8 +426,34 @@ fn work(
     }
     NodeSummary {
         counters: core.counters.clone(),
-        dropped: dropped.load(Ordering::Relaxed),
+        dropped: gate.dropped(),
         latency: core.latency(),
         step: core.step(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scan_offered_while_one_is_in_the_worker_is_dropped_and_counted() {
+        let g = ScanGate::default();
+        assert!(g.offer());
+        assert!(!g.offer());
+        assert!(!g.offer());
+        assert_eq!(g.dropped(), 2);
+        g.done();
+        assert!(g.offer());
+        assert_eq!(g.dropped(), 2);
+    }
+
+    #[test]
+    fn private_names_sit_under_the_node_in_its_namespace() {
+        assert_eq!(NodeNames::new("/").private("pose"), "/plansight/pose");
+        assert_eq!(
+            NodeNames::new("/robot1/").private("verify"),
+            "/robot1/plansight/verify"
+        );
     }
 }
