@@ -167,30 +167,62 @@ impl Drop for NodeProcess {
     }
 }
 
+/// The Cyclone DDS peer replaying `[start, start + duration)` s of the bag.
+struct Peer {
+    child: Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    out: PathBuf,
+}
+
+impl Peer {
+    fn start(bag: &Path, start: f64, duration: f64, bad: bool, out: &Path) -> Peer {
+        let mut cmd = Command::new("python3");
+        cmd.arg(root().join("tests/ros2_peer.py")).args([
+            s(bag),
+            "--start",
+            &start.to_string(),
+            "--duration",
+            &duration.to_string(),
+            "--out",
+            s(out),
+        ]);
+        if bad {
+            cmd.arg("--bad");
+        }
+        let mut child = cmd.stdout(Stdio::piped()).spawn().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for l in BufReader::new(stdout).lines().map_while(Result::ok) {
+                eprintln!("peer: {l}");
+                let _ = tx.send(l);
+            }
+        });
+        Peer {
+            child,
+            lines,
+            out: out.to_path_buf(),
+        }
+    }
+
+    /// Waits until the replay starts (the bag read, the node matched).
+    fn replaying(&self) {
+        let l = self.lines.recv_timeout(Duration::from_secs(120)).unwrap();
+        assert!(l.contains("replaying"), "{l}");
+    }
+
+    /// What came back, once the replay is over.
+    fn finish(mut self) -> Value {
+        let status = self.child.wait().unwrap();
+        assert!(status.success(), "ros2_peer.py: {status}");
+        serde_json::from_str(&std::fs::read_to_string(&self.out).unwrap()).unwrap()
+    }
+}
+
 /// Replays `[start, start + duration)` s of the bag with the Cyclone DDS
 /// peer; what came back.
 fn peer(bag: &Path, start: f64, duration: f64, bad: bool, out: &Path) -> Value {
-    let mut cmd = Command::new("python3");
-    cmd.arg(root().join("tests/ros2_peer.py")).args([
-        s(bag),
-        "--start",
-        &start.to_string(),
-        "--duration",
-        &duration.to_string(),
-        "--out",
-        s(out),
-    ]);
-    if bad {
-        cmd.arg("--bad");
-    }
-    let o = cmd.output().unwrap();
-    assert!(
-        o.status.success(),
-        "ros2_peer.py: {}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
+    Peer::start(bag, start, duration, bad, out).finish()
 }
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
@@ -210,23 +242,39 @@ fn inner_interop() {
     let dir = tempfile::tempdir().unwrap();
     let tasks = drive(dir.path());
     let bag = dir.path().join("drive");
-    // The node stays at the first task (no `built`): so does `track` when
-    // every station lies after the drive.
-    let csv = dir.path().join("later.csv");
     let project = Project::load(&tasks).unwrap();
-    let rows: String = (project.tasks.iter())
-        .map(|t| format!("{},9999999999\n", t.id))
-        .collect();
-    std::fs::write(&csv, format!("task_id,time\n{rows}")).unwrap();
     let track = dir.path().join("track");
-    let node = NodeProcess::start(&tasks, &dir.path().join("node"), &[]);
-    // The first 40 s: the stop at S1 and the drive to S2.
-    let got = peer(&bag, 0.0, 40.0, true, &dir.path().join("peer.json"));
+    let out = dir.path().join("node");
+    let node = NodeProcess::start(&tasks, &out, &[]);
+    let client = ServiceClient::new();
+    // The first 40 s: the stop at S1 and the drive to S2; S1's walls built
+    // 6 s in, while the robot drives off.
+    let peer = Peer::start(&bag, 0.0, 40.0, true, &dir.path().join("peer.json"));
+    peer.replaying();
+    std::thread::sleep(Duration::from_secs(6));
+    assert!(client.call(false).success);
+    let got = peer.finish();
     let (status, last) = node.terminate();
     assert!(status.success(), "{status}");
     assert!(last.contains("stopped"), "{last}");
 
-    // Exit 1: later in the drive, at the first task's scene, scans are LOST.
+    // `track` with the scene switched where the node switched it: after the
+    // scan the log names (a later one sees the new walls).
+    let log = plansight::node::read_node_log(&out.join("run.jsonl")).unwrap();
+    let mut after: Vec<f64> = (log.events.iter())
+        .filter_map(|e| match e {
+            plansight::node::NodeEvent::Built { after_scan, .. } => *after_scan,
+            _ => None,
+        })
+        .collect();
+    assert_eq!(after.len(), 1);
+    after.resize(project.tasks.len(), 9_999_999_999.0);
+    let rows: String = (project.tasks.iter().zip(&after))
+        .map(|(t, time)| format!("{},{time}\n", t.id))
+        .collect();
+    let csv = dir.path().join("stations.csv");
+    std::fs::write(&csv, format!("task_id,time\n{rows}")).unwrap();
+    // Exit 1: later in the drive, without more walls built, scans are LOST.
     plansight_exits(
         &[
             "track",
@@ -246,17 +294,32 @@ fn inner_interop() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     let poses = got["poses"].as_array().unwrap();
-    let sent = got["scans_sent"].as_u64().unwrap() as usize;
-    assert!(sent >= 590, "{sent} scans sent");
-    // A pose for every scan (none is LOST on this drive).
-    assert_eq!(poses.len(), sent, "poses received for {sent} scans");
+    let sent: Vec<f64> = (got["sent"].as_array().unwrap().iter())
+        .map(|k| k[0].as_f64().unwrap() + k[1].as_f64().unwrap() * 1e-9)
+        .collect();
+    assert!(sent.len() >= 590, "{} scans sent", sent.len());
+    let point = |t: f64| {
+        (expected.iter())
+            .find(|e| (e["time"].as_f64().unwrap() - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no track point at {t}"))
+    };
+    // A pose for every scan that track does not call LOST.
+    let posed = sent
+        .iter()
+        .filter(|&&t| point(t)["status"] != "LOST")
+        .count();
+    assert!(posed > 500, "{posed} scans not LOST");
+    assert_eq!(
+        poses.len(),
+        posed,
+        "poses received for {} scans",
+        sent.len()
+    );
     let mut worst = (0.0f64, 0.0f64);
     for p in poses {
         assert_eq!(p["frame_id"], "map");
         let t = p["sec"].as_f64().unwrap() + p["nanosec"].as_f64().unwrap() * 1e-9;
-        let e = (expected.iter())
-            .find(|e| (e["time"].as_f64().unwrap() - t).abs() < 1e-6)
-            .unwrap_or_else(|| panic!("no track point at {t}"));
+        let e = point(t);
         let (x, y, th) = (
             e["pose"]["x"].as_f64().unwrap(),
             e["pose"]["y"].as_f64().unwrap(),
@@ -269,8 +332,16 @@ fn inner_interop() {
         let c = p["covariance"].as_array().unwrap();
         let cov = &e["covariance"];
         assert!((c[0].as_f64().unwrap() - cov[0][0].as_f64().unwrap()).abs() < 1e-12);
+        assert!((c[7].as_f64().unwrap() - cov[1][1].as_f64().unwrap()).abs() < 1e-12);
         assert!((c[35].as_f64().unwrap() - cov[2][2].as_f64().unwrap()).abs() < 1e-12);
     }
+    // Both sides of the switch were compared.
+    let switched = sent.iter().filter(|&&t| t > after[0]).count();
+    assert!(
+        switched > 100 && sent.len() - switched > 50,
+        "{switched} of {} scans after the switch",
+        sent.len()
+    );
     assert!(
         worst.0 <= 1e-4,
         "the node's poses differ from track's by up to {} mm",
@@ -285,7 +356,7 @@ fn inner_interop() {
     }
     assert_eq!(v["bad_input"], "4", "{diag}");
     assert_eq!(v["dropped"], "0", "{diag}");
-    assert_eq!(v["task"], "S1");
+    assert_eq!(v["task"], "S2");
     let num = |k: &str| v[k].as_str().unwrap().parse::<f64>().unwrap();
     let (median, p99) = (num("latency_median_ms"), num("latency_p99_ms"));
     let mut rt: Vec<f64> = (poses.iter())

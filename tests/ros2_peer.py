@@ -305,6 +305,7 @@ def main():
             time.sleep(0.2)
 
     sent = {}
+    print("ros2_peer: replaying", flush=True)
     t0 = time.monotonic()
     for offset, _, kind, msg in events:
         delay = t0 + offset - time.monotonic()
@@ -340,7 +341,8 @@ def main():
         s = col.diagnostics.status[0]
         diag = {"level": s.level, "message": s.message,
                 "values": {kv.key: kv.value for kv in s.values}}
-    result = {"scans_sent": len(sent), "poses": poses, "diagnostics": diag}
+    result = {"scans_sent": len(sent), "sent": [list(k) for k in sent], "poses": poses,
+              "diagnostics": diag}
     print(f"ros2_peer: sent {len(sent)} scans, received {len(poses)} poses")
     if a.out:
         with open(a.out, "w") as f:
