@@ -28,6 +28,10 @@ pub struct Args {
     /// Start at the task after the last one run.jsonl says is built.
     #[arg(long)]
     resume: bool,
+    /// Stamp map → odom this long after its scan, seconds (AMCL's
+    /// transform_tolerance: tf lookups of "now" between scans succeed).
+    #[arg(long, value_name = "S", default_value_t = plansight::node::TF_TOLERANCE_S)]
+    tf_tolerance: f64,
 }
 
 /// ROS 2's convention: the domain comes from `ROS_DOMAIN_ID`.
@@ -51,6 +55,9 @@ pub fn run(a: Args) -> Result<Outcome> {
     if domain > 232 {
         bail!("--domain {domain}: DDS domains go from 0 to 232");
     }
+    if !(a.tf_tolerance.is_finite() && (0.0..=10.0).contains(&a.tf_tolerance)) {
+        bail!("--tf-tolerance {}: give 0 to 10 seconds", a.tf_tolerance);
+    }
     let project = Project::load(&a.tasks)?;
     super::warn_survey(&project);
     let out =
@@ -63,6 +70,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         namespace: a.namespace.clone(),
         log_path: out.join("run.jsonl"),
         resume: a.resume,
+        tf_tolerance_s: a.tf_tolerance,
     };
     let (stop_tx, stop_rx) = smol::channel::bounded::<()>(1);
     ctrlc::set_handler(move || {

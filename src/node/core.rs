@@ -31,6 +31,12 @@ const ODOM_KEEP_S: f64 = 5.0;
 /// The frame of the drawing.
 pub const MAP_FRAME: &str = "map";
 
+/// How far ahead `map → odom` is stamped by default, s: AMCL's convention
+/// (`transform_tolerance`), so that tf listeners asking for "now" between two
+/// scans find the transform instead of an extrapolation error; `odom →
+/// base_link` still carries the motion since the scan.
+pub const TF_TOLERANCE_S: f64 = 0.1;
+
 /// Why a message was not used: counted in the diagnostics under
 /// [`BadInput::kind`], never a crash.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -185,6 +191,7 @@ pub struct NodeCore<'p> {
     last_point: Option<TrackPoint>,
     last_stamp_age_ms: Option<f64>,
     latencies: VecDeque<f64>,
+    tf_tolerance_s: f64,
     /// Counters for the diagnostics.
     pub counters: Counters,
 }
@@ -243,8 +250,16 @@ impl<'p> NodeCore<'p> {
             last_point: None,
             last_stamp_age_ms: None,
             latencies: VecDeque::new(),
+            tf_tolerance_s: TF_TOLERANCE_S,
             counters: Counters::default(),
         })
+    }
+
+    /// Stamps `map → odom` `s` seconds after its scan (default
+    /// [`TF_TOLERANCE_S`]).
+    pub fn with_tf_tolerance(mut self, s: f64) -> Self {
+        self.tf_tolerance_s = s;
+        self
     }
 
     /// The current task's index (the build step: tasks before it are built).
@@ -332,7 +347,10 @@ impl<'p> NodeCore<'p> {
             };
             TfMessage {
                 transforms: vec![TransformStamped {
-                    header: header.clone(),
+                    header: Header {
+                        stamp: super::msg::Time::from_secs(t + self.tf_tolerance_s),
+                        frame_id: MAP_FRAME.into(),
+                    },
                     child_frame_id: child,
                     transform: transform(&parent_from_child),
                 }],
@@ -602,6 +620,7 @@ mod tests {
             (tf.header.frame_id.as_str(), tf.child_frame_id.as_str()),
             ("map", "odom")
         );
+        assert!((tf.header.stamp.secs() - (T0 + TF_TOLERANCE_S)).abs() < 1e-6);
         // map → odom → base_link is the pose.
         let r = tf.transform;
         let m_o = pose(

@@ -48,6 +48,8 @@ pub struct NodeConfig {
     pub log_path: PathBuf,
     /// Continue after the last task the log says is built.
     pub resume: bool,
+    /// `map → odom` is stamped this long after its scan, s.
+    pub tf_tolerance_s: f64,
 }
 
 /// What the node did, when it stops.
@@ -183,7 +185,8 @@ pub fn run_node(
     ready: impl FnOnce(&NodeNames),
     stop: impl Future<Output = ()>,
 ) -> Result<NodeSummary, NodeError> {
-    let core = NodeCore::new(project, &cfg.log_path, cfg.resume, &cfg.scan_topic)?;
+    let core = NodeCore::new(project, &cfg.log_path, cfg.resume, &cfg.scan_topic)?
+        .with_tf_tolerance(cfg.tf_tolerance_s);
     let ns = if cfg.namespace.starts_with('/') {
         cfg.namespace.clone()
     } else {

@@ -17,7 +17,8 @@ mod log;
 pub mod msg;
 
 pub use core::{
-    Answer, BadInput, Counters, FUTURE_S, MAP_FRAME, NodeCore, NodeError, ScanOutput, node_header,
+    Answer, BadInput, Counters, FUTURE_S, MAP_FRAME, NodeCore, NodeError, ScanOutput,
+    TF_TOLERANCE_S, node_header,
 };
 pub use dds::{
     NODE_NAME, NodeConfig, NodeNames, NodeSummary, SERVICE_MAPPING, run_node, service_qos,
