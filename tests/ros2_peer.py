@@ -276,20 +276,23 @@ def main():
     ap.add_argument("--duration", type=float, default=1e9, help="s of the bag to replay")
     ap.add_argument("--bad", action="store_true", help="first send four broken scans")
     ap.add_argument("--node", default="/plansight", help="the node's private namespace")
+    ap.add_argument("--scan-topic", default="/scan")
+    ap.add_argument("--odom-topic", default="/odom")
     ap.add_argument("--out", help="write what came back here (JSON)")
     ap.add_argument("--match-timeout", type=float, default=30.0)
     a = ap.parse_args()
 
     events = read_bag(a.bag, a.start, a.duration)
     dp = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0")))
-    scan_w = DataWriter(dp, Topic(dp, "rt/scan", LaserScan, qos=SENSOR), qos=SENSOR)
-    odom_w = DataWriter(dp, Topic(dp, "rt/odom", Odometry, qos=SENSOR), qos=SENSOR)
+    scan_t, odom_t = "rt/" + a.scan_topic.strip("/"), "rt/" + a.odom_topic.strip("/")
+    scan_w = DataWriter(dp, Topic(dp, scan_t, LaserScan, qos=SENSOR), qos=SENSOR)
+    odom_w = DataWriter(dp, Topic(dp, odom_t, Odometry, qos=SENSOR), qos=SENSOR)
     node = a.node.strip("/")
     readers = {
         "pose": DataReader(dp, Topic(dp, f"rt/{node}/pose", PoseWithCovarianceStamped), qos=RELIABLE),
         "diagnostics": DataReader(dp, Topic(dp, "rt/diagnostics", DiagnosticArray), qos=RELIABLE),
     }
-    wait_matched("rt/scan", lambda: len(scan_w.get_matched_subscriptions()) > 0, a.match_timeout)
+    wait_matched(scan_t, lambda: len(scan_w.get_matched_subscriptions()) > 0, a.match_timeout)
     wait_matched(f"rt/{node}/pose",
                  lambda: len(readers["pose"].get_matched_publications()) > 0, a.match_timeout)
     col = Collector(dp, readers)

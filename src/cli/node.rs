@@ -2,7 +2,7 @@
 
 use super::{Outcome, say, stem};
 use anyhow::{Context, Result, bail};
-use plansight::node::{NodeConfig, run_node};
+use plansight::node::{NodeConfig, resolve, run_node};
 use plansight::sequence::Project;
 use std::path::PathBuf;
 
@@ -84,8 +84,8 @@ pub fn run(a: Args) -> Result<Outcome> {
         |names| {
             banner = say!(
                 "plansight node ready (domain {domain}): {} {} -> {} /tf /diagnostics {}; services {} {}; log {}",
-                cfg.scan_topic,
-                cfg.odom_topic,
+                resolve(&names.namespace, &cfg.scan_topic),
+                resolve(&names.namespace, &cfg.odom_topic),
                 names.private("pose"),
                 names.private("verdict"),
                 names.private("verify"),

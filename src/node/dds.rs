@@ -68,6 +68,8 @@ pub struct NodeSummary {
 /// The names the node uses, resolved: for the banner and for clients.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NodeNames {
+    /// The node's namespace, e.g. `/` or `/robot1`.
+    pub namespace: String,
     /// The namespace of the private names, e.g. `/plansight`.
     pub private: String,
 }
@@ -77,6 +79,7 @@ impl NodeNames {
     pub fn new(namespace: &str) -> NodeNames {
         let ns = namespace.trim_end_matches('/');
         NodeNames {
+            namespace: namespace.to_owned(),
             private: format!("{ns}/{NODE_NAME}"),
         }
     }
@@ -84,6 +87,17 @@ impl NodeNames {
     /// A private name, e.g. `pose` → `/plansight/pose`.
     pub fn private(&self, base: &str) -> String {
         format!("{}/{base}", self.private)
+    }
+}
+
+/// `name` resolved in `namespace`: absolute names stay, relative ones go
+/// under the namespace (ROS 2's rule; done here because ros2-client joins a
+/// relative name to the root namespace as `rt//name`).
+pub fn resolve(namespace: &str, name: &str) -> String {
+    if name.starts_with('/') {
+        name.to_owned()
+    } else {
+        format!("{}/{name}", namespace.trim_end_matches('/'))
     }
 }
 
@@ -207,7 +221,7 @@ pub fn run_node(
     let scan_sub = {
         let t = node
             .create_topic(
-                &topic_name(&cfg.scan_topic)?,
+                &topic_name(&resolve(&ns, &cfg.scan_topic))?,
                 MessageTypeName::new("sensor_msgs", "LaserScan"),
                 &sensor_qos(5),
             )
@@ -218,7 +232,7 @@ pub fn run_node(
     let odom_sub = {
         let t = node
             .create_topic(
-                &topic_name(&cfg.odom_topic)?,
+                &topic_name(&resolve(&ns, &cfg.odom_topic))?,
                 MessageTypeName::new("nav_msgs", "Odometry"),
                 &sensor_qos(50),
             )
@@ -449,6 +463,13 @@ mod tests {
         g.done();
         assert!(g.offer());
         assert_eq!(g.dropped(), 2);
+    }
+
+    #[test]
+    fn relative_topics_resolve_in_the_namespace() {
+        assert_eq!(resolve("/", "scan"), "/scan");
+        assert_eq!(resolve("/robot1", "scan"), "/robot1/scan");
+        assert_eq!(resolve("/robot1", "/scan"), "/scan");
     }
 
     #[test]

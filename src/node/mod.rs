@@ -21,7 +21,7 @@ pub use core::{
     TF_TOLERANCE_S, node_header,
 };
 pub use dds::{
-    NODE_NAME, NodeConfig, NodeNames, NodeSummary, SERVICE_MAPPING, run_node, service_qos,
+    NODE_NAME, NodeConfig, NodeNames, NodeSummary, SERVICE_MAPPING, resolve, run_node, service_qos,
     trigger_type, unix_now,
 };
 pub use log::{NodeEvent, NodeLog, NodeLogContents, read_node_log};
