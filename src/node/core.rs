@@ -86,6 +86,9 @@ pub enum BadInput {
     /// An odometry message that is not a planar pose.
     #[error("odometry: {0}")]
     Odometry(String),
+    /// An `/initialpose` not in `map`, or not a planar pose.
+    #[error("initial pose: {0}")]
+    InitialPose(String),
 }
 
 impl BadInput {
@@ -101,6 +104,7 @@ impl BadInput {
             BadInput::Malformed(_) => "malformed",
             BadInput::Undecodable(_) => "undecodable",
             BadInput::Odometry(_) => "odometry",
+            BadInput::InitialPose(_) => "initial_pose",
         }
     }
 }
@@ -294,6 +298,40 @@ impl<'p> NodeCore<'p> {
             self.odom_frames = Some((msg.header.frame_id.clone(), msg.child_frame_id.clone()));
         }
         self.odom.push_back(sample);
+    }
+
+    /// `/initialpose` (RViz's "2D Pose Estimate"): the tracker starts again
+    /// from the pose given in `map`, with its σ from the covariance (at least
+    /// 1 cm and 0.1°; [`START_SIGMA`] where it gives none).
+    pub fn initial_pose(&mut self, msg: &PoseWithCovarianceStamped) -> Result<(), BadInput> {
+        let bad = |m: String| Err(BadInput::InitialPose(m));
+        if msg.header.frame_id.trim_start_matches('/') != MAP_FRAME {
+            return bad(format!("frame {:?}, not map", msg.header.frame_id));
+        }
+        let p = msg.pose.pose;
+        let q = p.orientation;
+        let n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+        if !(p.position.x.is_finite() && p.position.y.is_finite() && n2.is_finite() && n2 > 1e-12) {
+            return bad("not a finite position and rotation".into());
+        }
+        let yaw =
+            (2.0 * (q.w * q.z + q.x * q.y)).atan2(q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z);
+        let c = msg.pose.covariance.0;
+        let sigma = |v: f64, min: f64, default: f64| {
+            if v.is_finite() && v > 0.0 {
+                v.sqrt().max(min)
+            } else {
+                default
+            }
+        };
+        let s = (
+            sigma(c[0].max(c[7]), 0.01, START_SIGMA.0),
+            sigma(c[35], 0.1f64.to_radians(), START_SIGMA.1),
+        );
+        let start = pose(p.position.x, p.position.y, yaw);
+        self.tracker = Tracker::new(self.project, TrackParams::new(self.project), &start, s);
+        self.last_point = None;
+        Ok(())
     }
 
     /// Tracks one scan (`now`: the node's clock, s since the epoch).
@@ -547,9 +585,10 @@ mod tests {
         Project::load(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/seed-site.toml")).unwrap()
     }
 
-    /// The lidar's scan at task k's planned pose, as a driver sends it.
+    /// The lidar's scan at task k's planned pose, before anything is built
+    /// (the node's scene until a `built`), as a driver sends it.
     fn scan_msg(project: &Project, k: usize, stamp: f64) -> LaserScan {
-        let scene = project.scene_at(k);
+        let scene = project.scene_at(0);
         let lidar = &project.lidar;
         let at = lidar.lidar_pose(&project.tasks[k].planned);
         let s = simulate_scan(
@@ -632,6 +671,32 @@ mod tests {
         assert!((m_b.translation.x - x).abs() < 1e-9 && (m_b.translation.y - y).abs() < 1e-9);
         let d = core.diagnostics(T0, 0);
         assert_eq!(d.status[0].level, 0, "{:?}", d.status[0]);
+    }
+
+    #[test]
+    fn an_initial_pose_restarts_the_tracker_there_and_a_wrong_frame_is_counted() {
+        let p = project();
+        let dir = tempfile::tempdir().unwrap();
+        let mut core = NodeCore::new(&p, &dir.path().join("run.jsonl"), false, "/scan").unwrap();
+        let k = p.tasks.len() - 1;
+        let at = p.tasks[k].planned;
+        let mut msg = PoseWithCovarianceStamped {
+            header: Header {
+                stamp: Time::from_secs(T0),
+                frame_id: "odom".into(),
+            },
+            pose: pose_with_covariance(
+                &at,
+                &[[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]],
+            ),
+        };
+        assert_eq!(core.initial_pose(&msg).unwrap_err().kind(), "initial_pose");
+        msg.header.frame_id = "map".into();
+        core.initial_pose(&msg).unwrap();
+        // A scan taken at the last task's station: tracked from there.
+        let out = core.scan(&scan_msg(&p, k, T0), T0).unwrap();
+        let q = out.pose.expect("a pose").pose.pose.position;
+        assert!((q.x - at.translation.x).hypot(q.y - at.translation.y) < 0.01);
     }
 
     #[test]

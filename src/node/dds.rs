@@ -175,6 +175,7 @@ impl ScanGate {
 enum Cmd {
     Scan(Box<LaserScan>, Instant),
     Odom(Box<Odometry>),
+    InitialPose(Box<PoseWithCovarianceStamped>),
     Bad(BadInput),
     Verify(futures::channel::oneshot::Sender<Answer>),
     Built(futures::channel::oneshot::Sender<Answer>),
@@ -240,6 +241,18 @@ pub fn run_node(
         node.create_subscription::<Odometry>(&t, None)
             .map_err(dds("odometry subscription"))?
     };
+    // RViz's "2D Pose Estimate" and nav2's initial pose: reliable, as they send it.
+    let initial_sub = {
+        let t = node
+            .create_topic(
+                &topic_name(&resolve(&ns, "initialpose"))?,
+                MessageTypeName::new("geometry_msgs", "PoseWithCovarianceStamped"),
+                &reliable_qos(1),
+            )
+            .map_err(dds("initialpose topic"))?;
+        node.create_subscription::<PoseWithCovarianceStamped>(&t, None)
+            .map_err(dds("initialpose subscription"))?
+    };
     let pubs = publishers(&mut node, &names)?;
     let server = |node: &mut Node, base: &str| {
         node.create_server::<TriggerRequest, TriggerResponse>(
@@ -265,7 +278,8 @@ pub fn run_node(
         let io = async {
             let scans = scan_sub.async_stream();
             let odoms = odom_sub.async_stream();
-            pin_mut!(scans, odoms);
+            let initials = initial_sub.async_stream();
+            pin_mut!(scans, odoms, initials);
             let mut verifies = verify.receive_request_stream();
             let mut builts = built.receive_request_stream();
             let mut pending = FuturesUnordered::new();
@@ -285,6 +299,10 @@ pub fn run_node(
                     },
                     r = odoms.select_next_some() => match r {
                         Ok((m, _)) => tx.send(Cmd::Odom(Box::new(m))).is_ok(),
+                        Err(e) => tx.send(Cmd::Bad(BadInput::Undecodable(format!("{e:?}")))).is_ok(),
+                    },
+                    r = initials.select_next_some() => match r {
+                        Ok((m, _)) => tx.send(Cmd::InitialPose(Box::new(m))).is_ok(),
                         Err(e) => tx.send(Cmd::Bad(BadInput::Undecodable(format!("{e:?}")))).is_ok(),
                     },
                     r = verifies.select_next_some() => match r {
@@ -417,6 +435,12 @@ fn work(
             }
             Ok(Cmd::Odom(m)) => core.odometry(&m, unix_now()),
             Ok(Cmd::Bad(b)) => core.count_bad(&b),
+            Ok(Cmd::InitialPose(m)) => {
+                if let Err(b) = core.initial_pose(&m) {
+                    core.count_bad(&b);
+                }
+                status_changed = true;
+            }
             Ok(Cmd::Verify(reply)) => {
                 let a = core.verify();
                 if let Some(j) = &a.verdict_json
