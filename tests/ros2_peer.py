@@ -2,6 +2,7 @@
 one of ROS 2's tier-1 middlewares, with no ROS installed.
 
     python3 tests/ros2_peer.py BAG [--start S] [--duration S] [--bad] [--out FILE]
+        [--scan-topic /scan] [--odom-topic /odom] [--node /plansight]
 
 Replays a rosbag2 (read with `rosbags`) as a robot's drivers would publish it:
 `/odom` at each sample's stamp and `/scan` one scan period after its stamp (a
