@@ -29,7 +29,9 @@ pub struct CircleFit {
     /// RMS of the unweighted geometric residuals |pᵢ − c| − r (metres).
     pub rms_residual: f64,
     /// Covariance of the centre (m²): the inverse Gauss–Newton information
-    /// Σ gᵢgᵢᵀ/(σ² cos²ψᵢ).
+    /// Σ gᵢgᵢᵀ/σ², the largest across the beam of its values at the fitted
+    /// centre and at the centre moved ±2σ across the beam (the edge beams'
+    /// weights change fast with where the centre is).
     pub covariance: Matrix2<f64>,
     /// Gauss–Newton iterations used.
     pub iterations: usize,
@@ -106,12 +108,12 @@ pub fn fit_circle_known_radius(
             break;
         }
     }
-    info /= sigma2;
     // A step still moving after the last iteration means the points do not
     // describe one circle.
     if last_step > 1e-7 {
         return None;
     }
+    let covariance = robust_covariance(points, &c, radius, min_cos, sigma2, &info)?;
     let ss: f64 = points
         .iter()
         .map(|p| ((p.coords - c).norm() - radius).powi(2))
@@ -119,9 +121,65 @@ pub fn fit_circle_known_radius(
     Some(CircleFit {
         center: Point::from(c),
         rms_residual: (ss / points.len() as f64).sqrt(),
-        covariance: info.try_inverse()?,
+        covariance,
         iterations,
     })
+}
+
+/// How far across the beam, in the fit's own σ there, the centre is moved
+/// to find the covariance that holds wherever it truly is (see
+/// [`robust_covariance`]).
+const SHIFT_SIGMAS: f64 = 2.0;
+
+/// The centre's covariance (m²) from `info`, the Gauss–Newton Σ gᵢgᵢᵀ at the
+/// fitted centre `c`, and the range variance `sigma2`: across the beam, the
+/// largest of its values at `c` and at `c` moved ±[`SHIFT_SIGMAS`] σ across
+/// the beam.
+///
+/// Across the beam the information comes from the range curvature, mostly
+/// from the edge beams, whose incidence — and so their weight tan²ψ — changes
+/// fast with the centre near grazing. Evaluated at the fitted centre alone it
+/// is right on average but too small exactly when the fit put the centre
+/// where an edge beam grazes less than it truly does. Simulated (100 mm
+/// columns at 2–20 m, σ = 10 mm, 0.1° and 0.25° lidars, 20 000 fits each),
+/// the error across the beam left 3.29σ (0.1 % expected) in 0.5–0.6 % of the
+/// fits from 3 beams and 0.14–0.24 % from 4 at the fitted centre alone; with
+/// the worst of the three, in 0.01 % of all fits. The beams' bearings are
+/// exact, so the beam spacing adds no error of its own: the column's sub-beam
+/// phase only sets where the edge beams fall, which this information follows
+/// (the RMS error across the beam from 3–5 beams equals the RMS σ the fit
+/// gives at its centre, within 4 %).
+fn robust_covariance(
+    points: &[Point],
+    c: &Vec2,
+    radius: f64,
+    min_cos: f64,
+    sigma2: f64,
+    info: &Matrix2<f64>,
+) -> Option<Matrix2<f64>> {
+    let at_fit = info.try_inverse()? * sigma2;
+    let dist = c.norm();
+    if dist <= 0.0 {
+        return Some(at_fit);
+    }
+    let across = Vec2::new(-c.y, c.x) / dist;
+    let var_across = |m: &Matrix2<f64>| (across.transpose() * m * across)[(0, 0)];
+    let shift = SHIFT_SIGMAS * var_across(&at_fit).max(0.0).sqrt();
+    let worst = [-1.0, 1.0]
+        .into_iter()
+        .filter_map(|k| {
+            let moved = c + across * (k * shift);
+            let moved_info = points.iter().fold(Matrix2::zeros(), |acc, p| {
+                let (_, g, _) = residual(p, &moved, radius, min_cos);
+                acc + g * g.transpose()
+            });
+            moved_info.try_inverse().map(|m| var_across(&m) * sigma2)
+        })
+        .fold(var_across(&at_fit), f64::max);
+    // Across the beam only: moved sideways, the beams' weights turn
+    // lopsided and couple range with bearing, which the centre, seen
+    // symmetrically, does not.
+    Some(at_fit + across * across.transpose() * (worst - var_across(&at_fit)))
 }
 
 /// The Gauss–Newton information Σ gᵢgᵢᵀ at centre `c` (unscaled by σ²) and
@@ -219,6 +277,49 @@ mod tests {
         let u = c.normalize();
         let radial = (u.transpose() * fit.covariance * u)[0];
         assert!(radial > 0.01f64.powi(2) / 12.0 * 0.9 && radial < 0.01f64.powi(2) / 12.0 * 1.6);
+    }
+
+    /// Across the beam, from three or four beams, the covariance covers the
+    /// error: no more fits beyond 3.29σ than the 0.1 % a Gaussian has (at
+    /// the fitted centre alone, 2 % here), and not grossly inflated.
+    #[test]
+    fn few_beam_covariance_covers_the_error_across_the_beam() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::{Distribution, Normal};
+        let (radius, sigma, spacing) = (0.05, 0.01, 0.25f64.to_radians());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = Normal::new(0.0, sigma).unwrap();
+        let (mut fits, mut beyond, mut z2) = (0, 0, 0.0);
+        while fits < 4000 {
+            let range = rng.random_range(5.0..8.0);
+            let phi = rng.random_range(0.0..spacing);
+            let c = Vec2::new(range * phi.cos(), range * phi.sin());
+            let pts: Vec<Point> = (-30..30)
+                .filter_map(|i| {
+                    let v = Vec2::new((i as f64 * spacing).cos(), (i as f64 * spacing).sin());
+                    let lat = v.x * c.y - v.y * c.x;
+                    (lat.abs() < radius).then(|| {
+                        let hit = v.dot(&c) - (radius * radius - lat * lat).sqrt();
+                        Point::from(v * (hit + noise.sample(&mut rng)))
+                    })
+                })
+                .collect();
+            if !(3..=4).contains(&pts.len()) {
+                continue;
+            }
+            let Some(fit) = fit_circle_known_radius(&pts, radius, sigma, 0.3) else {
+                continue;
+            };
+            fits += 1;
+            let t = Vec2::new(-c.y, c.x) / range;
+            let e = (fit.center.coords - c).dot(&t);
+            let z = e * e / (t.transpose() * fit.covariance * t)[(0, 0)];
+            z2 += z;
+            beyond += usize::from(z > 3.29f64.powi(2));
+        }
+        assert!(beyond <= 4, "{beyond} of {fits} beyond 3.29σ");
+        let mean = z2 / fits as f64;
+        assert!((0.5..=1.2).contains(&mean), "mean z² {mean}");
     }
 
     #[test]

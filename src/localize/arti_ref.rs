@@ -24,22 +24,8 @@ pub struct ReflectorStage {
     /// The fix: association, trilateration, the detections left out.
     pub fix: ReflectorFix,
     /// Per detection, the covariance its centre gains in the fit beyond the
-    /// centre fit's own (beam quantization, a partly hidden column).
+    /// centre fit's own (a partly hidden column).
     pub centre_extra: Vec<Matrix2<f64>>,
-}
-
-/// The beam quantization of a detection's centre, across the beam: the
-/// centre fit takes the beams' bearings as exact, but where the bright run
-/// starts and ends on the column is only known to one beam spacing s (at the
-/// range r: r·s), each edge uniformly within it (variance (r·s)²/12). The
-/// run's middle, which sets the centre's bearing, is the mean of the two
-/// edges: variance (r·s)²/24. Without it, detections from three to seven
-/// beams had 0.3–2.8 % of their centre errors beyond the 99.9 % chi-square
-/// quantile, nearly all across the beam, and good reflectors were rejected
-/// as inconsistent (5 of 400 stops within tolerance, tests/random_sites.rs,
-/// 0.25° lidar); with it, none of 5600 detections.
-fn beam_quantization(d: &Detection, spacing_rad: f64) -> Matrix2<f64> {
-    across_beam(d, (d.center.coords.norm() * spacing_rad).powi(2) / 24.0)
 }
 
 /// `var` across the detection's beam (m²), as a covariance.
@@ -105,15 +91,14 @@ impl ReflectorStage {
     ) -> Self {
         let diameter = nominal_diameter(reflectors).unwrap_or(DEFAULT_DIAMETER_M);
         let detections = extract_reflectors(scan, &ExtractParams::from_lidar(lidar, diameter));
-        let spacing = lidar.angular_resolution_deg.to_radians();
         let wraps = lidar.fov_deg >= 360.0 - 1e-6;
         let centre_extra = (detections.iter())
             .map(|d| {
-                let mut extra = beam_quantization(d, spacing);
                 if edge_occluded(scan, d, diameter, wraps) {
-                    extra += partial_view(d, diameter);
+                    partial_view(d, diameter)
+                } else {
+                    Matrix2::zeros()
                 }
-                extra
             })
             .collect();
         let params = LocalizeParams {

@@ -35,7 +35,7 @@ pub struct LocalizeParams {
     pub global: GlobalParams,
     /// Covariance added to each detection's centre (by detection index;
     /// missing: none) in the pose fit and its consistency check, for what the
-    /// centre fit leaves out (the beam quantization, a partly hidden column).
+    /// centre fit leaves out (a partly hidden column).
     /// The association gates keep the centre fit's own covariance.
     pub centre_extra: Vec<Matrix2<f64>>,
 }

@@ -195,8 +195,7 @@ pub struct PredictedStation {
 
 /// The mapping's accuracy predicted before any scan: the same adjustment on
 /// the noise-free sightings the stations will make, with the covariances
-/// their Fisher information gives (and the beam quantization the reflector
-/// stage adds across the beam). Its σ and statuses are what
+/// their Fisher information gives. Its σ and statuses are what
 /// [`map_reflectors`] should deliver; the positions are the priors.
 pub fn predict_map(
     project: &Project,
@@ -204,7 +203,6 @@ pub fn predict_map(
     params: &MapParams,
 ) -> ReflectorMap {
     let priors = reflector_priors(project, params);
-    let spacing = project.lidar.angular_resolution_deg.to_radians();
     let mut inputs = Vec::with_capacity(stations.len());
     let mut uses = Vec::with_capacity(stations.len());
     for (st, task) in stations.iter().zip(&project.tasks) {
@@ -218,14 +216,10 @@ pub fn predict_map(
         let sightings = (st.centres.iter())
             .filter_map(|&(j, info)| {
                 let m = st.planned.inverse_transform_point(&priors.get(j)?.center);
-                let r = m.coords.norm();
-                let across = nalgebra::Vector2::new(-m.y, m.x) / r.max(1e-9);
-                // arti_ref::beam_quantization: (r·s)²/24 across the beam.
-                let quantization = across * across.transpose() * (r * spacing).powi(2) / 24.0;
                 Some(Sighting {
                     reflector: j,
                     center: m,
-                    covariance: info.try_inverse()? + quantization,
+                    covariance: info.try_inverse()?,
                 })
             })
             .collect();
