@@ -388,12 +388,9 @@ fn barcelona_pavilion() {
         stations: 6,
         seeds: 3,
         seed: 19_01,
-        // Measured: median 0.274 mm, p95 0.651 mm, worst 0.927 mm; 17/18 OK.
-        bounds: (0.6, 1.3, 1.9),
-        // s4 seed 0 is DEGRADED: the outer face 16F (x = 0) of the 160 mm west
-        // wall is left out as 50 mm off the drawing, although the simulated
-        // walls stand exactly as drawn (a false alarm, reported on issue 19).
-        max_not_ok: 1,
+        // Measured: median 0.274 mm, p95 0.957 mm, worst 1.120 mm; 18/18 OK.
+        bounds: (0.6, 1.9, 2.3),
+        max_not_ok: 0,
     });
 }
 

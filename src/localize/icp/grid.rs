@@ -89,6 +89,9 @@ pub struct SegmentGrid {
     hot: Vec<HotSegment>,
     /// The closed outlines the faces belong to ([`ModelSegment::outline`]).
     outlines: Vec<Vec<Point>>,
+    /// Per segment, the thin faces that hide it from a lidar on their far
+    /// side ([`Self::with_screens`]); empty when none.
+    screens: Vec<Vec<u32>>,
 }
 
 /// The per-query data of a segment: start, direction, 1/|d|² and unit normal.
@@ -127,6 +130,31 @@ impl SegmentGrid {
     pub fn with_outlines(mut self, outlines: Vec<Vec<Point>>) -> SegmentGrid {
         self.outlines = outlines;
         self
+    }
+
+    /// This grid with, per segment, the faces that screen it (indices into
+    /// [`segments`](Self::segments)): parallel faces in front of it that
+    /// cover its length, such as the near face of a wall drawn as two LINEs.
+    /// From beyond such a face the segment cannot be seen ([`Self::hidden`]).
+    pub fn with_screens(mut self, screens: Vec<Vec<u32>>) -> SegmentGrid {
+        self.screens = screens;
+        self
+    }
+
+    /// True when segment `k` is hidden from `sensor` by one of its screens
+    /// ([`Self::with_screens`]): the sensor stands on the screen's far side
+    /// from `k`.
+    #[inline]
+    pub fn hidden(&self, k: usize, sensor: &Point) -> bool {
+        let Some(screens) = self.screens.get(k) else {
+            return false;
+        };
+        let behind = self.segments[k].segment.a;
+        screens.iter().any(|&s| {
+            let screen = &self.segments[s as usize];
+            let side = |p: &Point| screen.normal.dot(&(p - screen.segment.a));
+            side(sensor) * side(&behind) < 0.0
+        })
     }
 
     /// The closed outlines the faces belong to.
@@ -211,6 +239,7 @@ impl SegmentGrid {
         SegmentGrid {
             hot,
             outlines: Vec::new(),
+            screens: Vec::new(),
             segments,
             origin,
             inv_cell: 1.0 / cell,

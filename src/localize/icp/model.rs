@@ -122,8 +122,11 @@ impl WallModel {
             }
         }
         drop_shared_faces(&mut segs);
+        let screens = thin_face_screens(&segs, gate_m);
         WallModel {
-            grid: SegmentGrid::from_segments(segs, gate_m, 0.05).with_outlines(outlines),
+            grid: SegmentGrid::from_segments(segs, gate_m, 0.05)
+                .with_outlines(outlines)
+                .with_screens(screens),
             owners,
         }
     }
@@ -429,4 +432,54 @@ fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
         k += 1;
         !hidden[k - 1]
     });
+}
+
+/// Per face, the thin faces that screen it (see [`SegmentGrid::with_screens`]):
+/// a wall drawn as two LINEs is two thin faces, seen from both sides, but
+/// from the room only the near one is seen; the far one lies behind it. Kept
+/// in the match, the far face takes the near face's returns wherever a prior
+/// off in heading puts them nearer to it: at 10 m, 0.5° moves a return
+/// 87 mm, half of a 160 mm wall, and the fit then settles there and reports
+/// the far face off the drawing.
+///
+/// A thin face screens another when they are parallel, `max_gap` or less
+/// apart, and its extent covers the other's but for the gap at each end (where a
+/// cross wall closes the corner).
+fn thin_face_screens(segs: &[ModelSegment], max_gap: f64) -> Vec<Vec<u32>> {
+    const PARALLEL_COS: f64 = 0.999;
+    const TOUCH_M: f64 = 0.002;
+    let mut screens = vec![Vec::new(); segs.len()];
+    for (j, hidden) in segs.iter().enumerate() {
+        if hidden.outward.is_some() {
+            continue;
+        }
+        for (k, screen) in segs.iter().enumerate() {
+            if k == j
+                || screen.outward.is_some()
+                || screen.normal.dot(&hidden.normal).abs() < PARALLEL_COS
+            {
+                continue;
+            }
+            let (a, b) = (screen.segment.a, screen.segment.b);
+            let gap = |p: &Point| screen.normal.dot(&(p - a));
+            let (ga, gb) = (gap(&hidden.segment.a), gap(&hidden.segment.b));
+            let g = 0.5 * (ga + gb);
+            if (ga - gb).abs() > TOUCH_M || !(TOUCH_M..=max_gap).contains(&g.abs()) {
+                continue;
+            }
+            // Along the screen, from a (0) to b (its length).
+            let dir = b - a;
+            let len = dir.norm();
+            let along = |p: &Point| (p - a).dot(&dir) / len;
+            let (lo, hi) = {
+                let (u, v) = (along(&hidden.segment.a), along(&hidden.segment.b));
+                (u.min(v), u.max(v))
+            };
+            let slack = g.abs() + TOUCH_M;
+            if lo >= -slack && hi <= len + slack {
+                screens[j].push(k as u32);
+            }
+        }
+    }
+    screens
 }

@@ -846,12 +846,13 @@ fn collect_matches(
     // pass, not once per point and candidate.
     let enclosing = grid.enclosing(&sensor);
     facing.clear();
-    facing.extend(grid.segments().iter().map(|seg| {
+    facing.extend(grid.segments().iter().enumerate().map(|(k, seg)| {
         let side = sensor - seg.segment.a;
-        match seg.front(&enclosing) {
+        let front = match seg.front(&enclosing) {
             Some(o) => o.dot(&side) > 1e-9,
             None => seg.normal.dot(&side).abs() > 1e-9,
-        }
+        };
+        front && !grid.hidden(k, &sensor)
     }));
     for sp in scan.iter().step_by(stride) {
         let rp = rot(sp.p);
