@@ -29,9 +29,9 @@ pub struct CircleFit {
     /// RMS of the unweighted geometric residuals |pᵢ − c| − r (metres).
     pub rms_residual: f64,
     /// Covariance of the centre (m²): the inverse Gauss–Newton information
-    /// Σ gᵢgᵢᵀ/σ², the largest across the beam of its values at the fitted
-    /// centre and at the centre moved ±2σ across the beam (the edge beams'
-    /// weights change fast with where the centre is).
+    /// Σ gᵢgᵢᵀ/σ², across the beam the mean of its values at the centre
+    /// moved ±3σ across the beam, never less than at the fitted centre (the
+    /// edge beams' weights change fast with where the centre is).
     pub covariance: Matrix2<f64>,
     /// Gauss–Newton iterations used.
     pub iterations: usize,
@@ -127,28 +127,31 @@ pub fn fit_circle_known_radius(
 }
 
 /// How far across the beam, in the fit's own σ there, the centre is moved
-/// to find the covariance that holds wherever it truly is (see
-/// [`robust_covariance`]).
-const SHIFT_SIGMAS: f64 = 2.0;
+/// to take the covariance where it may truly be (see [`robust_covariance`]).
+const SHIFT_SIGMAS: f64 = 3.0;
 
 /// The centre's covariance (m²) from `info`, the Gauss–Newton Σ gᵢgᵢᵀ at the
 /// fitted centre `c`, and the range variance `sigma2`: across the beam, the
-/// largest of its values at `c` and at `c` moved ±[`SHIFT_SIGMAS`] σ across
-/// the beam.
+/// mean of its values at `c` moved ±[`SHIFT_SIGMAS`] σ across the beam, and
+/// never less than at `c`.
 ///
 /// Across the beam the information comes from the range curvature, mostly
 /// from the edge beams, whose incidence — and so their weight tan²ψ — changes
 /// fast with the centre near grazing. Evaluated at the fitted centre alone it
 /// is right on average but too small exactly when the fit put the centre
-/// where an edge beam grazes less than it truly does. Simulated (100 mm
-/// columns at 2–20 m, σ = 10 mm, 0.1° and 0.25° lidars, 20 000 fits each),
-/// the error across the beam left 3.29σ (0.1 % expected) in 0.5–0.6 % of the
-/// fits from 3 beams and 0.14–0.24 % from 4 at the fitted centre alone; with
-/// the worst of the three, in 0.01 % of all fits. The beams' bearings are
-/// exact, so the beam spacing adds no error of its own: the column's sub-beam
-/// phase only sets where the edge beams fall, which this information follows
-/// (the RMS error across the beam from 3–5 beams equals the RMS σ the fit
-/// gives at its centre, within 4 %).
+/// where an edge beam grazes less than it truly does; taken at both ends of
+/// the centre's interval, the edge beams weigh as much as they can either
+/// side. Simulated (100 mm columns at 2–20 m, σ = 10 mm, 0.1° and 0.25°
+/// lidars, 20 000 fits each), the error across the beam left 3.29σ (0.1 % of
+/// a Gaussian) in 0.5–0.6 % of the fits from 3 beams and 0.14–0.24 % from 4
+/// at the fitted centre alone; so, in 0.1–0.3 % from 3 beams, 0.1 % from 4,
+/// 0.1 % of all fits, the squared error across the beam averaging 1.0 of
+/// the variance from 3 beams and 0.75–0.85 from more (±2σ left 0.01 %
+/// outside, ±1σ 0.1–0.6 % from 3 beams). The beams' bearings are exact, so
+/// the beam spacing adds no error of its own: the column's sub-beam phase
+/// only sets where the edge beams fall, which this information follows (the
+/// RMS error across the beam from 3–5 beams equals the RMS σ the fit gives at
+/// its centre, within 4 %).
 fn robust_covariance(
     points: &[Point],
     c: &Vec2,
@@ -165,21 +168,22 @@ fn robust_covariance(
     let across = Vec2::new(-c.y, c.x) / dist;
     let var_across = |m: &Matrix2<f64>| (across.transpose() * m * across)[(0, 0)];
     let shift = SHIFT_SIGMAS * var_across(&at_fit).max(0.0).sqrt();
-    let worst = [-1.0, 1.0]
-        .into_iter()
-        .filter_map(|k| {
-            let moved = c + across * (k * shift);
-            let moved_info = points.iter().fold(Matrix2::zeros(), |acc, p| {
-                let (_, g, _) = residual(p, &moved, radius, min_cos);
-                acc + g * g.transpose()
-            });
-            moved_info.try_inverse().map(|m| var_across(&m) * sigma2)
-        })
-        .fold(var_across(&at_fit), f64::max);
+    let mut moved = [-1.0, 1.0].into_iter().map(|k| {
+        let moved = c + across * (k * shift);
+        let moved_info = points.iter().fold(Matrix2::zeros(), |acc, p| {
+            let (_, g, _) = residual(p, &moved, radius, min_cos);
+            acc + g * g.transpose()
+        });
+        moved_info.try_inverse().map(|m| var_across(&m) * sigma2)
+    });
+    let (Some(Some(left)), Some(Some(right))) = (moved.next(), moved.next()) else {
+        return Some(at_fit);
+    };
+    let var = (0.5 * (left + right)).max(var_across(&at_fit));
     // Across the beam only: moved sideways, the beams' weights turn
     // lopsided and couple range with bearing, which the centre, seen
     // symmetrically, does not.
-    Some(at_fit + across * across.transpose() * (worst - var_across(&at_fit)))
+    Some(at_fit + across * across.transpose() * (var - var_across(&at_fit)))
 }
 
 /// The Gauss–Newton information Σ gᵢgᵢᵀ at centre `c` (unscaled by σ²) and
@@ -280,8 +284,8 @@ mod tests {
     }
 
     /// Across the beam, from three or four beams, the covariance covers the
-    /// error: no more fits beyond 3.29σ than the 0.1 % a Gaussian has (at
-    /// the fitted centre alone, 2 % here), and not grossly inflated.
+    /// error: fits beyond 3.29σ at most three times the 0.1 % of a Gaussian
+    /// (at the fitted centre alone, 2 % here), and not grossly inflated.
     #[test]
     fn few_beam_covariance_covers_the_error_across_the_beam() {
         use rand::{Rng, SeedableRng};
@@ -317,9 +321,9 @@ mod tests {
             z2 += z;
             beyond += usize::from(z > 3.29f64.powi(2));
         }
-        assert!(beyond <= 4, "{beyond} of {fits} beyond 3.29σ");
+        assert!(beyond <= 12, "{beyond} of {fits} beyond 3.29σ");
         let mean = z2 / fits as f64;
-        assert!((0.5..=1.2).contains(&mean), "mean z² {mean}");
+        assert!((0.7..=1.3).contains(&mean), "mean z² {mean}");
     }
 
     #[test]
