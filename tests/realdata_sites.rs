@@ -388,8 +388,8 @@ fn barcelona_pavilion() {
         stations: 6,
         seeds: 3,
         seed: 19_01,
-        // Measured: median 0.274 mm, p95 0.957 mm, worst 1.120 mm; 18/18 OK.
-        bounds: (0.6, 1.9, 2.3),
+        // Measured: median 0.274 mm, p95 0.650 mm, worst 0.973 mm; 18/18 OK.
+        bounds: (0.6, 1.3, 1.9),
         max_not_ok: 0,
     });
 }
@@ -410,7 +410,7 @@ fn bjnortier_house_with_xref_wall_layers() {
         stations: 6,
         seeds: 3,
         seed: 19_02,
-        // Measured: median 0.266 mm, p95 0.773 mm, worst 0.798 mm; 18/18 OK.
+        // Measured: median 0.283 mm, p95 0.701 mm, worst 0.778 mm; 18/18 OK.
         bounds: (0.6, 1.4, 1.6),
         max_not_ok: 0,
     });
@@ -429,7 +429,7 @@ fn bicocca_university_building() {
         stations: 6,
         seeds: 3,
         seed: 19_03,
-        // Measured: median 0.435 mm, p95 0.764 mm, worst 0.897 mm; 18/18 OK.
+        // Measured: median 0.430 mm, p95 0.764 mm, worst 0.897 mm; 18/18 OK.
         bounds: (0.9, 1.5, 1.8),
         max_not_ok: 0,
     });
@@ -448,7 +448,7 @@ fn tuebingen_sand_building() {
         stations: 6,
         seeds: 3,
         seed: 19_04,
-        // Measured: median 0.266 mm, p95 0.637 mm, worst 0.765 mm; 18/18 OK.
+        // Measured: median 0.258 mm, p95 0.637 mm, worst 0.778 mm; 18/18 OK.
         bounds: (0.5, 1.3, 1.6),
         max_not_ok: 0,
     });

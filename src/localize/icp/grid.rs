@@ -135,25 +135,33 @@ impl SegmentGrid {
     /// This grid with, per segment, the faces that screen it (indices into
     /// [`segments`](Self::segments)): parallel faces in front of it that
     /// cover its length, such as the near face of a wall drawn as two LINEs.
-    /// From beyond such a face the segment cannot be seen ([`Self::hidden`]).
+    /// Through such a face the segment cannot be seen ([`Self::screened`]).
     pub fn with_screens(mut self, screens: Vec<Vec<u32>>) -> SegmentGrid {
         self.screens = screens;
         self
     }
 
-    /// True when segment `k` is hidden from `sensor` by one of its screens
-    /// ([`Self::with_screens`]): the sensor stands on the screen's far side
-    /// from `k`.
+    /// True when a return at `p` cannot come from segment `k`: the beam from
+    /// `sensor` to `p` crosses one of `k`'s screens ([`Self::with_screens`])
+    /// within its extent before reaching `p`. A beam that passes a screen's
+    /// end (an open wall end, a door jamb) still reaches `k`.
     #[inline]
-    pub fn hidden(&self, k: usize, sensor: &Point) -> bool {
+    pub fn screened(&self, k: usize, sensor: &Point, p: &Point) -> bool {
         let Some(screens) = self.screens.get(k) else {
             return false;
         };
-        let behind = self.segments[k].segment.a;
         screens.iter().any(|&s| {
             let screen = &self.segments[s as usize];
-            let side = |p: &Point| screen.normal.dot(&(p - screen.segment.a));
-            side(sensor) * side(&behind) < 0.0
+            let (a, d) = (screen.segment.a, screen.segment.b - screen.segment.a);
+            let (ds, dp) = (
+                screen.normal.dot(&(sensor - a)),
+                screen.normal.dot(&(p - a)),
+            );
+            if ds * dp >= 0.0 {
+                return false;
+            }
+            let cross = sensor + (p - sensor) * (ds / (ds - dp));
+            (0.0..=1.0).contains(&((cross - a).dot(&d) / d.norm_squared()))
         })
     }
 

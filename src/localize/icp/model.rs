@@ -436,11 +436,12 @@ fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
 
 /// Per face, the thin faces that screen it (see [`SegmentGrid::with_screens`]):
 /// a wall drawn as two LINEs is two thin faces, seen from both sides, but
-/// from the room only the near one is seen; the far one lies behind it. Kept
-/// in the match, the far face takes the near face's returns wherever a prior
+/// from the room only the near one is seen; the far one lies behind it. Open
+/// to the match, the far face takes the near face's returns wherever a prior
 /// off in heading puts them nearer to it: at 10 m, 0.5° moves a return
 /// 87 mm, half of a 160 mm wall, and the fit then settles there and reports
-/// the far face off the drawing.
+/// the far face off the drawing. A beam that passes the near face's end (an
+/// open wall end) still reaches the far face.
 ///
 /// A thin face screens another when they are parallel, `max_gap` or less
 /// apart, and its extent covers the other's but for the gap at each end (where a

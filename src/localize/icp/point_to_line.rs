@@ -846,13 +846,12 @@ fn collect_matches(
     // pass, not once per point and candidate.
     let enclosing = grid.enclosing(&sensor);
     facing.clear();
-    facing.extend(grid.segments().iter().enumerate().map(|(k, seg)| {
+    facing.extend(grid.segments().iter().map(|seg| {
         let side = sensor - seg.segment.a;
-        let front = match seg.front(&enclosing) {
+        match seg.front(&enclosing) {
             Some(o) => o.dot(&side) > 1e-9,
             None => seg.normal.dot(&side).abs() > 1e-9,
-        };
-        front && !grid.hidden(k, &sensor)
+        }
     }));
     for sp in scan.iter().step_by(stride) {
         let rp = rot(sp.p);
@@ -861,11 +860,15 @@ fn collect_matches(
         let tangent = rot(sp.tangent);
         let limit2 = sp.tangent_limit2;
         let accept = |k: usize| {
-            // The face must be seen from the sensor side, not grazing, and run
-            // along the local scan line.
+            // The face must be seen from the sensor side, not grazing, run
+            // along the local scan line, and not lie behind a face the beam
+            // crosses first.
             let n = grid.hot(k).normal;
             let along = n.dot(&tangent);
-            facing[k] && n.dot(&beam).abs() >= min_cos && along * along <= limit2
+            facing[k]
+                && n.dot(&beam).abs() >= min_cos
+                && along * along <= limit2
+                && !grid.screened(k, &sensor, &w)
         };
         lookups.0 += 1;
         let Some((k, d2)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
