@@ -449,38 +449,83 @@ fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
 fn thin_face_screens(segs: &[ModelSegment], max_gap: f64) -> Vec<Vec<u32>> {
     const PARALLEL_COS: f64 = 0.999;
     const TOUCH_M: f64 = 0.002;
+    // A screen passes within `max_gap` of the middle of the face it screens:
+    // each thin face is listed in the cells it runs through, and a face
+    // looks for its screens in the 3 × 3 cells around its middle (cells of
+    // at least 4 gaps: a sample every half cell is within a gap and a
+    // quarter cell of any point of the face). Linear in the faces, not
+    // quadratic: a large drawing has thousands.
+    let cell = (4.0 * max_gap).max(1.0);
+    let key = |p: &Point| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>> =
+        std::collections::HashMap::new();
+    for (k, seg) in segs.iter().enumerate() {
+        if seg.outward.is_some() {
+            continue;
+        }
+        let (a, b) = (seg.segment.a, seg.segment.b);
+        let steps = ((b - a).norm() / (0.5 * cell)).ceil().max(1.0) as usize;
+        let mut last = None;
+        for i in 0..=steps {
+            let c = key(&(a + (b - a) * (i as f64 / steps as f64)));
+            if last != Some(c) {
+                let list = cells.entry(c).or_default();
+                if list.last() != Some(&(k as u32)) {
+                    list.push(k as u32);
+                }
+                last = Some(c);
+            }
+        }
+    }
     let mut screens = vec![Vec::new(); segs.len()];
+    let mut seen = vec![usize::MAX; segs.len()];
     for (j, hidden) in segs.iter().enumerate() {
         if hidden.outward.is_some() {
             continue;
         }
-        for (k, screen) in segs.iter().enumerate() {
-            if k == j
-                || screen.outward.is_some()
-                || screen.normal.dot(&hidden.normal).abs() < PARALLEL_COS
-            {
-                continue;
-            }
-            let (a, b) = (screen.segment.a, screen.segment.b);
-            let gap = |p: &Point| screen.normal.dot(&(p - a));
-            let (ga, gb) = (gap(&hidden.segment.a), gap(&hidden.segment.b));
-            let g = 0.5 * (ga + gb);
-            if (ga - gb).abs() > TOUCH_M || !(TOUCH_M..=max_gap).contains(&g.abs()) {
-                continue;
-            }
-            // Along the screen, from a (0) to b (its length).
-            let dir = b - a;
-            let len = dir.norm();
-            let along = |p: &Point| (p - a).dot(&dir) / len;
-            let (lo, hi) = {
-                let (u, v) = (along(&hidden.segment.a), along(&hidden.segment.b));
-                (u.min(v), u.max(v))
-            };
-            let slack = g.abs() + TOUCH_M;
-            if lo >= -slack && hi <= len + slack {
-                screens[j].push(k as u32);
+        let (cx, cy) = key(&nalgebra::center(&hidden.segment.a, &hidden.segment.b));
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for &k in cells.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                    let k = k as usize;
+                    if k == j || seen[k] == j {
+                        continue;
+                    }
+                    seen[k] = j;
+                    if screens_face(&segs[k], hidden, max_gap, PARALLEL_COS, TOUCH_M) {
+                        screens[j].push(k as u32);
+                    }
+                }
             }
         }
     }
     screens
+}
+
+/// True when the thin face `screen` screens `hidden` (see
+/// [`thin_face_screens`]).
+fn screens_face(
+    screen: &ModelSegment,
+    hidden: &ModelSegment,
+    max_gap: f64,
+    parallel_cos: f64,
+    touch: f64,
+) -> bool {
+    if screen.normal.dot(&hidden.normal).abs() < parallel_cos {
+        return false;
+    }
+    let (a, b) = (screen.segment.a, screen.segment.b);
+    let gap = |p: &Point| screen.normal.dot(&(p - a));
+    let (ga, gb) = (gap(&hidden.segment.a), gap(&hidden.segment.b));
+    let g = 0.5 * (ga + gb);
+    if (ga - gb).abs() > touch || !(touch..=max_gap).contains(&g.abs()) {
+        return false;
+    }
+    // Along the screen, from a (0) to b (its length).
+    let dir = b - a;
+    let len = dir.norm();
+    let along = |p: &Point| (p - a).dot(&dir) / len;
+    let (u, v) = (along(&hidden.segment.a), along(&hidden.segment.b));
+    let slack = g.abs() + touch;
+    u.min(v) >= -slack && u.max(v) <= len + slack
 }
