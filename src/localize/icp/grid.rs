@@ -89,6 +89,9 @@ pub struct SegmentGrid {
     hot: Vec<HotSegment>,
     /// The closed outlines the faces belong to ([`ModelSegment::outline`]).
     outlines: Vec<Vec<Point>>,
+    /// Per segment, the thin faces that hide it from a lidar on their far
+    /// side ([`Self::with_screens`]); empty when none.
+    screens: Vec<Vec<u32>>,
 }
 
 /// The per-query data of a segment: start, direction, 1/|d|² and unit normal.
@@ -127,6 +130,39 @@ impl SegmentGrid {
     pub fn with_outlines(mut self, outlines: Vec<Vec<Point>>) -> SegmentGrid {
         self.outlines = outlines;
         self
+    }
+
+    /// This grid with, per segment, the faces that screen it (indices into
+    /// [`segments`](Self::segments)): parallel faces in front of it that
+    /// cover its length, such as the near face of a wall drawn as two LINEs.
+    /// Through such a face the segment cannot be seen ([`Self::screened`]).
+    pub fn with_screens(mut self, screens: Vec<Vec<u32>>) -> SegmentGrid {
+        self.screens = screens;
+        self
+    }
+
+    /// True when a return at `p` cannot come from segment `k`: the beam from
+    /// `sensor` to `p` crosses one of `k`'s screens ([`Self::with_screens`])
+    /// within its extent before reaching `p`. A beam that passes a screen's
+    /// end (an open wall end, a door jamb) still reaches `k`.
+    #[inline]
+    pub fn screened(&self, k: usize, sensor: &Point, p: &Point) -> bool {
+        let Some(screens) = self.screens.get(k) else {
+            return false;
+        };
+        screens.iter().any(|&s| {
+            let screen = &self.segments[s as usize];
+            let (a, d) = (screen.segment.a, screen.segment.b - screen.segment.a);
+            let (ds, dp) = (
+                screen.normal.dot(&(sensor - a)),
+                screen.normal.dot(&(p - a)),
+            );
+            if ds * dp >= 0.0 {
+                return false;
+            }
+            let cross = sensor + (p - sensor) * (ds / (ds - dp));
+            (0.0..=1.0).contains(&((cross - a).dot(&d) / d.norm_squared()))
+        })
     }
 
     /// The closed outlines the faces belong to.
@@ -211,6 +247,7 @@ impl SegmentGrid {
         SegmentGrid {
             hot,
             outlines: Vec::new(),
+            screens: Vec::new(),
             segments,
             origin,
             inv_cell: 1.0 / cell,

@@ -122,8 +122,11 @@ impl WallModel {
             }
         }
         drop_shared_faces(&mut segs);
+        let screens = thin_face_screens(&segs, gate_m);
         WallModel {
-            grid: SegmentGrid::from_segments(segs, gate_m, 0.05).with_outlines(outlines),
+            grid: SegmentGrid::from_segments(segs, gate_m, 0.05)
+                .with_outlines(outlines)
+                .with_screens(screens),
             owners,
         }
     }
@@ -429,4 +432,100 @@ fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
         k += 1;
         !hidden[k - 1]
     });
+}
+
+/// Per face, the thin faces that screen it (see [`SegmentGrid::with_screens`]):
+/// a wall drawn as two LINEs is two thin faces, seen from both sides, but
+/// from the room only the near one is seen; the far one lies behind it. Open
+/// to the match, the far face takes the near face's returns wherever a prior
+/// off in heading puts them nearer to it: at 10 m, 0.5° moves a return
+/// 87 mm, half of a 160 mm wall, and the fit then settles there and reports
+/// the far face off the drawing. A beam that passes the near face's end (an
+/// open wall end) still reaches the far face.
+///
+/// A thin face screens another when they are parallel, `max_gap` or less
+/// apart, and its extent covers the other's but for the gap at each end (where a
+/// cross wall closes the corner).
+fn thin_face_screens(segs: &[ModelSegment], max_gap: f64) -> Vec<Vec<u32>> {
+    const PARALLEL_COS: f64 = 0.999;
+    const TOUCH_M: f64 = 0.002;
+    // A screen passes within `max_gap` of the middle of the face it screens:
+    // each thin face is listed in the cells it runs through, and a face
+    // looks for its screens in the 3 × 3 cells around its middle (cells of
+    // at least 4 gaps: a sample every half cell is within a gap and a
+    // quarter cell of any point of the face). Linear in the faces, not
+    // quadratic: a large drawing has thousands.
+    let cell = (4.0 * max_gap).max(1.0);
+    let key = |p: &Point| ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64);
+    let mut cells: std::collections::HashMap<(i64, i64), Vec<u32>> =
+        std::collections::HashMap::new();
+    for (k, seg) in segs.iter().enumerate() {
+        if seg.outward.is_some() {
+            continue;
+        }
+        let (a, b) = (seg.segment.a, seg.segment.b);
+        let steps = ((b - a).norm() / (0.5 * cell)).ceil().max(1.0) as usize;
+        let mut last = None;
+        for i in 0..=steps {
+            let c = key(&(a + (b - a) * (i as f64 / steps as f64)));
+            if last != Some(c) {
+                let list = cells.entry(c).or_default();
+                if list.last() != Some(&(k as u32)) {
+                    list.push(k as u32);
+                }
+                last = Some(c);
+            }
+        }
+    }
+    let mut screens = vec![Vec::new(); segs.len()];
+    let mut seen = vec![usize::MAX; segs.len()];
+    for (j, hidden) in segs.iter().enumerate() {
+        if hidden.outward.is_some() {
+            continue;
+        }
+        let (cx, cy) = key(&nalgebra::center(&hidden.segment.a, &hidden.segment.b));
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for &k in cells.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                    let k = k as usize;
+                    if k == j || seen[k] == j {
+                        continue;
+                    }
+                    seen[k] = j;
+                    if screens_face(&segs[k], hidden, max_gap, PARALLEL_COS, TOUCH_M) {
+                        screens[j].push(k as u32);
+                    }
+                }
+            }
+        }
+    }
+    screens
+}
+
+/// True when the thin face `screen` screens `hidden` (see
+/// [`thin_face_screens`]).
+fn screens_face(
+    screen: &ModelSegment,
+    hidden: &ModelSegment,
+    max_gap: f64,
+    parallel_cos: f64,
+    touch: f64,
+) -> bool {
+    if screen.normal.dot(&hidden.normal).abs() < parallel_cos {
+        return false;
+    }
+    let (a, b) = (screen.segment.a, screen.segment.b);
+    let gap = |p: &Point| screen.normal.dot(&(p - a));
+    let (ga, gb) = (gap(&hidden.segment.a), gap(&hidden.segment.b));
+    let g = 0.5 * (ga + gb);
+    if (ga - gb).abs() > touch || !(touch..=max_gap).contains(&g.abs()) {
+        return false;
+    }
+    // Along the screen, from a (0) to b (its length).
+    let dir = b - a;
+    let len = dir.norm();
+    let along = |p: &Point| (p - a).dot(&dir) / len;
+    let (u, v) = (along(&hidden.segment.a), along(&hidden.segment.b));
+    let slack = g.abs() + touch;
+    u.min(v) >= -slack && u.max(v) <= len + slack
 }
