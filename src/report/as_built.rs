@@ -35,8 +35,13 @@ pub struct AsBuiltReport<'a> {
 /// shift, rotation about its centre), each long face moved out by half the
 /// thickness change.
 pub fn as_built_outline(g: &Geometry, w: &AsBuiltWall) -> Vec<Point> {
+    outline_at(g, &w.estimate.mean)
+}
+
+/// The outline of `g` moved by the offset `m` (normal shift, along shift,
+/// rotation, thickness change; see [`as_built_outline`]).
+pub fn outline_at(g: &Geometry, m: &[f64; 4]) -> Vec<Point> {
     let f = WallFrame::of(g);
-    let m = &w.estimate.mean;
     let shift = f.normal * m[0] + f.axis * m[1];
     let t: Pose = pose(shift.x, shift.y, 0.0)
         * Pose::translation(f.centre.x, f.centre.y)
@@ -253,7 +258,7 @@ fn unmoved(id: &str) -> AsBuiltWall {
 }
 
 /// The drawn outline of wall or fixed structure `id`.
-fn geometry_of<'p>(project: &'p Project, id: &str) -> Option<&'p Geometry> {
+pub(super) fn geometry_of<'p>(project: &'p Project, id: &str) -> Option<&'p Geometry> {
     (project.plan.walls.iter().map(|w| (&w.id, &w.geometry)))
         .chain(project.plan.fixed.iter().map(|f| (&f.id, &f.geometry)))
         .find(|(wid, _)| wid.as_str() == id)

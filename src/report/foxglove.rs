@@ -7,7 +7,7 @@
 //!
 //! | topic | schema | messages |
 //! |---|---|---|
-//! | `/drawing` | `foxglove.SceneUpdate` | one per station (the build state while the robot localizes there) and one after the last (everything built) |
+//! | `/drawing` | `foxglove.SceneUpdate` | one per station (the build state while the robot localizes there, and the walls it measured at their measured pose: `walls/measured`) and one after the last (everything built, and every wall as built: `walls/as-built` within tolerance, `walls/as-built-beyond` beyond) |
 //! | `/scan` | `foxglove.LaserScan` (frame `laser`) | one per station whose scan the source gives again |
 //! | `/tf` | `foxglove.FrameTransforms` | one per station: `map → base_link` (the estimate; the planned pose when LOST) and `base_link → laser` (`[lidar] mount`) |
 //! | `/pose` | `foxglove.PoseInFrame` (frame `map`) | one per station with an estimate |
@@ -58,6 +58,10 @@ const BUILDING: Color = rgb(0.17, 0.63, 0.17);
 const NOT_YET: Color = rgb(0.73, 0.73, 0.73);
 const OFF_PLAN: Color = rgb(1.0, 0.5, 0.05);
 const FIXED: Color = rgb(0.33, 0.33, 0.33);
+/// A wall at its measured pose (within tolerance) ...
+const AS_BUILT: Color = rgb(0.1, 0.56, 0.23);
+/// ... and beyond it.
+const AS_BUILT_BEYOND: Color = rgb(0.84, 0.15, 0.16);
 const USED: Color = rgb(0.1, 0.1, 0.1);
 const PREDICTED: Color = rgb(0.45, 0.45, 0.9);
 const HIDDEN: Color = rgb(0.85, 0.85, 0.95);
@@ -146,7 +150,7 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
 
         let excluded: BTreeSet<&str> = r.walls_excluded.iter().map(|e| e.id.as_str()).collect();
         ch.drawing
-            .log_with_time(&drawing(project, r.index, Some(r), &excluded, ts), ts);
+            .log_with_time(&drawing(project, r.index, Some(r), &excluded, &[], ts), ts);
         n.drawing += 1;
 
         if let Some(s) = &scan {
@@ -175,8 +179,15 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         let t = clock.unwrap_or(0.0) + STATION_PERIOD_S;
         let ts = Timestamp::saturating_from_epoch_secs_f64(t);
         let excluded: BTreeSet<&str> = flagged.iter().map(String::as_str).collect();
-        ch.drawing
-            .log_with_time(&drawing(project, last.index + 1, None, &excluded, ts), ts);
+        let at_end = drawing(
+            project,
+            last.index + 1,
+            None,
+            &excluded,
+            &report.as_built,
+            ts,
+        );
+        ch.drawing.log_with_time(&at_end, ts);
         n.drawing += 1;
     }
     let writer = handle.close()?;
@@ -216,7 +227,7 @@ pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
         let ts = Timestamp::saturating_from_epoch_secs_f64(p.time);
         if step != Some(p.step) {
             step = Some(p.step);
-            let update = drawing(project, p.step, None, &BTreeSet::new(), ts);
+            let update = drawing(project, p.step, None, &BTreeSet::new(), &[], ts);
             ch.drawing.log_with_time(&update, ts);
             n.drawing += 1;
         }
@@ -383,12 +394,14 @@ fn lines_entity(id: &str, points: Vec<Point3>, colour: Color, ts: Timestamp) -> 
 
 /// The drawing while the robot localizes at task `k` (`record` its record;
 /// `None` and `k` = the number of tasks for the finished site): walls by
-/// build state, fixed structures, reflectors, the stations.
+/// build state, fixed structures, reflectors, the stations; the walls
+/// `record` measured, or the walls `as_built`, at their measured pose.
 fn drawing(
     project: &Project,
     k: usize,
     record: Option<&StationRecord>,
     off_plan: &BTreeSet<&str>,
+    as_built: &[crate::verify::AsBuiltWall],
     ts: Timestamp,
 ) -> SceneUpdate {
     let plan = &project.plan;
@@ -428,6 +441,41 @@ fn drawing(
         ts,
     ));
     entities.push(lines_entity("walls/off-plan", off_plan_pts, OFF_PLAN, ts));
+    let outline = |id: &str, m: &[f64; 4], out: &mut Vec<Point3>| {
+        if let Some(g) = super::as_built::geometry_of(project, id) {
+            let closed = matches!(
+                g,
+                Geometry::Polyline { closed: true, .. } | Geometry::Circle { .. }
+            );
+            let points = super::as_built::outline_at(g, m);
+            segments(&Geometry::Polyline { points, closed }, out);
+        }
+    };
+    if let Some(r) = record {
+        let mut measured = Vec::new();
+        for w in &r.walls_measured {
+            outline(&w.id, &w.offset.mean, &mut measured);
+        }
+        entities.push(lines_entity("walls/measured", measured, AS_BUILT, ts));
+    }
+    if !as_built.is_empty() {
+        let (mut within, mut beyond) = (Vec::new(), Vec::new());
+        for w in as_built {
+            let out = if w.within_tolerance {
+                &mut within
+            } else {
+                &mut beyond
+            };
+            outline(&w.id, &w.estimate.mean, out);
+        }
+        entities.push(lines_entity("walls/as-built", within, AS_BUILT, ts));
+        entities.push(lines_entity(
+            "walls/as-built-beyond",
+            beyond,
+            AS_BUILT_BEYOND,
+            ts,
+        ));
+    }
     let mut fixed = Vec::new();
     for f in &plan.fixed {
         segments(&f.geometry, &mut fixed);
