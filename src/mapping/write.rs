@@ -5,8 +5,6 @@
 use super::ReflectorMap;
 use crate::plan::{PlanError, PlanWriter, WriteEntity};
 use crate::sequence::Project;
-use dxf::Drawing;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
 /// The layer the mapped (and surveyed) reflectors are drawn on. It matches
@@ -25,26 +23,8 @@ pub fn write_mapped_dxf(
     map: &ReflectorMap,
     out: &Path,
 ) -> Result<(), PlanError> {
-    let src = &project.plan.path;
-    let fail = |message: String| PlanError::Write {
-        path: out.to_path_buf(),
-        message,
-    };
-    if let (Ok(a), Ok(b)) = (src.canonicalize(), out.canonicalize())
-        && a == b
-    {
-        return Err(fail(format!(
-            "refusing to overwrite the original drawing {}",
-            src.display()
-        )));
-    }
-    let drawing = match catch_unwind(AssertUnwindSafe(|| Drawing::load_file(src))) {
-        Ok(Ok(d)) => d,
-        Ok(Err(e)) => return Err(fail(format!("reading {}: {e}", src.display()))),
-        Err(_) => return Err(fail(format!("the DXF reader crashed on {}", src.display()))),
-    };
+    let mut w = PlanWriter::copy_of(&project.plan.path, project.plan.units, out)?;
     let diameter = crate::landmarks::nominal_diameter(&project.plan.reflectors).unwrap_or(0.06);
-    let mut w = PlanWriter::from_drawing(drawing, project.plan.units);
     // Magenta: apart from the drawn reflectors, whatever colour they have.
     w.add_layer_coloured(MAPPED_LAYER, 6);
     w.define_block(

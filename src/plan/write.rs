@@ -133,6 +133,30 @@ impl PlanWriter {
         }
     }
 
+    /// Continues a copy of the drawing at `src` (its coordinates in `units`)
+    /// that will be saved to `out`; refuses when `out` is `src` itself, so
+    /// the original is never overwritten. The dxf crate's reader panics on
+    /// some headers: that is caught and reported.
+    pub fn copy_of(src: &Path, units: Units, out: &Path) -> Result<PlanWriter, PlanError> {
+        let fail = |message: String| PlanError::Write {
+            path: out.to_path_buf(),
+            message,
+        };
+        if let (Ok(a), Ok(b)) = (src.canonicalize(), out.canonicalize())
+            && a == b
+        {
+            return Err(fail(format!(
+                "refusing to overwrite the original drawing {}",
+                src.display()
+            )));
+        }
+        match catch_unwind(AssertUnwindSafe(|| Drawing::load_file(src))) {
+            Ok(Ok(d)) => Ok(PlanWriter::from_drawing(d, units)),
+            Ok(Err(e)) => Err(fail(format!("reading {}: {e}", src.display()))),
+            Err(_) => Err(fail(format!("the DXF reader crashed on {}", src.display()))),
+        }
+    }
+
     /// The drawing units coordinates are written in.
     pub fn units(&self) -> Units {
         self.units

@@ -7,9 +7,7 @@ use crate::plan::WallFrame;
 use crate::plan::{Geometry, PlanError, PlanWriter};
 use crate::sequence::Project;
 use crate::verify::AsBuiltWall;
-use dxf::Drawing;
 use serde::Serialize;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 
 /// The layer the measured walls are drawn on in `as-built.dxf`.
@@ -94,26 +92,7 @@ pub fn write_as_built_dxf(
     walls: &[AsBuiltWall],
     out: &Path,
 ) -> Result<(), PlanError> {
-    let src = &project.plan.path;
-    let fail = |message: String| PlanError::Write {
-        path: out.to_path_buf(),
-        message,
-    };
-    if let (Ok(a), Ok(b)) = (src.canonicalize(), out.canonicalize())
-        && a == b
-    {
-        return Err(fail(format!(
-            "refusing to overwrite the original drawing {}",
-            src.display()
-        )));
-    }
-    // The dxf crate panics on some headers (notes/rust-stack.md).
-    let drawing = match catch_unwind(AssertUnwindSafe(|| Drawing::load_file(src))) {
-        Ok(Ok(d)) => d,
-        Ok(Err(e)) => return Err(fail(format!("reading {}: {e}", src.display()))),
-        Err(_) => return Err(fail(format!("the DXF reader crashed on {}", src.display()))),
-    };
-    let mut w = PlanWriter::from_drawing(drawing, project.plan.units);
+    let mut w = PlanWriter::copy_of(&project.plan.path, project.plan.units, out)?;
     w.add_layer_coloured(AS_BUILT_LAYER, WITHIN_ACI as u8);
     for wall in walls {
         let Some(g) = geometry_of(project, &wall.id) else {
