@@ -176,7 +176,7 @@ pub fn as_built_svg(project: &Project, walls: &[AsBuiltWall], width_px: f64) -> 
         );
         let pts = match g {
             Geometry::Polyline { points, .. } => points.clone(),
-            Geometry::Circle { .. } => as_built_outline(g, &unmoved(id)),
+            Geometry::Circle { .. } => outline_at(g, &[0.0; 4]),
         };
         s += &poly(&pts, closed, "fill:#eee;stroke:#999;stroke-width:1", id);
     }
@@ -212,28 +212,6 @@ pub fn as_built_svg(project: &Project, walls: &[AsBuiltWall], width_px: f64) -> 
         s += &poly(&as_built_outline(g, &big), closed, &style, &title);
     }
     s + "</svg>\n"
-}
-
-/// A wall with no offset (to outline a drawn circle the same way).
-fn unmoved(id: &str) -> AsBuiltWall {
-    AsBuiltWall {
-        id: id.to_string(),
-        layer: String::new(),
-        kind: String::new(),
-        offset_mm: 0.0,
-        offset_sigma_mm: 0.0,
-        rotation_deg: 0.0,
-        rotation_sigma_deg: 0.0,
-        along_mm: None,
-        along_sigma_mm: None,
-        thickness_mm: None,
-        thickness_sigma_mm: None,
-        normal: [0.0, 1.0],
-        stations: Vec::new(),
-        within_tolerance: true,
-        left_out: false,
-        estimate: crate::localize::walls::joint::OffsetBelief::tolerance(0.0, 0.0),
-    }
 }
 
 /// The drawn outline of wall or fixed structure `id`.

@@ -169,8 +169,6 @@ pub struct JointFit {
     pub degenerate: Vec<Degeneracy>,
     /// Points used.
     pub inliers: usize,
-    /// RMS residual of the points used, metres.
-    pub rms_residual: f64,
     /// The walls in view.
     pub walls: Vec<JointWall>,
     /// The pose part of the data's information (the walls' priors excluded).
@@ -451,7 +449,6 @@ pub fn fit_jointly(
         covariance: Matrix3::zeros(),
         degenerate: Vec::new(),
         inliers: n,
-        rms_residual: abs_rms(normal.chi2, n, problem.sigma2),
         walls,
         h_pp: normal.h_pp,
         scale: (normal.chi2 / (n as f64 - 3.0).max(1.0)).max(1.0),
@@ -459,11 +456,6 @@ pub fn fit_jointly(
     };
     fit.marginalize();
     Some(fit)
-}
-
-/// A rough RMS from the weighted χ² (weights ~ 1/σ²): for reports only.
-fn abs_rms(chi2: f64, n: usize, sigma2: f64) -> f64 {
-    (chi2 * sigma2 / n.max(1) as f64).sqrt()
 }
 
 /// The information of a covariance; a free (huge) direction gets none.
@@ -647,8 +639,8 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn walls_where_drawn_give_the_pose_exactly() {
+    /// Three solid walls around the origin (north, east, south), and their model.
+    fn three_walls() -> (Scene, WallModel) {
         let scene = Scene {
             task_index: 0,
             fixed: vec![],
@@ -660,17 +652,28 @@ mod tests {
             ],
         };
         let model = WallModel::new(&scene, false, &[], 0.3);
+        (scene, model)
+    }
+
+    /// The default wall tolerance: 10 mm, 0.1°.
+    fn tolerance() -> ReferenceSigmas {
+        ReferenceSigmas {
+            wall_m: 0.01,
+            wall_rad: 0.1f64.to_radians(),
+            fixed_m: 0.002,
+        }
+    }
+
+    #[test]
+    fn walls_where_drawn_give_the_pose_exactly() {
+        let (scene, model) = three_walls();
         // The lidar at (0.3, -0.2, 0.1): points in its frame.
         let truth = pose(0.3, -0.2, 0.1);
         let mut world = sample((-3.9, 3.0), (3.9, 3.0), 0.02);
         world.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
         world.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
         let pts: Vec<Point> = world.iter().map(|w| truth.inverse() * w).collect();
-        let sig = ReferenceSigmas {
-            wall_m: 0.01,
-            wall_rad: 0.1f64.to_radians(),
-            fixed_m: 0.002,
-        };
+        let sig = tolerance();
         let start = pose(0.31, -0.21, 0.102);
         let fit = fit_jointly(
             &model,
@@ -694,25 +697,11 @@ mod tests {
     fn a_wall_off_its_line_is_measured_and_widens_the_pose() {
         // Three solid walls around the origin; the north wall stands 20 mm
         // north of its drawn line. Scan noise-free from the true pose (0, 0, 0).
-        let scene = Scene {
-            task_index: 0,
-            fixed: vec![],
-            reflectors: vec![],
-            walls: vec![
-                wall("N", &[(-4.0, 3.0), (4.0, 3.0), (4.0, 3.2), (-4.0, 3.2)]),
-                wall("E", &[(4.0, -3.0), (4.2, -3.0), (4.2, 3.0), (4.0, 3.0)]),
-                wall("S", &[(-4.0, -3.2), (4.0, -3.2), (4.0, -3.0), (-4.0, -3.0)]),
-            ],
-        };
-        let model = WallModel::new(&scene, false, &[], 0.3);
+        let (scene, model) = three_walls();
         let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
         pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
         pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
-        let sig = ReferenceSigmas {
-            wall_m: 0.01,
-            wall_rad: 0.1f64.to_radians(),
-            fixed_m: 0.002,
-        };
+        let sig = tolerance();
         let fit = fit_jointly(
             &model,
             &scene,
