@@ -158,27 +158,23 @@ fn walls_off_the_drawing_never_fail_a_robot_on_its_mark() {
             errors.len(),
             misses.len()
         );
-        // The seed site's p95 is 5.1 mm (open: its walls-only stations).
-        let p95_max = if site == "seed-site" { 0.0055 } else { 0.005 };
-        assert!(med <= 0.002 && p95 <= p95_max, "{site}: {med} {p95}");
+        assert!(med <= 0.002 && p95 <= 0.005, "{site}: {med} {p95}");
         assert!(
             misses.is_empty(),
             "3σ misses the truth:\n{}",
             misses.join("\n")
         );
-        // Heading (open): the demo floor's stations with two reflectors
-        // (S7–S10) can state a heading σ of 0.0024° and miss by 0.008°; the
-        // seed site's 30 mm plates, 0.2 m from a 10 mm lidar, give their
-        // rotation with a bias its covariance does not cover, so its two
-        // walls-only stations (i, k: DEGRADED) can miss by 3–5σ.
-        let ok = |m: &String| match site {
-            "seed-site" => m.contains("DEGRADED"),
-            _ => ["S7", "S8", "S9", "S10"]
-                .iter()
-                .any(|s| m.contains(&format!(" {s} "))),
+        // Heading (open on the seed site): its 30 mm plates, 0.2 m from a
+        // 10 mm lidar, give their rotation with a bias its covariance does
+        // not cover, so one of its walls-only stations (i, k: DEGRADED) may
+        // miss by 3–5σ. The demo floor misses none.
+        let allowed = match site {
+            "seed-site" => 1,
+            _ => 0,
         };
         assert!(
-            heading_misses.len() <= 2 && heading_misses.iter().all(ok),
+            heading_misses.len() <= allowed
+                && heading_misses.iter().all(|m| m.contains("DEGRADED")),
             "3σ misses the truth in heading: {heading_misses:?}"
         );
     }

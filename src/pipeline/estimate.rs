@@ -30,6 +30,7 @@ use crate::localize::fusion::PoseEstimate;
 use crate::localize::icp::{Registration, WallModel, building_points};
 use crate::localize::integrity::Evidence;
 use crate::localize::walls::joint::{MeasuredWall, fit_jointly};
+use crate::localize::walls::map::JointBelief;
 use crate::localize::walls::{
     GB_MODEL_GATE_M, WallEstimate, WallFitError, fit_walls_robust, lidar_reach, walls_matched,
 };
@@ -146,6 +147,8 @@ pub struct ScanEstimate {
     /// at the final estimate, when the walls are estimated with the pose
     /// (`[tolerance] wall_mm` > 0).
     pub walls_measured: Vec<MeasuredWall>,
+    /// Their joint posterior (the walls kept in the pose), for the map.
+    pub walls_joint: Option<JointBelief>,
     /// The lidar pose the paper's methods start from: the reflector fix, else
     /// the prior.
     pub start: Pose,
@@ -449,6 +452,7 @@ impl SceneRef<'_> {
             walls_used,
             walls_excluded: walls_left_out,
             walls_measured: Vec::new(),
+            walls_joint: None,
             start,
             times,
         };
@@ -459,6 +463,7 @@ impl SceneRef<'_> {
         out.times.check_ms = t.elapsed().as_secs_f64() * 1000.0;
         if let (Some(j), Some(e)) = (&joint, &out.lidar_estimate) {
             out.walls_measured = j.measured(&e.pose, &e.covariance);
+            out.walls_joint = Some(j.joint_at(&e.pose, &e.covariance));
         }
         // The boundary, on the way out: the robot's reference point.
         out.estimate = out.lidar_estimate.as_ref().map(|e| out.robot_estimate(e));

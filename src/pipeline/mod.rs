@@ -129,7 +129,7 @@ impl<'a> Runner<'a> {
         scene.walls.retain(|w| !self.flagged_walls.contains(&w.id));
         let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
         let prior = prior.unwrap_or(task.planned);
-        self.params.beliefs = std::sync::Arc::new(self.as_built.beliefs());
+        self.params.beliefs = std::sync::Arc::new(self.as_built.map().clone());
         let fix = localize_station(
             &drawing,
             &self.flagged_walls,
@@ -163,6 +163,7 @@ impl<'a> Runner<'a> {
         (self.as_built).update(
             task.station.as_deref().unwrap_or(&task.id),
             &est.walls_measured,
+            est.walls_joint.as_ref(),
             &project.tolerance,
         );
 

@@ -20,7 +20,8 @@ use crate::localize::scan_to_scan::{
     match_family,
 };
 use crate::localize::walls::WallFitParams;
-use crate::localize::walls::joint::{ReferenceSigmas, WallBeliefs};
+use crate::localize::walls::joint::ReferenceSigmas;
+use crate::localize::walls::map::WallMap;
 use crate::sequence::Scene;
 use nalgebra::Matrix3;
 use std::sync::Arc;
@@ -53,7 +54,7 @@ pub struct StationParams {
     /// the walls in view are estimated with the pose. `None`: exact.
     pub references: Option<ReferenceSigmas>,
     /// What earlier stations measured of the walls (their priors here).
-    pub beliefs: Arc<WallBeliefs>,
+    pub beliefs: Arc<WallMap>,
     /// A wall turned by more than this is a gross error, radians.
     pub gross_wall_rad: f64,
 }
@@ -85,7 +86,7 @@ impl StationParams {
             as_built_tolerance_m,
             placement_tolerance_m: tol,
             references,
-            beliefs: Arc::new(WallBeliefs::new()),
+            beliefs: Arc::new(WallMap::new()),
             gross_wall_rad: tolerance.gross_wall_deg.to_radians(),
         }
     }

@@ -4,7 +4,8 @@
 //! wall is judged against its tolerance.
 
 use super::Tolerance;
-use crate::localize::walls::joint::{MeasuredWall, OffsetBelief, THICKNESS_SIGMA_M, WallBeliefs};
+use crate::localize::walls::joint::{MeasuredWall, OffsetBelief, THICKNESS_SIGMA_M};
+use crate::localize::walls::map::{JointBelief, WallMap};
 use crate::plan::Geometry;
 use crate::sequence::Project;
 use serde::{Deserialize, Serialize};
@@ -58,6 +59,8 @@ pub struct AsBuiltWall {
 #[derive(Clone, Debug, Default)]
 pub struct AsBuiltMap {
     walls: BTreeMap<String, Entry>,
+    /// The walls kept in the pose, with their correlations.
+    map: WallMap,
 }
 
 #[derive(Clone, Debug)]
@@ -70,9 +73,19 @@ struct Entry {
 }
 
 impl AsBuiltMap {
-    /// Takes in what station `station` measured: each wall's posterior there
-    /// (its prior from the earlier stations included) replaces its belief.
-    pub fn update(&mut self, station: &str, measured: &[MeasuredWall], tol: &Tolerance) {
+    /// Takes in what station `station` measured: the walls' joint posterior
+    /// there (`joint`: their priors from the earlier stations included)
+    /// replaces their belief, and the walls correlated with them follow.
+    pub fn update(
+        &mut self,
+        station: &str,
+        measured: &[MeasuredWall],
+        joint: Option<&JointBelief>,
+        tol: &Tolerance,
+    ) {
+        if let Some(j) = joint {
+            self.map.update(j);
+        }
         for m in measured {
             let e = self.walls.entry(m.id.clone()).or_insert_with(|| Entry {
                 latest: m.clone(),
@@ -97,13 +110,10 @@ impl AsBuiltMap {
         }
     }
 
-    /// The beliefs to localize the next station with (the walls left out are
-    /// not in them: they leave the scene).
-    pub fn beliefs(&self) -> WallBeliefs {
-        (self.walls.iter())
-            .filter(|(_, e)| !e.left_out)
-            .map(|(id, e)| (id.clone(), e.latest.offset.clone()))
-            .collect()
+    /// The beliefs to localize the next station with (the walls left out
+    /// leave the scene; their belief is the one they had while trusted).
+    pub fn map(&self) -> &WallMap {
+        &self.map
     }
 
     /// True when no wall has been measured.
@@ -117,7 +127,9 @@ impl AsBuiltMap {
         (self.walls.iter())
             .map(|(id, e)| {
                 let m = &e.latest;
-                let b = &m.offset;
+                // The map's belief, later stations' included, where it has one.
+                let belief = self.map.belief(id);
+                let b = belief.as_ref().unwrap_or(&m.offset);
                 let s = b.sigma();
                 let drawn = project
                     .plan

@@ -25,10 +25,11 @@
 use super::super::icp::{
     Degeneracy, ModelOwner, ModelSegment, WallModel, covariance_and_degeneracy, scan_tangents,
 };
+use super::map::{JointBelief, WallMap};
 use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
 use crate::plan::WallFrame;
 use crate::sequence::Scene;
-use nalgebra::{Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -133,9 +134,6 @@ impl ReferenceSigmas {
     }
 }
 
-/// Beliefs about the walls carried from station to station, by wall id.
-pub type WallBeliefs = BTreeMap<String, OffsetBelief>;
-
 /// One wall of a joint fit.
 #[derive(Clone, Debug)]
 pub struct JointWall {
@@ -153,6 +151,8 @@ pub struct JointWall {
     pub prior: OffsetBelief,
     /// Left out of the pose: its prior is dropped, so it measures nothing of it.
     pub free: bool,
+    /// Its prior is correlated with other walls in view (the map's).
+    correlated: bool,
     h_oo: Matrix4<f64>,
     h_po: Matrix3x4<f64>,
     x: Offset,
@@ -173,18 +173,12 @@ pub struct JointFit {
     pub walls: Vec<JointWall>,
     /// The pose part of the data's information (the walls' priors excluded).
     h_pp: Matrix3<f64>,
+    /// The joint prior of the correlated walls in view.
+    group: Option<GroupPrior>,
     /// χ² scale (≥ 1) the covariances are widened by.
     scale: f64,
     mean_range: f64,
 }
-
-/// The pose's share of a wall's offset covariance (K P Kᵀ) is counted this
-/// many times: it is common to every wall measured at the station, and the
-/// beliefs carried to later stations do not keep that correlation, so walls
-/// used together there would otherwise average it away. Measured on
-/// tests/as_built.rs (demo floor, 48 stations): with 1, 4 poses missed the
-/// truth by more than 3σ in heading; with 1.5, 4; with 2, 2 (wall NEES 3.05).
-const SHARED_POSE_FACTOR: f64 = 2.0;
 
 /// Gauss–Newton iterations at most.
 const MAX_ITERATIONS: usize = 8;
@@ -210,6 +204,62 @@ struct OwnerState {
     fixed: bool,
     id: String,
     free: bool,
+    correlated: bool,
+}
+
+/// The joint prior of the walls in view whose correlations the map carries:
+/// their owners in order, the information of their joint belief and its mean.
+#[derive(Clone, Debug)]
+struct GroupPrior {
+    owners: Vec<usize>,
+    info: DMatrix<f64>,
+    mean: DVector<f64>,
+}
+
+impl GroupPrior {
+    /// The joint prior of `owners` (in `state`) from `map`; `None` for fewer
+    /// than two (one wall alone is its own belief).
+    fn of(owners: Vec<usize>, state: &BTreeMap<usize, OwnerState>, map: &WallMap) -> Option<Self> {
+        if owners.len() < 2 {
+            return None;
+        }
+        let ids: Vec<&str> = owners.iter().map(|o| state[o].id.as_str()).collect();
+        let j = map.joint(&ids)?;
+        let info = j.cov.clone().try_inverse()?;
+        Some(GroupPrior {
+            owners,
+            info,
+            mean: j.mean,
+        })
+    }
+
+    /// The group's offsets stacked, from `x`.
+    fn stack(&self, x: impl Fn(usize) -> Offset) -> DVector<f64> {
+        let mut v = DVector::zeros(4 * self.owners.len());
+        for (i, &o) in self.owners.iter().enumerate() {
+            v.rows_mut(4 * i, 4).copy_from(&x(o));
+        }
+        v
+    }
+
+    /// The group's normal equations: H_CC = blockdiag(H_oo / scale) + Λ and
+    /// H_pC = [H_po / scale].
+    fn system(
+        &self,
+        blocks: impl Fn(usize) -> (Matrix4<f64>, Matrix3x4<f64>),
+        scale: f64,
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
+        let m = self.owners.len();
+        let mut h_cc = self.info.clone();
+        let mut h_pc = DMatrix::zeros(3, 4 * m);
+        for (i, &o) in self.owners.iter().enumerate() {
+            let (h_oo, h_po) = blocks(o);
+            let mut d = h_cc.view_mut((4 * i, 4 * i), (4, 4));
+            d += h_oo / scale;
+            h_pc.view_mut((0, 4 * i), (3, 4)).copy_from(&(h_po / scale));
+        }
+        (h_cc, h_pc)
+    }
 }
 
 /// One wall's share of the normal equations.
@@ -252,7 +302,7 @@ struct Problem<'a> {
     tangents: Vec<(Vec2, f64)>,
     sigma2: f64,
     sigmas: &'a ReferenceSigmas,
-    beliefs: &'a WallBeliefs,
+    beliefs: &'a WallMap,
     free: &'a [String],
 }
 
@@ -264,13 +314,15 @@ impl Problem<'_> {
             ModelOwner::Fixed(i, id) => (id.clone(), true, &self.scene.fixed[*i].geometry),
         };
         let frame = WallFrame::of(g);
-        let prior = (self.beliefs.get(&id).cloned())
-            .unwrap_or_else(|| self.sigmas.prior(fixed, frame.length));
+        let prior =
+            (self.beliefs.belief(&id)).unwrap_or_else(|| self.sigmas.prior(fixed, frame.length));
+        let free = self.free.contains(&id);
         OwnerState {
             x: prior.mean(),
             frame,
             fixed,
-            free: self.free.contains(&id),
+            correlated: !free && self.beliefs.is_correlated(&id),
+            free,
             id,
             prior,
         }
@@ -340,19 +392,27 @@ impl Problem<'_> {
 
 /// One Gauss–Newton step with the walls eliminated (Schur complement):
 /// (H_pp − Σ H_po H_oo⁻¹ H_op) δp = −(g_p − Σ H_po H_oo⁻¹ g_o), then each
-/// wall's δo = −H_oo⁻¹ (g_o + H_op δp), priors included. Moves the walls in
-/// `state`; returns δp.
+/// wall's δo = −H_oo⁻¹ (g_o + H_op δp), priors included; the walls whose
+/// priors are correlated are eliminated together. Moves the walls in
+/// `state`; returns δp and the correlated walls' prior.
 fn schur_step(
     normal: &Normal,
     state: &mut BTreeMap<usize, OwnerState>,
     length: f64,
-) -> Vector3<f64> {
+    map: &WallMap,
+    group: Option<GroupPrior>,
+) -> (Vector3<f64>, Option<GroupPrior>) {
     let (mut s_pp, mut s_g) = (normal.h_pp, normal.g_p);
     // Per wall: owner, H_oo⁻¹, H_po, its gradient with the prior.
     type Solved = (usize, Matrix4<f64>, Matrix3x4<f64>, Vector4<f64>);
     let mut solved: Vec<Solved> = Vec::new();
+    let mut correlated = Vec::new();
     for (&owner, b) in &normal.blocks {
         let st = &state[&owner];
+        if st.correlated {
+            correlated.push(owner);
+            continue;
+        }
         let lam = prior_information(&st.prior, st.free);
         let g = b.g_o + lam * (st.x - st.prior.mean());
         let Some(hi) = (b.h_oo + lam).try_inverse() else {
@@ -362,13 +422,57 @@ fn schur_step(
         s_g -= b.h_po * hi * g;
         solved.push((owner, hi, b.h_po, g));
     }
+    // The same group as the last step keeps its prior (no new inverse).
+    let group = match group {
+        Some(g) if g.owners == correlated => Some(g),
+        _ => GroupPrior::of(correlated.clone(), state, map),
+    };
+    if group.is_none() {
+        // One correlated wall alone: its own belief, as any other.
+        for owner in correlated {
+            let (st, b) = (&state[&owner], &normal.blocks[&owner]);
+            let lam = prior_information(&st.prior, false);
+            let g = b.g_o + lam * (st.x - st.prior.mean());
+            if let Some(hi) = (b.h_oo + lam).try_inverse() {
+                s_pp -= b.h_po * hi * b.h_po.transpose();
+                s_g -= b.h_po * hi * g;
+                solved.push((owner, hi, b.h_po, g));
+            }
+        }
+    }
+    let mut dense = None;
+    if let Some(gp) = &group {
+        let (h_cc, h_pc) = gp.system(|o| (normal.blocks[&o].h_oo, normal.blocks[&o].h_po), 1.0);
+        let g_c =
+            gp.stack(|o| normal.blocks[&o].g_o) + &gp.info * (gp.stack(|o| state[&o].x) - &gp.mean);
+        if let Some(hi) = h_cc.try_inverse() {
+            let k = &h_pc * &hi;
+            s_pp -= fixed3(&(&k * h_pc.transpose()));
+            s_g -= Vector3::from_iterator((&k * &g_c).iter().copied());
+            dense = Some((hi, h_pc, g_c));
+        }
+    }
     let dp = solve3(&s_pp, &s_g, length);
     for (owner, hi, h_po, g) in solved {
         if let Some(st) = state.get_mut(&owner) {
             st.x -= hi * (g + h_po.transpose() * dp);
         }
     }
-    dp
+    if let (Some(gp), Some((hi, h_pc, g_c))) = (&group, dense) {
+        let dp_dyn = DVector::from_column_slice(dp.as_slice());
+        let dx = -(hi * (g_c + h_pc.transpose() * dp_dyn));
+        for (i, o) in gp.owners.iter().enumerate() {
+            if let Some(st) = state.get_mut(o) {
+                st.x += Vector4::from_iterator(dx.rows(4 * i, 4).iter().copied());
+            }
+        }
+    }
+    (dp, group)
+}
+
+/// A 3 × 3 dynamic matrix as a fixed one.
+fn fixed3(m: &DMatrix<f64>) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| m[(i, j)])
 }
 
 /// Fits the lidar pose and the offsets of the walls of `model` jointly to
@@ -385,7 +489,7 @@ pub fn fit_jointly(
     start: &Pose,
     range_sigma_m: f64,
     sigmas: &ReferenceSigmas,
-    beliefs: &WallBeliefs,
+    beliefs: &WallMap,
     free: &[String],
 ) -> Option<JointFit> {
     let problem = Problem {
@@ -404,12 +508,14 @@ pub fn fit_jointly(
     let mut state: BTreeMap<usize, OwnerState> = BTreeMap::new();
     let mut gate = FIRST_GATE_M;
     let mut last = None;
+    let mut group = None;
     for _ in 0..MAX_ITERATIONS {
         let mut normal = problem.accumulate(&at, gate, &mut state);
         if normal.n < MIN_POINTS {
             return None;
         }
-        let dp = schur_step(&normal, &mut state, mean_range);
+        let (dp, g) = schur_step(&normal, &mut state, mean_range, beliefs, group.take());
+        group = g;
         at = pose(
             at.translation.x + dp.x,
             at.translation.y + dp.y,
@@ -436,6 +542,7 @@ pub fn fit_jointly(
                 frame: st.frame,
                 points: b.points,
                 free: st.free,
+                correlated: group.as_ref().is_some_and(|g| g.owners.contains(&owner)),
                 prior: st.prior,
                 h_oo: b.h_oo,
                 h_po: b.h_po,
@@ -451,6 +558,7 @@ pub fn fit_jointly(
         inliers: n,
         walls,
         h_pp: normal.h_pp,
+        group,
         scale: (normal.chi2 / (n as f64 - 3.0).max(1.0)).max(1.0),
         mean_range,
     };
@@ -498,36 +606,36 @@ impl JointWall {
     fn prior_information(&self) -> Matrix4<f64> {
         prior_information(&self.prior, self.free)
     }
-
-    /// Its offset given the lidar pose `p` with covariance `cov`, from the fit at `at`.
-    fn given(&self, at: &Pose, p: &Pose, cov: &Matrix3<f64>, scale: f64) -> OffsetBelief {
-        let h = self.h_oo / scale + self.prior_information();
-        let Some(hi) = h.try_inverse() else {
-            return self.prior.clone();
-        };
-        let k = hi * (self.h_po.transpose() / scale);
-        let dp = Vector3::new(
-            p.translation.x - at.translation.x,
-            p.translation.y - at.translation.y,
-            wrap_angle(p.rotation.angle() - at.rotation.angle()),
-        );
-        let mean = self.x - k * dp;
-        let shared = k * cov * k.transpose() * SHARED_POSE_FACTOR;
-        OffsetBelief::from_parts(&mean, &(hi + shared))
-    }
 }
 
 impl JointFit {
+    /// The correlated walls' normal equations (data scaled by χ²), when there
+    /// is such a group.
+    fn group_system(&self) -> Option<(&GroupPrior, DMatrix<f64>, DMatrix<f64>)> {
+        let g = self.group.as_ref()?;
+        let wall = |o: usize| self.walls.iter().find(|w| w.owner == o);
+        let (h_cc, h_pc) = g.system(
+            |o| wall(o).map_or((Matrix4::zeros(), Matrix3x4::zeros()), |w| (w.h_oo, w.h_po)),
+            self.scale,
+        );
+        Some((g, h_cc, h_pc))
+    }
+
     /// The pose's marginal covariance from the data and the walls' priors
     /// (the freed walls' left out).
     fn marginalize(&mut self) {
         let mut s = self.h_pp / self.scale;
-        for w in &self.walls {
+        for w in self.walls.iter().filter(|w| !w.correlated) {
             let h = w.h_oo / self.scale + w.prior_information();
             if let Some(hi) = h.try_inverse() {
                 let hpo = w.h_po / self.scale;
                 s -= hpo * hi * hpo.transpose();
             }
+        }
+        if let Some((_, h_cc, h_pc)) = self.group_system()
+            && let Some(hi) = h_cc.try_inverse()
+        {
+            s -= fixed3(&(&h_pc * hi * h_pc.transpose()));
         }
         let s = 0.5 * (s + s.transpose());
         let (cov, degenerate) = covariance_and_degeneracy(&s, self.mean_range, 1.0);
@@ -535,13 +643,89 @@ impl JointFit {
         self.degenerate = degenerate;
     }
 
+    /// The walls' offsets given the lidar pose `p` (covariance `cov`), jointly:
+    /// x | p = x̂ − K (p − p̂), K = H_xx⁻¹ H_xp, covariance H_xx⁻¹ + K P Kᵀ (the
+    /// pose's error is common to every wall measured here). The walls in
+    /// `self.walls` order.
+    fn posterior(&self, p: &Pose, cov: &Matrix3<f64>) -> (DVector<f64>, DMatrix<f64>) {
+        let n = self.walls.len();
+        let at = &self.pose;
+        let dp = Vector3::new(
+            p.translation.x - at.translation.x,
+            p.translation.y - at.translation.y,
+            wrap_angle(p.rotation.angle() - at.rotation.angle()),
+        );
+        let mut inv = DMatrix::zeros(4 * n, 4 * n);
+        let mut k = DMatrix::zeros(4 * n, 3);
+        let mut mean = DVector::zeros(4 * n);
+        let slot = |o: usize| self.walls.iter().position(|w| w.owner == o);
+        let mut grouped = false;
+        if let Some((g, h_cc, h_pc)) = self.group_system()
+            && let Some(hi) = h_cc.try_inverse()
+        {
+            let kg = &hi * h_pc.transpose();
+            let slots: Vec<usize> = g.owners.iter().filter_map(|&o| slot(o)).collect();
+            for (a, &sa) in slots.iter().enumerate() {
+                for (b, &sb) in slots.iter().enumerate() {
+                    inv.view_mut((4 * sa, 4 * sb), (4, 4))
+                        .copy_from(&hi.view((4 * a, 4 * b), (4, 4)));
+                }
+                k.view_mut((4 * sa, 0), (4, 3))
+                    .copy_from(&kg.view((4 * a, 0), (4, 3)));
+            }
+            grouped = true;
+        }
+        for (i, w) in self.walls.iter().enumerate() {
+            if !(grouped && w.correlated) {
+                let h = w.h_oo / self.scale + w.prior_information();
+                let Some(hi) = h.try_inverse() else {
+                    inv.view_mut((4 * i, 4 * i), (4, 4))
+                        .copy_from(&w.prior.cov());
+                    mean.rows_mut(4 * i, 4).copy_from(&w.prior.mean());
+                    continue;
+                };
+                inv.view_mut((4 * i, 4 * i), (4, 4)).copy_from(&hi);
+                k.view_mut((4 * i, 0), (4, 3))
+                    .copy_from(&(hi * (w.h_po.transpose() / self.scale)));
+            }
+            let ki: nalgebra::Matrix4x3<f64> = k.fixed_view::<4, 3>(4 * i, 0).into_owned();
+            mean.rows_mut(4 * i, 4).copy_from(&(w.x - ki * dp));
+        }
+        let c = DMatrix::from_column_slice(3, 3, cov.as_slice());
+        let cov = &inv + &k * c * k.transpose();
+        (mean, 0.5 * (&cov + cov.transpose()))
+    }
+
     /// The walls' offsets given the lidar pose `p` (covariance `cov`): what
     /// this station measured of each, its prior included.
     pub fn offsets_at(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<(&JointWall, OffsetBelief)> {
-        self.walls
-            .iter()
-            .map(|w| (w, w.given(&self.pose, p, cov, self.scale)))
+        let (mean, c) = self.posterior(p, cov);
+        let j = JointBelief {
+            ids: Vec::new(),
+            mean,
+            cov: c,
+        };
+        (self.walls.iter().enumerate())
+            .map(|(i, w)| (w, j.marginal(i)))
             .collect()
+    }
+
+    /// The joint posterior over the walls kept in the pose (the freed ones
+    /// left out), given the lidar pose `p` (covariance `cov`): what the map
+    /// takes in.
+    pub fn joint_at(&self, p: &Pose, cov: &Matrix3<f64>) -> JointBelief {
+        let (mean, c) = self.posterior(p, cov);
+        let keep: Vec<usize> = (self.walls.iter().enumerate())
+            .filter(|(_, w)| !w.free)
+            .flat_map(|(i, _)| 4 * i..4 * i + 4)
+            .collect();
+        JointBelief {
+            ids: (self.walls.iter().filter(|w| !w.free))
+                .map(|w| w.id.clone())
+                .collect(),
+            mean: mean.select_rows(keep.iter()),
+            cov: c.select_rows(keep.iter()).select_columns(keep.iter()),
+        }
     }
 }
 
@@ -682,7 +866,7 @@ mod tests {
             &start,
             0.003,
             &sig,
-            &WallBeliefs::new(),
+            &WallMap::new(),
             &[],
         )
         .unwrap();
@@ -709,7 +893,7 @@ mod tests {
             &pose(0.0, 0.0, 0.0),
             0.003,
             &sig,
-            &WallBeliefs::new(),
+            &WallMap::new(),
             &[],
         )
         .unwrap();

@@ -4,6 +4,7 @@
 
 mod as_built;
 pub mod joint;
+pub mod map;
 
 pub use as_built::{WallDeviation, wall_deviations};
 

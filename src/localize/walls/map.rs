@@ -1,0 +1,366 @@
+//! The walls measured so far, as one Gaussian: every wall's offset from its
+//! drawn pose and the correlations between them.
+//!
+//! A station measures the walls in view together with the robot's pose, so
+//! their offsets share that pose's error: a heading error turns every wall
+//! seen there by the same angle. Carried wall by wall, those shared errors
+//! would be averaged away at the next station as if independent, and the
+//! pose there would be overconfident. The map keeps them: a station's
+//! posterior over the walls in view V replaces their joint belief, and every
+//! other wall W correlated with them follows by Gaussian conditioning
+//! (the data touched V only):
+//!
+//! μ_W ← μ_W + A (μ'_V − μ_V), Σ_WV ← A Σ'_VV, Σ_WW ← Σ_WW − A (Σ_VV − Σ'_VV) Aᵀ,
+//! with A = Σ_WV Σ_VV⁻¹.
+//!
+//! The dense part is bounded ([`MAX_CORRELATED_WALLS`]): beyond it the walls
+//! seen longest ago keep their own belief and lose their correlations.
+
+use super::joint::OffsetBelief;
+use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
+use std::collections::BTreeMap;
+
+/// Walls whose correlations are carried, at most: a station's update costs
+/// O(n² · walls in view), n four times this. A robot that comes back to a
+/// wall after this many others were measured sees it as independent.
+pub const MAX_CORRELATED_WALLS: usize = 64;
+
+/// A joint belief over some walls: their ids, and mean and covariance of
+/// their offsets stacked four by four in that order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointBelief {
+    /// Wall or fixed-structure ids.
+    pub ids: Vec<String>,
+    /// Stacked offsets (normal shift, along shift, rotation, thickness change).
+    pub mean: DVector<f64>,
+    /// Their covariance.
+    pub cov: DMatrix<f64>,
+}
+
+impl JointBelief {
+    /// Wall `i`'s own belief.
+    pub fn marginal(&self, i: usize) -> OffsetBelief {
+        let m = Vector4::from_iterator(self.mean.rows(4 * i, 4).iter().copied());
+        let c: Matrix4<f64> = self.cov.fixed_view::<4, 4>(4 * i, 4 * i).into_owned();
+        OffsetBelief::from_parts(&m, &c)
+    }
+}
+
+/// The walls measured so far (see the module's text).
+#[derive(Clone, Debug, Default)]
+pub struct WallMap {
+    /// The walls whose correlations are carried, by slot.
+    ids: Vec<String>,
+    slot: BTreeMap<String, usize>,
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+    /// When each slot was last measured (update count).
+    seen: Vec<u64>,
+    clock: u64,
+    /// Walls measured but no longer correlated with the rest.
+    detached: BTreeMap<String, OffsetBelief>,
+}
+
+impl WallMap {
+    /// An empty map: every wall at its tolerance prior.
+    pub fn new() -> WallMap {
+        WallMap::default()
+    }
+
+    /// True when no wall has been measured.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty() && self.detached.is_empty()
+    }
+
+    /// Wall `id`'s own belief, when it has been measured.
+    pub fn belief(&self, id: &str) -> Option<OffsetBelief> {
+        match self.slot.get(id) {
+            Some(&s) => {
+                let m = Vector4::from_iterator(self.mean.rows(4 * s, 4).iter().copied());
+                let c: Matrix4<f64> = self.cov.fixed_view::<4, 4>(4 * s, 4 * s).into_owned();
+                Some(OffsetBelief::from_parts(&m, &c))
+            }
+            None => self.detached.get(id).cloned(),
+        }
+    }
+
+    /// True when wall `id`'s correlations with the other walls are carried.
+    pub fn is_correlated(&self, id: &str) -> bool {
+        self.slot.contains_key(id)
+    }
+
+    /// The joint belief over the correlated walls `ids` (each must be
+    /// [`is_correlated`](Self::is_correlated)).
+    pub fn joint(&self, ids: &[&str]) -> Option<JointBelief> {
+        let slots: Vec<usize> = ids
+            .iter()
+            .map(|id| self.slot.get(*id).copied())
+            .collect::<Option<_>>()?;
+        let rows = stacked(&slots);
+        Some(JointBelief {
+            ids: ids.iter().map(|s| s.to_string()).collect(),
+            mean: self.mean.select_rows(rows.iter()),
+            cov: self
+                .cov
+                .select_rows(rows.iter())
+                .select_columns(rows.iter()),
+        })
+    }
+
+    /// Takes in a station's posterior over the walls it measured. Walls
+    /// correlated before entered the station with their joint belief
+    /// here; the others with a belief independent of every wall.
+    pub fn update(&mut self, post: &JointBelief) {
+        self.clock += 1;
+        // (index in `post`, slot) of the walls the map correlates already.
+        let old: Vec<(usize, usize)> = (post.ids.iter().enumerate())
+            .filter_map(|(i, id)| self.slot.get(id).map(|&s| (i, s)))
+            .collect();
+        let in_post: Vec<usize> = old.iter().map(|&(_, s)| s).collect();
+        let rest: Vec<usize> = (0..self.ids.len())
+            .filter(|s| !in_post.contains(s))
+            .collect();
+        let conditioned = self.condition(post, &old, &rest);
+        for id in &post.ids {
+            if !self.slot.contains_key(id) {
+                self.detached.remove(id);
+                self.grow(id);
+            }
+        }
+        let rp = stacked(&(post.ids.iter().map(|id| self.slot[id]).collect::<Vec<_>>()));
+        for (a, &ra) in rp.iter().enumerate() {
+            self.mean[ra] = post.mean[a];
+            for (b, &rb) in rp.iter().enumerate() {
+                self.cov[(ra, rb)] = post.cov[(a, b)];
+            }
+        }
+        if let Some(c) = conditioned {
+            let rw = stacked(&rest);
+            for (i, &r) in rw.iter().enumerate() {
+                self.mean[r] += c.d_mean[i];
+                for (j, &k) in rw.iter().enumerate() {
+                    self.cov[(r, k)] -= c.d_cov[(i, j)];
+                }
+                for (j, &k) in rp.iter().enumerate() {
+                    self.cov[(r, k)] = c.cross[(i, j)];
+                    self.cov[(k, r)] = c.cross[(i, j)];
+                }
+            }
+        }
+        for id in &post.ids {
+            let s = self.slot[id];
+            self.seen[s] = self.clock;
+        }
+        self.cov = 0.5 * (&self.cov + self.cov.transpose());
+        while self.ids.len() > MAX_CORRELATED_WALLS {
+            self.detach_oldest();
+        }
+    }
+
+    /// What conditioning on `post` does to the correlated walls `rest` not
+    /// in it; `old` pairs each of `post`'s walls in the map (its index in
+    /// `post`, its slot). `None` when nothing changes.
+    fn condition(
+        &self,
+        post: &JointBelief,
+        old: &[(usize, usize)],
+        rest: &[usize],
+    ) -> Option<Conditioned> {
+        if old.is_empty() || rest.is_empty() {
+            return None;
+        }
+        let rv = stacked(&old.iter().map(|&(_, s)| s).collect::<Vec<_>>());
+        let rp = stacked(&old.iter().map(|&(i, _)| i).collect::<Vec<_>>());
+        let rw = stacked(rest);
+        let s_vv = self.cov.select_rows(rv.iter()).select_columns(rv.iter());
+        let s_wv = self.cov.select_rows(rw.iter()).select_columns(rv.iter());
+        let a = &s_wv * s_vv.clone().try_inverse()?;
+        let d_mean = &a * (post.mean.select_rows(rp.iter()) - self.mean.select_rows(rv.iter()));
+        let post_vv = post.cov.select_rows(rp.iter()).select_columns(rp.iter());
+        let d_cov = &a * (s_vv - post_vv) * a.transpose();
+        // The rest reach the posterior's new walls only through the old ones.
+        let cross = &a * post.cov.select_rows(rp.iter());
+        Some(Conditioned {
+            d_mean,
+            d_cov,
+            cross,
+        })
+    }
+
+    /// A new slot for `id`, uncorrelated with every other.
+    fn grow(&mut self, id: &str) {
+        let n = 4 * self.ids.len();
+        self.slot.insert(id.to_string(), self.ids.len());
+        self.ids.push(id.to_string());
+        self.seen.push(self.clock);
+        self.mean = self.mean.clone().insert_rows(n, 4, 0.0);
+        self.cov = self
+            .cov
+            .clone()
+            .insert_rows(n, 4, 0.0)
+            .insert_columns(n, 4, 0.0);
+    }
+
+    /// The wall measured longest ago keeps its own belief and loses its
+    /// correlations.
+    fn detach_oldest(&mut self) {
+        let Some(s) = (0..self.ids.len()).min_by_key(|&s| (self.seen[s], s)) else {
+            return;
+        };
+        let id = self.ids[s].clone();
+        if let Some(b) = self.belief(&id) {
+            self.detached.insert(id, b);
+        }
+        self.ids.remove(s);
+        self.seen.remove(s);
+        self.mean = self.mean.clone().remove_rows(4 * s, 4);
+        self.cov = self
+            .cov
+            .clone()
+            .remove_rows(4 * s, 4)
+            .remove_columns(4 * s, 4);
+        self.slot = (self.ids.iter().enumerate())
+            .map(|(i, id)| (id.clone(), i))
+            .collect();
+    }
+}
+
+/// Conditioning the rest of the map on a station's posterior.
+struct Conditioned {
+    d_mean: DVector<f64>,
+    d_cov: DMatrix<f64>,
+    cross: DMatrix<f64>,
+}
+
+/// The rows of the stacked offsets of `slots`.
+fn stacked(slots: &[usize]) -> Vec<usize> {
+    slots.iter().flat_map(|&s| 4 * s..4 * s + 4).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A linear station: measures `seen` walls' offsets through `h` (rows ×
+    /// 4·|seen|) with noise σ. Its posterior over `seen` from the map's
+    /// belief (the joint where correlated, else `prior`), by the Kalman
+    /// update.
+    fn station(
+        map: &WallMap,
+        seen: &[&str],
+        prior: &OffsetBelief,
+        h: &DMatrix<f64>,
+        z: &DVector<f64>,
+        sigma: f64,
+    ) -> JointBelief {
+        let n = 4 * seen.len();
+        let (mut mean, mut cov) = (DVector::zeros(n), DMatrix::zeros(n, n));
+        let correlated: Vec<usize> = (0..seen.len())
+            .filter(|&i| map.is_correlated(seen[i]))
+            .collect();
+        let ids: Vec<&str> = correlated.iter().map(|&i| seen[i]).collect();
+        let j = map.joint(&ids).unwrap();
+        for (a, &ia) in correlated.iter().enumerate() {
+            mean.rows_mut(4 * ia, 4).copy_from(&j.mean.rows(4 * a, 4));
+            for (b, &ib) in correlated.iter().enumerate() {
+                cov.view_mut((4 * ia, 4 * ib), (4, 4))
+                    .copy_from(&j.cov.view((4 * a, 4 * b), (4, 4)));
+            }
+        }
+        for i in (0..seen.len()).filter(|i| !correlated.contains(i)) {
+            let b = map.belief(seen[i]).unwrap_or_else(|| prior.clone());
+            mean.rows_mut(4 * i, 4).copy_from(&b.mean());
+            cov.view_mut((4 * i, 4 * i), (4, 4)).copy_from(&b.cov());
+        }
+        let r = DMatrix::identity(h.nrows(), h.nrows()) * sigma * sigma;
+        let s = h * &cov * h.transpose() + r;
+        let k = &cov * h.transpose() * s.try_inverse().unwrap();
+        let mean = &mean + &k * (z - h * &mean);
+        let cov = (DMatrix::identity(n, n) - &k * h) * &cov;
+        JointBelief {
+            ids: seen.iter().map(|s| s.to_string()).collect(),
+            mean,
+            cov,
+        }
+    }
+
+    /// Stations that see overlapping sets of walls, taken in one at a time,
+    /// give the posterior that all of them together give (the batch
+    /// least-squares solution): the map loses nothing between stations.
+    #[test]
+    fn station_by_station_equals_all_at_once() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let walls = ["a", "b", "c", "d", "e"];
+        let prior = OffsetBelief::tolerance(0.01, 0.002);
+        let views: [&[&str]; 4] = [&["a", "b"], &["b", "c", "d"], &["d", "e"], &["a", "e"]];
+        let sigma = 0.003;
+        let mut map = WallMap::new();
+        // The batch: every station's rows over all five walls.
+        let (mut big_h, mut big_z) = (Vec::new(), Vec::new());
+        for seen in views {
+            let m = 5;
+            let h = DMatrix::from_fn(m, 4 * seen.len(), |_, _| rng.random_range(-1.0..1.0));
+            let z = DVector::from_fn(m, |_, _| rng.random_range(-0.01..0.01));
+            for r in 0..m {
+                let mut row = vec![0.0; 20];
+                for (i, id) in seen.iter().enumerate() {
+                    let w = walls.iter().position(|x| x == id).unwrap();
+                    for c in 0..4 {
+                        row[4 * w + c] = h[(r, 4 * i + c)];
+                    }
+                }
+                big_h.push(row);
+                big_z.push(z[r]);
+            }
+            let post = station(&map, seen, &prior, &h, &z, sigma);
+            map.update(&post);
+        }
+        let h = DMatrix::from_fn(big_h.len(), 20, |r, c| big_h[r][c]);
+        let z = DVector::from_vec(big_z);
+        let p0 = DMatrix::from_fn(20, 20, |r, c| {
+            if r == c {
+                prior.cov()[(r % 4, r % 4)]
+            } else {
+                0.0
+            }
+        });
+        let info = p0.try_inverse().unwrap() + h.transpose() * &h / (sigma * sigma);
+        let cov = info.try_inverse().unwrap();
+        let mean = &cov * h.transpose() * z / (sigma * sigma);
+        let all = map.joint(&walls).unwrap();
+        for r in 0..20 {
+            assert!(
+                (all.mean[r] - mean[r]).abs() < 1e-9,
+                "mean {r}: {} vs {}",
+                all.mean[r],
+                mean[r]
+            );
+            for c in 0..20 {
+                let tol = 1e-9 * cov[(r, r)].max(cov[(c, c)]);
+                assert!((all.cov[(r, c)] - cov[(r, c)]).abs() < tol, "cov {r},{c}");
+            }
+        }
+    }
+
+    #[test]
+    fn beyond_the_bound_the_oldest_walls_keep_their_own_belief() {
+        let mut map = WallMap::new();
+        let b = OffsetBelief::tolerance(0.004, 0.001);
+        for i in 0..MAX_CORRELATED_WALLS + 3 {
+            let id = format!("w{i}");
+            map.update(&JointBelief {
+                ids: vec![id],
+                mean: DVector::from_element(4, i as f64 * 1e-4),
+                cov: DMatrix::from_fn(4, 4, |r, c| b.covariance[r][c]),
+            });
+        }
+        for i in 0..3 {
+            let id = format!("w{i}");
+            assert!(!map.is_correlated(&id));
+            assert_eq!(map.belief(&id).unwrap().mean[0], i as f64 * 1e-4);
+        }
+        assert!(map.is_correlated(&format!("w{}", MAX_CORRELATED_WALLS + 2)));
+    }
+}
