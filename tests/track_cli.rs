@@ -299,3 +299,95 @@ fn run_on_the_driven_bag_gives_the_verdicts_of_run_on_the_stops() {
     assert_eq!(from_bag.len(), 6);
     assert_eq!(from_bag, simulated);
 }
+
+/// The demo floor (10 mm wall tolerance) driven past walls built off the
+/// drawing, N(0, 8 mm) and N(0, 0.1°): `track` hands over the walls as
+/// `run` does, `as-built.json` and `as-built.dxf`, with the offsets of the
+/// walls seen from two stations or more recovered against the simulator's
+/// truth, and a covariance that covers their error.
+#[test]
+fn a_drive_past_walls_built_off_hands_over_the_walls_as_built() {
+    use plansight::lidar::SimFaults;
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = root().join("tasks/demo-floor.toml");
+    let project = plansight::sequence::Project::load(&tasks).unwrap();
+    assert!(project.tolerance.wall_mm > 0.0);
+    let seed = 3u64;
+    let sim = [
+        "simulate",
+        s(&tasks),
+        "--drive",
+        "--walls-off-mm",
+        "8",
+        "--walls-off-deg",
+        "0.1",
+        "--seed",
+        "3",
+        "--out",
+        s(dir.path()),
+    ];
+    expect(&sim, 0);
+    let out = dir.path().join("track");
+    let (bag, csv, tum) = (
+        dir.path().join("drive"),
+        dir.path().join("stations.csv"),
+        dir.path().join("truth.tum"),
+    );
+    let args = [
+        "track",
+        s(&tasks),
+        "--bag",
+        s(&bag),
+        "--stations",
+        s(&csv),
+        "--truth",
+        s(&tum),
+        "--out",
+        s(&out),
+        "--json",
+    ];
+    let (stdout, _) = expect(&args, 0);
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert!(
+        summary["error"]["median_mm"].as_f64().unwrap() <= 2.0,
+        "{summary}"
+    );
+    let (_, truth) =
+        SimFaults::walls_built_off(&project.plan.walls, 0.008, 0.1f64.to_radians(), seed);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("as-built.json")).unwrap()).unwrap();
+    assert!(out.join("as-built.dxf").is_file());
+    let (mut errors, mut nees) = (Vec::new(), Vec::new());
+    for w in json["walls"].as_array().unwrap() {
+        if w["kind"] != "wall" || w["stations"].as_array().unwrap().len() < 2 {
+            continue;
+        }
+        let (s_true, th_true) = truth[w["id"].as_str().unwrap()];
+        let m = &w["estimate"]["mean"];
+        let c = &w["estimate"]["covariance"];
+        let e = [
+            m[0].as_f64().unwrap() - s_true,
+            m[2].as_f64().unwrap() - th_true,
+        ];
+        let cov = nalgebra::Matrix2::new(
+            c[0][0].as_f64().unwrap(),
+            c[0][2].as_f64().unwrap(),
+            c[2][0].as_f64().unwrap(),
+            c[2][2].as_f64().unwrap(),
+        );
+        let v = nalgebra::Vector2::from(e);
+        nees.push((v.transpose() * cov.try_inverse().unwrap() * v)[0]);
+        errors.push(e[0].abs());
+    }
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
+    println!(
+        "{} walls seen from ≥ 2 stations: offset error median {:.2} mm, NEES {mean_nees:.2} (2 dof)",
+        errors.len(),
+        median * 1e3
+    );
+    assert!(errors.len() >= 15, "{}", errors.len());
+    assert!(median <= 0.001, "median {median}");
+    assert!((1.0..=4.0).contains(&mean_nees), "NEES {mean_nees}");
+}

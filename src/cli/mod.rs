@@ -128,3 +128,31 @@ pub fn stem(p: &Path) -> String {
     p.file_stem()
         .map_or("run".into(), |s| s.to_string_lossy().into_owned())
 }
+
+/// Writes `as-built.json` and `as-built.dxf` of `walls` under `out` (nothing
+/// when no wall was measured) and says so unless `quiet`.
+pub fn write_as_built(
+    out: &Path,
+    project: &Project,
+    walls: &[plansight::verify::AsBuiltWall],
+    quiet: bool,
+) -> Result<()> {
+    if walls.is_empty() {
+        return Ok(());
+    }
+    let json = out.join("as-built.json");
+    plansight::report::write_as_built_json(project, walls, &json)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let dxf = out.join("as-built.dxf");
+    plansight::report::write_as_built_dxf(project, walls, &dxf)?;
+    if !quiet {
+        let beyond = walls.iter().filter(|w| !w.within_tolerance).count();
+        say!(
+            "as built: {} walls measured, {beyond} beyond the wall tolerance: {}, {}",
+            walls.len(),
+            json.display(),
+            dxf.display()
+        )?;
+    }
+    Ok(())
+}

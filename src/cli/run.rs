@@ -1,7 +1,7 @@
 //! `plansight run`: files in, files out, around `plansight::pipeline::Runner`.
 
 use super::example::{BuiltOff, materialize_example, simulator};
-use super::{Outcome, print_text, progress_bar, say, stem};
+use super::{Outcome, print_text, progress_bar, say, stem, write_as_built};
 use anyhow::{Context, Result, bail};
 use plansight::geom::Pose;
 use plansight::lidar::bag::{ScanFormat, detect_format, read_bag_with_odometry};
@@ -9,8 +9,7 @@ use plansight::lidar::stations::select_scan_indices;
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
 use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
-    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_as_built_dxf,
-    write_as_built_json, write_html_with, write_mcap,
+    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with, write_mcap,
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
@@ -121,7 +120,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         as_built: runner.as_built().walls(&project, &project.tolerance),
     };
     write_reports(&a, &out, &project, &runner, &report)?;
-    write_as_built(&a, &out, &project, &report)?;
+    write_as_built(&out, &project, &report.as_built, a.json)?;
     // Each station's scan is fetched again from its source, as for the pictures.
     let (w, _) = write_mcap(BufWriter::new(mcap_file), &project, &report, &|k| {
         runner.scan_at(k).ok().map(|s| s.0)
@@ -137,32 +136,6 @@ pub fn run(a: Args) -> Result<Outcome> {
     Ok(Outcome::passed(
         report.stations.iter().all(|r| r.verdict == Verdict::Pass),
     ))
-}
-
-/// `as-built.json` and `as-built.dxf` under `out`, when walls were measured.
-fn write_as_built(a: &Args, out: &Path, project: &Project, report: &RunReport) -> Result<()> {
-    if report.as_built.is_empty() {
-        return Ok(());
-    }
-    let json = out.join("as-built.json");
-    write_as_built_json(project, &report.as_built, &json)
-        .with_context(|| format!("writing {}", json.display()))?;
-    let dxf = out.join("as-built.dxf");
-    write_as_built_dxf(project, &report.as_built, &dxf)?;
-    if !a.json {
-        let beyond = report
-            .as_built
-            .iter()
-            .filter(|w| !w.within_tolerance)
-            .count();
-        say!(
-            "as built: {} walls measured, {beyond} beyond the wall tolerance: {}, {}",
-            report.as_built.len(),
-            json.display(),
-            dxf.display()
-        )?;
-    }
-    Ok(())
 }
 
 /// Where the scans come from: a CSV directory, a bag or log, or the simulator;

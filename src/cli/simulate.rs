@@ -7,7 +7,7 @@ use super::{Outcome, say};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::drive::{DriveBagTopics, DriveParams, simulate_drive, write_stations_csv};
 use plansight::lidar::write_scan_csv;
-use plansight::pipeline::Runner;
+use plansight::pipeline::{Runner, ScanSource};
 use plansight::sequence::Project;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -124,6 +124,12 @@ fn drive(a: &Args, project: &Project) -> Result<Outcome> {
         if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) {
             bail!("{k} must be a non-negative number");
         }
+    }
+    // The same walls built off as without --drive (the same seed).
+    if let ScanSource::Simulate { faults, .. } =
+        simulator(project, (a.offset_mm, a.heading_deg), &a.built, a.seed)?
+    {
+        params.faults = faults;
     }
     params.max_offset_m = a.offset_mm.map(|mm| mm / 1000.0);
     params.max_heading_rad = a.heading_deg.map(f64::to_radians);

@@ -1,7 +1,7 @@
 //! `plansight track`: a pose at every scan of a bag, with its odometry,
 //! against the scene standing when each scan was taken.
 
-use super::{Outcome, print_json, print_text, progress_bar, say, stem};
+use super::{Outcome, print_json, print_text, progress_bar, say, stem, write_as_built};
 use anyhow::{Context, Result, bail};
 use plansight::lidar::StationTiming;
 use plansight::lidar::StopParams;
@@ -128,6 +128,8 @@ pub fn run(a: Args) -> Result<Outcome> {
     w.into_inner()
         .map_err(|e| e.into_error())
         .with_context(|| format!("writing {}", mcap_path.display()))?;
+    let walls = tracker.as_built().walls(&project, &project.tolerance);
+    write_as_built(&out, &project, &walls, a.json)?;
     let summary = TrackSummary::of(&points, truth.as_deref());
     if a.json {
         print_json(&summary)?;

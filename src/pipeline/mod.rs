@@ -129,7 +129,7 @@ impl<'a> Runner<'a> {
         scene.walls.retain(|w| !self.flagged_walls.contains(&w.id));
         let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
         let prior = prior.unwrap_or(task.planned);
-        self.params.beliefs = std::sync::Arc::new(self.as_built.map().clone());
+        self.params.beliefs = std::sync::Arc::clone(self.as_built.map());
         let fix = localize_station(
             &drawing,
             &self.flagged_walls,
@@ -160,6 +160,8 @@ impl<'a> Runner<'a> {
         };
         let walls_excluded = self.walls_excluded(&drawing, est);
         self.flag_off_plan(&as_built, est);
+        // The map is updated in place once the station's parameters let it go.
+        self.params.beliefs = Default::default();
         (self.as_built).update(
             task.station.as_deref().unwrap_or(&task.id),
             &est.walls_measured,

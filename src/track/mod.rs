@@ -19,6 +19,15 @@
 //!   has grown past [`TrackParams::lost_sigma_m`]. The tracker then searches
 //!   the whole reflector layout, and takes a new pose when two successive
 //!   scans agree on it.
+//!
+//! # The walls as built
+//! With `[tolerance] wall_mm` > 0 each scan estimates the walls in view with
+//! the pose, against what the stations before measured of them
+//! ([`AsBuiltMap`]). The map takes in one scan per station: the last OK scan
+//! before the station's walls go up (the robot stands there), as `run` takes
+//! the station's scan; the drive's other scans use it but do not add to it,
+//! so the scans of one stop are not counted as independent stations. Walls
+//! found off the drawing leave the later scenes.
 
 pub mod motion;
 mod output;
@@ -31,8 +40,11 @@ pub use schedule::{STATION_STILL_S, SceneSchedule, odometry_station_times, odome
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::Scan;
 use crate::lidar::bag::OdomSample;
+use crate::localize::walls::joint::MeasuredWall;
+use crate::localize::walls::map::JointBelief;
 use crate::pipeline::{PreparedScene, ScanEstimate, ScanStatus, StationParams, rows};
 use crate::sequence::Project;
+use crate::verify::AsBuiltMap;
 use motion::{increment, unmeasured_directions};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -155,6 +167,11 @@ pub struct Tracker<'p> {
     last: Option<(f64, Option<Pose>)>,
     /// Velocity in the robot frame (per second), for constant velocity.
     velocity: Vector3<f64>,
+    /// What the stations passed measured of the walls.
+    as_built: AsBuiltMap,
+    /// The latest OK scan's measurement of the walls in view, taken into
+    /// `as_built` when the build moves on.
+    measured: Option<(Vec<MeasuredWall>, Option<JointBelief>)>,
 }
 
 impl<'p> Tracker<'p> {
@@ -179,7 +196,39 @@ impl<'p> Tracker<'p> {
             candidate: None,
             last: None,
             velocity: Vector3::zeros(),
+            as_built: AsBuiltMap::default(),
+            measured: None,
         }
+    }
+
+    /// What the stations passed so far measured of the walls (empty when the
+    /// walls are taken as drawn).
+    pub fn as_built(&self) -> &AsBuiltMap {
+        &self.as_built
+    }
+
+    /// Takes the last station's measurement of the walls into the map (at
+    /// the end of a drive; a later build step does it by itself).
+    pub fn finish(&mut self) {
+        let current = self.prepared.as_ref().map(|(s, _)| *s);
+        if let Some(c) = current {
+            self.take_in_measured(c);
+        }
+    }
+
+    /// The latest OK scan's wall measurement, made at the station of build
+    /// step `step`, into the map; the next scans localize with it.
+    fn take_in_measured(&mut self, step: usize) {
+        let Some((measured, joint)) = self.measured.take() else {
+            return;
+        };
+        let station = (self.project.tasks.get(step))
+            .map(|t| t.station.clone().unwrap_or_else(|| t.id.clone()))
+            .unwrap_or_else(|| "end".into());
+        let tol = &self.project.tolerance;
+        self.as_built
+            .update(&station, &measured, joint.as_ref(), tol);
+        self.station.beliefs = std::sync::Arc::clone(self.as_built.map());
     }
 
     /// The filter: the pose (the last one kept while LOST) and the
@@ -213,6 +262,9 @@ impl<'p> Tracker<'p> {
             est = scene.estimate_from(scan, &prior, false, lidar, &self.station);
         }
         let (status, reasons) = self.correct(&est, time, odom);
+        if status == ScanStatus::Ok && !est.walls_measured.is_empty() {
+            self.measured = Some((est.walls_measured.clone(), est.walls_joint.clone()));
+        }
         self.update_pending();
         let mut point = self.point(time, step, status, reasons, &est, used_odometry);
         point.time_ms = t0.elapsed().as_secs_f64() * 1000.0;
@@ -249,9 +301,12 @@ impl<'p> Tracker<'p> {
         if current == Some(step) {
             return;
         }
+        if let Some(c) = current {
+            self.take_in_measured(c);
+        }
         let mut scene = PreparedScene::new(
             &self.project.scene_at(step.min(self.project.tasks.len())),
-            &[],
+            &self.as_built.left_out(),
             &self.station,
         );
         // Entering a later step: the walls of the tasks in between went up here.
@@ -497,5 +552,6 @@ pub fn track_scans(
         each(&p);
         out.push(p);
     }
+    tracker.finish();
     Ok(out)
 }

@@ -10,6 +10,7 @@ use crate::plan::Geometry;
 use crate::sequence::Project;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// A component counts as measured when its σ is below this share of its prior's.
 const MEASURED_SHARE: f64 = 0.7;
@@ -59,8 +60,9 @@ pub struct AsBuiltWall {
 #[derive(Clone, Debug, Default)]
 pub struct AsBuiltMap {
     walls: BTreeMap<String, Entry>,
-    /// The walls kept in the pose, with their correlations.
-    map: WallMap,
+    /// The walls kept in the pose, with their correlations (shared with the
+    /// station parameters that localize with it; copied on update only).
+    map: Arc<WallMap>,
 }
 
 #[derive(Clone, Debug)]
@@ -84,7 +86,7 @@ impl AsBuiltMap {
         tol: &Tolerance,
     ) {
         if let Some(j) = joint {
-            self.map.update(j);
+            Arc::make_mut(&mut self.map).update(j);
         }
         for m in measured {
             let e = self.walls.entry(m.id.clone()).or_insert_with(|| Entry {
@@ -112,8 +114,16 @@ impl AsBuiltMap {
 
     /// The beliefs to localize the next station with (the walls left out
     /// leave the scene; their belief is the one they had while trusted).
-    pub fn map(&self) -> &WallMap {
+    pub fn map(&self) -> &Arc<WallMap> {
         &self.map
+    }
+
+    /// The walls left out of the pose as built off-plan.
+    pub fn left_out(&self) -> Vec<String> {
+        (self.walls.iter())
+            .filter(|(_, e)| e.left_out)
+            .map(|(id, _)| id.clone())
+            .collect()
     }
 
     /// True when no wall has been measured.

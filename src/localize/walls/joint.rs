@@ -175,6 +175,8 @@ pub struct JointFit {
     h_pp: Matrix3<f64>,
     /// The joint prior of the correlated walls in view.
     group: Option<GroupPrior>,
+    /// Their H_CC⁻¹ and H_pC at the fit (data scaled by χ²).
+    group_solved: Option<(DMatrix<f64>, DMatrix<f64>)>,
     /// χ² scale (≥ 1) the covariances are widened by.
     scale: f64,
     mean_range: f64,
@@ -194,6 +196,26 @@ const COS2_FLOOR: f64 = 0.01;
 const MIN_COS_INCIDENCE: f64 = 0.02;
 /// A wall with fewer points measures nothing.
 const MIN_POINTS: usize = 6;
+/// The points' faces are found again once the pose has moved this far
+/// (metres at the scan's mean range) from where they were found: the fit
+/// starts at gb-model's converged pose and mostly moves it by millimetres.
+const REASSOCIATE_M: f64 = 0.002;
+
+/// Each scan point's face (an index into the model's grid), and the pose
+/// they were found at.
+struct Association {
+    at: Pose,
+    faces: Vec<Option<u32>>,
+}
+
+impl Association {
+    /// How far `at` is from where the faces were found (metres, the
+    /// rotation at `length`).
+    fn moved(&self, at: &Pose, length: f64) -> f64 {
+        let d = self.at.inverse() * at;
+        d.translation.vector.norm() + length * d.rotation.angle().abs()
+    }
+}
 
 /// One wall's state during a fit.
 #[derive(Clone)]
@@ -212,7 +234,7 @@ struct OwnerState {
 #[derive(Clone, Debug)]
 struct GroupPrior {
     owners: Vec<usize>,
-    info: DMatrix<f64>,
+    info: std::sync::Arc<DMatrix<f64>>,
     mean: DVector<f64>,
 }
 
@@ -224,13 +246,8 @@ impl GroupPrior {
             return None;
         }
         let ids: Vec<&str> = owners.iter().map(|o| state[o].id.as_str()).collect();
-        let j = map.joint(&ids)?;
-        let info = j.cov.clone().try_inverse()?;
-        Some(GroupPrior {
-            owners,
-            info,
-            mean: j.mean,
-        })
+        let (mean, info) = map.joint_information(&ids)?;
+        Some(GroupPrior { owners, info, mean })
     }
 
     /// The group's offsets stacked, from `x`.
@@ -250,7 +267,7 @@ impl GroupPrior {
         scale: f64,
     ) -> (DMatrix<f64>, DMatrix<f64>) {
         let m = self.owners.len();
-        let mut h_cc = self.info.clone();
+        let mut h_cc = (*self.info).clone();
         let mut h_pc = DMatrix::zeros(3, 4 * m);
         for (i, &o) in self.owners.iter().enumerate() {
             let (h_oo, h_po) = blocks(o);
@@ -328,29 +345,61 @@ impl Problem<'_> {
         }
     }
 
-    /// Associates every point at `at` and accumulates the normal equations
-    /// (Huber-weighted, residuals of `gate` or less).
-    fn accumulate(&self, at: &Pose, gate: f64, state: &mut BTreeMap<usize, OwnerState>) -> Normal {
+    /// Each point's face at `at` (as gb-model picks it: a face seen from the
+    /// sensor, not grazed, running along the local scan line, so no corner
+    /// point lands on the wrong face).
+    fn associate(&self, at: &Pose) -> Association {
         let grid = self.model.grid();
         let sensor = Point::from(at.translation.vector);
         let enclosing = grid.enclosing(&sensor);
+        let faces = (self.points.iter().zip(&self.tangents))
+            .map(|(p, (tangent, limit2))| {
+                let w = at * p;
+                let tangent = at.rotation * tangent;
+                let beam = (w - sensor).try_normalize(1e-12).unwrap_or_default();
+                let accept = |s: &ModelSegment| {
+                    let along = s.normal.dot(&tangent);
+                    s.seen_from(&sensor, &enclosing)
+                        && s.normal.dot(&beam).abs() >= MIN_COS_INCIDENCE
+                        && along * along <= *limit2
+                };
+                (grid.nearest_where(&w, accept))
+                    .filter(|&(_, d)| d <= FIRST_GATE_M)
+                    .map(|(k, _)| k as u32)
+            })
+            .collect();
+        Association { at: *at, faces }
+    }
+
+    /// Accumulates the normal equations at `at` (Huber-weighted, residuals
+    /// of `gate` or less) on the points' faces in `assoc`, found again when
+    /// the pose has moved from where they were found.
+    fn accumulate(
+        &self,
+        at: &Pose,
+        gate: f64,
+        state: &mut BTreeMap<usize, OwnerState>,
+        assoc: &mut Option<Association>,
+        length: f64,
+    ) -> Normal {
+        if assoc
+            .as_ref()
+            .is_none_or(|a| a.moved(at, length) > REASSOCIATE_M)
+        {
+            *assoc = Some(self.associate(at));
+        }
+        let faces = &assoc.as_ref().expect("associated above").faces;
+        let grid = self.model.grid();
+        let sensor = Point::from(at.translation.vector);
         let mut out = Normal::default();
-        for (p, (tangent, limit2)) in self.points.iter().zip(&self.tangents) {
-            let w = at * p;
-            let tangent = at.rotation * tangent;
-            let beam = (w - sensor).try_normalize(1e-12).unwrap_or_default();
-            // As gb-model: a face seen from the sensor, not grazed, running
-            // along the local scan line (no corner point on the wrong face).
-            let accept = |s: &ModelSegment| {
-                let along = s.normal.dot(&tangent);
-                s.seen_from(&sensor, &enclosing)
-                    && s.normal.dot(&beam).abs() >= MIN_COS_INCIDENCE
-                    && along * along <= *limit2
-            };
-            let Some((k, d)) = grid.nearest_where(&w, accept) else {
+        for (p, face) in self.points.iter().zip(faces) {
+            let Some(k) = face else {
                 continue;
             };
-            let s = &grid.segments()[k];
+            let s = &grid.segments()[*k as usize];
+            let w = at * p;
+            let beam = (w - sensor).try_normalize(1e-12).unwrap_or_default();
+            let d = s.segment.distance(&w);
             // A point past the end of its face (a neighbour's corner) is near
             // the face's line, not the face: it must not tilt it.
             let across = s.normal.dot(&(w - s.segment.a));
@@ -443,8 +492,8 @@ fn schur_step(
     let mut dense = None;
     if let Some(gp) = &group {
         let (h_cc, h_pc) = gp.system(|o| (normal.blocks[&o].h_oo, normal.blocks[&o].h_po), 1.0);
-        let g_c =
-            gp.stack(|o| normal.blocks[&o].g_o) + &gp.info * (gp.stack(|o| state[&o].x) - &gp.mean);
+        let g_c = gp.stack(|o| normal.blocks[&o].g_o)
+            + &*gp.info * (gp.stack(|o| state[&o].x) - &gp.mean);
         if let Some(hi) = h_cc.try_inverse() {
             let k = &h_pc * &hi;
             s_pp -= fixed3(&(&k * h_pc.transpose()));
@@ -509,8 +558,9 @@ pub fn fit_jointly(
     let mut gate = FIRST_GATE_M;
     let mut last = None;
     let mut group = None;
+    let mut assoc = None;
     for _ in 0..MAX_ITERATIONS {
-        let mut normal = problem.accumulate(&at, gate, &mut state);
+        let mut normal = problem.accumulate(&at, gate, &mut state, &mut assoc, mean_range);
         if normal.n < MIN_POINTS {
             return None;
         }
@@ -559,6 +609,7 @@ pub fn fit_jointly(
         walls,
         h_pp: normal.h_pp,
         group,
+        group_solved: None,
         scale: (normal.chi2 / (n as f64 - 3.0).max(1.0)).max(1.0),
         mean_range,
     };
@@ -632,10 +683,11 @@ impl JointFit {
                 s -= hpo * hi * hpo.transpose();
             }
         }
-        if let Some((_, h_cc, h_pc)) = self.group_system()
-            && let Some(hi) = h_cc.try_inverse()
-        {
-            s -= fixed3(&(&h_pc * hi * h_pc.transpose()));
+        self.group_solved = self
+            .group_system()
+            .and_then(|(_, h_cc, h_pc)| Some((h_cc.try_inverse()?, h_pc)));
+        if let Some((hi, h_pc)) = &self.group_solved {
+            s -= fixed3(&(h_pc * hi * h_pc.transpose()));
         }
         let s = 0.5 * (s + s.transpose());
         let (cov, degenerate) = covariance_and_degeneracy(&s, self.mean_range, 1.0);
@@ -660,10 +712,8 @@ impl JointFit {
         let mut mean = DVector::zeros(4 * n);
         let slot = |o: usize| self.walls.iter().position(|w| w.owner == o);
         let mut grouped = false;
-        if let Some((g, h_cc, h_pc)) = self.group_system()
-            && let Some(hi) = h_cc.try_inverse()
-        {
-            let kg = &hi * h_pc.transpose();
+        if let (Some(g), Some((hi, h_pc))) = (&self.group, &self.group_solved) {
+            let kg = hi * h_pc.transpose();
             let slots: Vec<usize> = g.owners.iter().filter_map(|&o| slot(o)).collect();
             for (a, &sa) in slots.iter().enumerate() {
                 for (b, &sb) in slots.iter().enumerate() {

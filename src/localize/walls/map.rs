@@ -19,6 +19,7 @@
 use super::joint::OffsetBelief;
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
 
 /// Walls whose correlations are carried, at most: a station's update costs
 /// O(n² · walls in view), n four times this. A robot that comes back to a
@@ -59,6 +60,22 @@ pub struct WallMap {
     clock: u64,
     /// Walls measured but no longer correlated with the rest.
     detached: BTreeMap<String, OffsetBelief>,
+    /// The last joint information asked for: a drive's scans ask for the
+    /// same walls scan after scan.
+    cache: InformationCache,
+}
+
+/// The joint information of one set of walls: their ids, mean and Σ⁻¹.
+type Information = (Vec<String>, DVector<f64>, Arc<DMatrix<f64>>);
+
+/// A cache that a clone of the map starts empty.
+#[derive(Debug, Default)]
+struct InformationCache(Mutex<Option<Information>>);
+
+impl Clone for InformationCache {
+    fn clone(&self) -> Self {
+        InformationCache::default()
+    }
 }
 
 impl WallMap {
@@ -107,11 +124,30 @@ impl WallMap {
         })
     }
 
+    /// The mean and the information (Σ⁻¹) of the joint belief over the
+    /// correlated walls `ids`.
+    pub fn joint_information(&self, ids: &[&str]) -> Option<(DVector<f64>, Arc<DMatrix<f64>>)> {
+        let same =
+            |c: &Information| c.0.len() == ids.len() && c.0.iter().zip(ids).all(|(a, b)| a == b);
+        if let Ok(c) = self.cache.0.lock()
+            && let Some(c) = c.as_ref().filter(|c| same(c))
+        {
+            return Some((c.1.clone(), Arc::clone(&c.2)));
+        }
+        let j = self.joint(ids)?;
+        let info = Arc::new(j.cov.try_inverse()?);
+        if let Ok(mut c) = self.cache.0.lock() {
+            *c = Some((j.ids, j.mean.clone(), Arc::clone(&info)));
+        }
+        Some((j.mean, info))
+    }
+
     /// Takes in a station's posterior over the walls it measured. Walls
     /// correlated before entered the station with their joint belief
     /// here; the others with a belief independent of every wall.
     pub fn update(&mut self, post: &JointBelief) {
         self.clock += 1;
+        self.cache = InformationCache::default();
         // (index in `post`, slot) of the walls the map correlates already.
         let old: Vec<(usize, usize)> = (post.ids.iter().enumerate())
             .filter_map(|(i, id)| self.slot.get(id).map(|&s| (i, s)))
