@@ -1,9 +1,10 @@
 //! `plansight node`: the ROS 2 node (`plansight::node`) until Ctrl-C or SIGTERM.
 
 use super::{Outcome, say, stem};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use plansight::node::{NodeConfig, resolve, run_node};
 use plansight::sequence::Project;
+use std::net::IpAddr;
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -32,6 +33,18 @@ pub struct Args {
     /// transform_tolerance: tf lookups of "now" between scans succeed).
     #[arg(long, value_name = "S", default_value_t = plansight::node::TF_TOLERANCE_S)]
     tf_tolerance: f64,
+    /// Serve the live view to Foxglove on this WebSocket port (0: a free
+    /// one; the ready line says which): ws://127.0.0.1:PORT.
+    #[arg(long, value_name = "PORT")]
+    foxglove: Option<u16>,
+    /// The address the Foxglove server listens on (0.0.0.0: every interface).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        default_value = "127.0.0.1",
+        requires = "foxglove"
+    )]
+    foxglove_bind: String,
 }
 
 /// ROS 2's convention: the domain comes from `ROS_DOMAIN_ID`.
@@ -58,6 +71,18 @@ pub fn run(a: Args) -> Result<Outcome> {
     if !(a.tf_tolerance.is_finite() && (0.0..=10.0).contains(&a.tf_tolerance)) {
         bail!("--tf-tolerance {}: give 0 to 10 seconds", a.tf_tolerance);
     }
+    let foxglove = match a.foxglove {
+        Some(port) => {
+            let ip: IpAddr = a.foxglove_bind.trim().parse().map_err(|_| {
+                anyhow!(
+                    "--foxglove-bind {:?}: not an IP address (e.g. 127.0.0.1, 0.0.0.0, ::1)",
+                    a.foxglove_bind
+                )
+            })?;
+            Some((ip, port))
+        }
+        None => None,
+    };
     let project = Project::load(&a.tasks)?;
     super::warn_survey(&project);
     let out =
@@ -71,6 +96,7 @@ pub fn run(a: Args) -> Result<Outcome> {
         log_path: out.join("run.jsonl"),
         resume: a.resume,
         tf_tolerance_s: a.tf_tolerance,
+        foxglove,
     };
     let (stop_tx, stop_rx) = smol::channel::bounded::<()>(1);
     ctrlc::set_handler(move || {
@@ -82,8 +108,11 @@ pub fn run(a: Args) -> Result<Outcome> {
         &project,
         &cfg,
         |names| {
+            let foxglove = names
+                .foxglove
+                .map_or(String::new(), |a| format!("; foxglove ws://{a}"));
             banner = say!(
-                "plansight node ready (domain {domain}): {} {} -> {} /tf /diagnostics {}; services {} {}; log {}",
+                "plansight node ready (domain {domain}): {} {} -> {} /tf /diagnostics {}; services {} {}; log {}{foxglove}",
                 resolve(&names.namespace, &cfg.scan_topic),
                 resolve(&names.namespace, &cfg.odom_topic),
                 names.private("pose"),

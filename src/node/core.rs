@@ -10,7 +10,7 @@ use super::msg::{
 use crate::geom::pose;
 use crate::lidar::Scan;
 use crate::lidar::bag::{OdomSample, scan_from_msg};
-use crate::pipeline::{Runner, ScanSource, ScanStatus};
+use crate::pipeline::{Runner, ScanSource, ScanStatus, StationRecord};
 use crate::report::{LogError, RunHeader};
 use crate::sequence::Project;
 use crate::track::{START_SIGMA, TrackError, TrackParams, TrackPoint, Tracker, odometry_at};
@@ -122,6 +122,9 @@ pub enum NodeError {
     /// DDS: the participant, a topic, a reader or a writer.
     #[error("DDS: {0}")]
     Dds(String),
+    /// The Foxglove WebSocket server (`--foxglove`) could not start.
+    #[error("the Foxglove WebSocket server on {0}")]
+    Foxglove(String),
 }
 
 /// What one scan gave, ready to publish.
@@ -193,6 +196,7 @@ pub struct NodeCore<'p> {
     odom_frames: Option<(String, String)>,
     last_scan: Option<(f64, Scan)>,
     last_point: Option<TrackPoint>,
+    last_record: Option<StationRecord>,
     last_stamp_age_ms: Option<f64>,
     latencies: VecDeque<f64>,
     tf_tolerance_s: f64,
@@ -252,6 +256,7 @@ impl<'p> NodeCore<'p> {
             odom_frames: None,
             last_scan: None,
             last_point: None,
+            last_record: None,
             last_stamp_age_ms: None,
             latencies: VecDeque::new(),
             tf_tolerance_s: TF_TOLERANCE_S,
@@ -274,6 +279,21 @@ impl<'p> NodeCore<'p> {
     /// The last scan's point.
     pub fn last_point(&self) -> Option<&TrackPoint> {
         self.last_point.as_ref()
+    }
+
+    /// The last scan tracked: its stamp (s) and the scan.
+    pub fn last_scan(&self) -> Option<&(f64, Scan)> {
+        self.last_scan.as_ref()
+    }
+
+    /// The last `~/verify`'s station record.
+    pub fn last_record(&self) -> Option<&StationRecord> {
+        self.last_record.as_ref()
+    }
+
+    /// The project the node runs.
+    pub fn project(&self) -> &'p Project {
+        self.project
     }
 
     /// Counts a bad message.
@@ -440,10 +460,14 @@ impl<'p> NodeCore<'p> {
             Err(e) => return Answer::refused(format!("the record is not JSON: {e}")),
         };
         let pass = record.verdict == Verdict::Pass;
-        if let Err(e) = self.log.append(&NodeEvent::Verdict(Box::new(record))) {
+        let event = NodeEvent::Verdict(Box::new(record));
+        if let Err(e) = self.log.append(&event) {
             return Answer::refused(format!("station {}: {e}", task.id));
         }
         self.counters.verdicts += 1;
+        if let NodeEvent::Verdict(r) = event {
+            self.last_record = Some(*r);
+        }
         Answer {
             success: pass,
             message: json.clone(),

@@ -8,6 +8,7 @@
 //! the queue never grows beyond that).
 
 use super::core::{Answer, BadInput, Counters, NodeCore, NodeError};
+use super::live::LiveView;
 use super::msg::{
     DiagnosticArray, LaserScan, Odometry, PoseWithCovarianceStamped, StringMsg, TfMessage,
     TriggerRequest, TriggerResponse,
@@ -21,6 +22,7 @@ use ros2_client::{
     qos::{Durability, History, WhenFull},
 };
 use std::future::Future;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
@@ -50,6 +52,9 @@ pub struct NodeConfig {
     pub resume: bool,
     /// `map → odom` is stamped this long after its scan, s.
     pub tf_tolerance_s: f64,
+    /// The Foxglove live view's address and port (0: a free one); none: no
+    /// server.
+    pub foxglove: Option<(IpAddr, u16)>,
 }
 
 /// What the node did, when it stops.
@@ -72,6 +77,8 @@ pub struct NodeNames {
     pub namespace: String,
     /// The namespace of the private names, e.g. `/plansight`.
     pub private: String,
+    /// Where the Foxglove live view listens (`--foxglove`).
+    pub foxglove: Option<SocketAddr>,
 }
 
 impl NodeNames {
@@ -81,6 +88,7 @@ impl NodeNames {
         NodeNames {
             namespace: namespace.to_owned(),
             private: format!("{ns}/{NODE_NAME}"),
+            foxglove: None,
         }
     }
 
@@ -200,6 +208,11 @@ pub fn run_node(
     ready: impl FnOnce(&NodeNames),
     stop: impl Future<Output = ()>,
 ) -> Result<NodeSummary, NodeError> {
+    // First: a port in use stops the node before it logs or joins DDS.
+    let live = match cfg.foxglove {
+        Some((ip, port)) => Some(LiveView::start(ip, port)?),
+        None => None,
+    };
     let core = NodeCore::new(project, &cfg.log_path, cfg.resume, &cfg.scan_topic)?
         .with_tf_tolerance(cfg.tf_tolerance_s);
     let ns = if cfg.namespace.starts_with('/') {
@@ -207,7 +220,8 @@ pub fn run_node(
     } else {
         format!("/{}", cfg.namespace)
     };
-    let names = NodeNames::new(&ns);
+    let mut names = NodeNames::new(&ns);
+    names.foxglove = live.as_ref().map(LiveView::addr);
     let ctx = Context::with_options(ContextOptions::new().domain_id(cfg.domain))
         .map_err(dds("participant"))?;
     let mut node = ctx
@@ -271,7 +285,7 @@ pub fn run_node(
     let gate = ScanGate::default();
     let (tx, rx) = mpsc::channel::<Cmd>();
     std::thread::scope(|s| {
-        let worker = s.spawn(|| work(core, pubs, rx, &gate));
+        let worker = s.spawn(|| work(core, pubs, live, rx, &gate));
         let ex = smol::LocalExecutor::new();
         ex.spawn(spinner.spin()).detach();
         ready(&names);
@@ -398,6 +412,7 @@ fn publishers(node: &mut Node, names: &NodeNames) -> Result<Publishers, NodeErro
 fn work(
     mut core: NodeCore,
     pubs: Publishers,
+    mut live: Option<LiveView>,
     rx: mpsc::Receiver<Cmd>,
     gate: &ScanGate,
 ) -> NodeSummary {
@@ -427,6 +442,10 @@ fn work(
                         failed("tf", format!("{e:?}"));
                     }
                     core.record_latency(received.elapsed().as_secs_f64() * 1000.0);
+                    // After the latency: the view never delays the pose.
+                    if let Some(l) = live.as_mut() {
+                        l.scan(&core, &out.point);
+                    }
                     let now = Some(out.point.status);
                     status_changed = level != now;
                     level = now;
@@ -448,7 +467,11 @@ fn work(
                 {
                     failed("the verdict", format!("{e:?}"));
                 }
+                let verified = a.verdict_json.is_some();
                 let _ = reply.send(a);
+                if verified && let Some(l) = live.as_mut() {
+                    l.verified(&core);
+                }
             }
             Ok(Cmd::Built(reply)) => {
                 let _ = reply.send(core.built());
@@ -456,6 +479,9 @@ fn work(
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if let Some(l) = live.as_mut() {
+            l.refresh(&core);
         }
         if status_changed || Instant::now() >= next_diagnostics {
             let d = core.diagnostics(unix_now(), gate.dropped());

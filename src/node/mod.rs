@@ -8,11 +8,15 @@
 //! through the build; each verdict also goes to `~/verdict` (latched). The
 //! run log makes a restart (`--resume`) lose nothing.
 //!
+//! With `--foxglove PORT` the same view goes live to Foxglove over the SDK's
+//! WebSocket server ([`LiveView`]).
+//!
 //! [`NodeCore`] is the node without the middleware (what every message and
 //! call does); [`run_node`] puts it on the wire.
 
 mod core;
 mod dds;
+mod live;
 mod log;
 pub mod msg;
 
@@ -24,4 +28,5 @@ pub use dds::{
     NODE_NAME, NodeConfig, NodeNames, NodeSummary, SERVICE_MAPPING, resolve, run_node, service_qos,
     trigger_type, unix_now,
 };
+pub use live::LiveView;
 pub use log::{NodeEvent, NodeLog, NodeLogContents, read_node_log};

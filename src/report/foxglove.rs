@@ -97,18 +97,22 @@ pub struct McapCounts {
     pub plan: usize,
 }
 
-struct Channels {
-    drawing: Channel<SceneUpdate>,
-    scan: Channel<LaserScan>,
-    tf: Channel<FrameTransforms>,
-    pose: Channel<PoseInFrame>,
-    covariance: Channel<SceneUpdate>,
-    verdict: Channel<Log>,
-    plan: Channel<PoseInFrame>,
+/// The channels of a run as Foxglove shows it, on one SDK [`Context`]: the
+/// MCAP writers' (a context with an [`McapWriter`]) and the node's live view
+/// (a context with the WebSocket server, `crate::node::live`) log the same
+/// topics with the same schemas.
+pub(crate) struct Channels {
+    pub(crate) drawing: Channel<SceneUpdate>,
+    pub(crate) scan: Channel<LaserScan>,
+    pub(crate) tf: Channel<FrameTransforms>,
+    pub(crate) pose: Channel<PoseInFrame>,
+    pub(crate) covariance: Channel<SceneUpdate>,
+    pub(crate) verdict: Channel<Log>,
+    pub(crate) plan: Channel<PoseInFrame>,
 }
 
 impl Channels {
-    fn new(ctx: &Arc<Context>) -> Channels {
+    pub(crate) fn new(ctx: &Arc<Context>) -> Channels {
         Channels {
             drawing: ctx.channel_builder("/drawing").build(),
             scan: ctx.channel_builder("/scan").build(),
@@ -272,7 +276,7 @@ pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
 }
 
 /// `map → base_link` at pose `q` and `base_link → laser` (the lidar's `mount`).
-fn robot_frames(q: &PoseXYT, mount: &Mount, ts: Timestamp) -> FrameTransforms {
+pub(crate) fn robot_frames(q: &PoseXYT, mount: &Mount, ts: Timestamp) -> FrameTransforms {
     FrameTransforms {
         transforms: vec![
             FrameTransform {
@@ -319,7 +323,7 @@ fn pose(p: &PoseXYT, z: f64) -> Pose {
     }
 }
 
-fn pose_in_map(p: &PoseXYT, ts: Timestamp) -> PoseInFrame {
+pub(crate) fn pose_in_map(p: &PoseXYT, ts: Timestamp) -> PoseInFrame {
     PoseInFrame {
         timestamp: Some(ts),
         frame_id: MAP_FRAME.into(),
@@ -396,7 +400,7 @@ fn lines_entity(id: &str, points: Vec<Point3>, colour: Color, ts: Timestamp) -> 
 /// `None` and `k` = the number of tasks for the finished site): walls by
 /// build state, fixed structures, reflectors, the stations; the walls
 /// `record` measured, or the walls `as_built`, at their measured pose.
-fn drawing(
+pub(crate) fn drawing(
     project: &Project,
     k: usize,
     record: Option<&StationRecord>,
@@ -535,7 +539,7 @@ fn drawing(
 
 /// The scan in the `laser` frame. Foxglove spreads the beams evenly from the
 /// first angle to the last, as the scans plansight reads are.
-fn laser_scan(s: &Scan, ts: Timestamp) -> LaserScan {
+pub(crate) fn laser_scan(s: &Scan, ts: Timestamp) -> LaserScan {
     let known = s.intensities.iter().any(|i| i.is_finite());
     LaserScan {
         timestamp: Some(ts),
@@ -560,7 +564,11 @@ fn covariance(r: &StationRecord, ts: Timestamp) -> SceneUpdate {
 
 /// The 3σ ellipse of pose `e` with covariance `c`, or the deletion of the
 /// previous one.
-fn covariance_of(e: Option<&PoseXYT>, c: Option<&[[f64; 3]; 3]>, ts: Timestamp) -> SceneUpdate {
+pub(crate) fn covariance_of(
+    e: Option<&PoseXYT>,
+    c: Option<&[[f64; 3]; 3]>,
+    ts: Timestamp,
+) -> SceneUpdate {
     const ID: &str = "pose_covariance";
     let points = match (e, c) {
         (Some(e), Some(c)) => ellipse(e, c),
@@ -618,7 +626,7 @@ fn ellipse(e: &PoseXYT, c: &[[f64; 3]; 3]) -> Option<Vec<Point3>> {
 }
 
 /// The verdict as a log line.
-fn verdict(r: &StationRecord, ts: Timestamp) -> Log {
+pub(crate) fn verdict(r: &StationRecord, ts: Timestamp) -> Log {
     let level = match r.verdict {
         Verdict::Pass => log::Level::Info,
         Verdict::Degraded | Verdict::Fail => log::Level::Warning,

@@ -2,7 +2,7 @@
 //! and the HTML page with one SVG picture per station.
 
 mod as_built;
-mod foxglove;
+pub(crate) mod foxglove;
 mod html;
 mod locate;
 mod log;
