@@ -126,6 +126,8 @@ fn drive(dir: &Path) -> PathBuf {
 struct NodeProcess {
     child: Child,
     lines: std::sync::mpsc::Receiver<String>,
+    /// The ready line.
+    ready: String,
 }
 
 impl NodeProcess {
@@ -144,10 +146,13 @@ impl NodeProcess {
                 let _ = tx.send(l);
             }
         });
-        let n = NodeProcess { child, lines };
-        let first = n.lines.recv_timeout(Duration::from_secs(30)).unwrap();
-        assert!(first.contains("ready"), "{first}");
-        n
+        let ready = lines.recv_timeout(Duration::from_secs(30)).unwrap();
+        assert!(ready.contains("ready"), "{ready}");
+        NodeProcess {
+            child,
+            lines,
+            ready,
+        }
     }
 
     /// SIGTERM, then the exit status and the last line.
@@ -542,4 +547,307 @@ fn inner_restart() {
         log.events.last(),
         Some(plansight::node::NodeEvent::Verdict(r)) if r.task == "S3"
     ));
+}
+
+/// The node's figures on its "stopped" line: latency median and p99, ms.
+fn stopped_latency(line: &str) -> (f64, f64) {
+    let num = |after: &str| -> f64 {
+        let rest = &line[line
+            .find(after)
+            .unwrap_or_else(|| panic!("{after:?}: {line}"))
+            + after.len()..];
+        rest.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    (num("latency median "), num(", p99 "))
+}
+
+/// A Foxglove WebSocket client as the Foxglove app is one: subprotocol
+/// `foxglove.sdk.v1` (inline schemas in `advertise`).
+struct FoxgloveClient {
+    ws: tungstenite::WebSocket<std::net::TcpStream>,
+}
+
+/// One `advertise`d channel.
+#[derive(Debug, Clone)]
+struct Advertised {
+    id: u64,
+    encoding: String,
+    schema_name: String,
+}
+
+impl FoxgloveClient {
+    fn connect(addr: &str) -> FoxgloveClient {
+        use tungstenite::client::IntoClientRequest;
+        let stream = std::net::TcpStream::connect(addr).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (ws, resp) = tungstenite::client(req, stream).expect("WebSocket handshake");
+        assert_eq!(
+            resp.headers().get("sec-websocket-protocol").unwrap(),
+            "foxglove.sdk.v1"
+        );
+        FoxgloveClient { ws }
+    }
+
+    /// The next message within `timeout`, none when it passes or the
+    /// connection ends.
+    fn next(&mut self, timeout: Duration) -> Option<tungstenite::Message> {
+        let end = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < end {
+            match self.ws.read() {
+                Ok(m) => return Some(m),
+                Err(tungstenite::Error::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) => {}
+                Err(e) => {
+                    eprintln!("foxglove client: {e}");
+                    return None;
+                }
+            }
+        }
+        None
+    }
+
+    /// The next JSON (text) message within 10 s.
+    fn json(&mut self) -> Value {
+        match self.next(Duration::from_secs(10)) {
+            Some(tungstenite::Message::Text(t)) => serde_json::from_str(t.as_str()).unwrap(),
+            other => panic!("expected a JSON message, got {other:?}"),
+        }
+    }
+
+    fn send(&mut self, v: Value) {
+        self.ws
+            .send(tungstenite::Message::Text(v.to_string().into()))
+            .unwrap();
+    }
+}
+
+#[test]
+fn the_foxglove_live_view_advertises_run_mcaps_channels_and_streams_them() {
+    in_namespace("inner_foxglove");
+}
+
+#[test]
+#[ignore = "run inside a private network namespace by the_foxglove_live_view_advertises_run_mcaps_channels_and_streams_them"]
+fn inner_foxglove() {
+    use foxglove::Decode;
+    use foxglove::messages::{FrameTransforms, LaserScan, Log, PoseInFrame, SceneUpdate};
+    assert_private_namespace();
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = drive(dir.path());
+    let project = Project::load(&tasks).unwrap();
+    let out = dir.path().join("node");
+
+    // A port in use and an address that is none: exit 2, said, no panic.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    for (args, says) in [
+        (vec!["--foxglove", port.as_str()], "Address already in use"),
+        (
+            vec!["--foxglove", "0", "--foxglove-bind", "localhost:80"],
+            "not an IP address",
+        ),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_plansight"))
+            .args(["node", s(&tasks), "--out", s(&dir.path().join("refused"))])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says) && !err.contains("panicked"), "{err}");
+    }
+    drop(taken);
+
+    let node = NodeProcess::start(&tasks, &out, &["--foxglove", "0"]);
+    let addr = (node.ready.split_whitespace())
+        .find_map(|w| w.strip_prefix("ws://"))
+        .unwrap_or_else(|| panic!("no ws:// address: {}", node.ready))
+        .to_owned();
+    assert!(addr.starts_with("127.0.0.1:"), "{addr}");
+    let mut fox = FoxgloveClient::connect(&addr);
+    let info = fox.json();
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    assert_eq!(info["name"], "plansight node", "{info}");
+    let mut channels: std::collections::BTreeMap<String, Advertised> = Default::default();
+    while channels.len() < 7 {
+        let m = fox.json();
+        assert_eq!(m["op"], "advertise", "{m}");
+        for c in m["channels"].as_array().unwrap() {
+            channels.insert(
+                c["topic"].as_str().unwrap().to_owned(),
+                Advertised {
+                    id: c["id"].as_u64().unwrap(),
+                    encoding: c["encoding"].as_str().unwrap().to_owned(),
+                    schema_name: c["schemaName"].as_str().unwrap().to_owned(),
+                },
+            );
+        }
+    }
+    let expected = [
+        ("/drawing", "foxglove.SceneUpdate"),
+        ("/pose", "foxglove.PoseInFrame"),
+        ("/pose_covariance", "foxglove.SceneUpdate"),
+        ("/plan", "foxglove.PoseInFrame"),
+        ("/scan", "foxglove.LaserScan"),
+        ("/tf", "foxglove.FrameTransforms"),
+        ("/verdict", "foxglove.Log"),
+    ];
+    let got: Vec<(&str, &str)> = (channels.iter())
+        .map(|(t, c)| (t.as_str(), c.schema_name.as_str()))
+        .collect();
+    let mut want = expected.to_vec();
+    want.sort();
+    assert_eq!(got, want);
+    assert!(
+        channels.values().all(|c| c.encoding == "protobuf"),
+        "{channels:?}"
+    );
+
+    // Subscribe to everything (subscription k + 1 is expected[k]), as a
+    // layout with the 3D and log panels does, then drive.
+    let subs: Vec<Value> = (expected.iter().enumerate())
+        .map(|(k, (t, _))| serde_json::json!({"id": k + 1, "channelId": channels[*t].id}))
+        .collect();
+    fox.send(serde_json::json!({"op": "subscribe", "subscriptions": subs}));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut got: Vec<(usize, u64, Vec<u8>)> = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Acquire) {
+                // Binary: MessageData (opcode 1, subscription, log time, payload).
+                if let Some(tungstenite::Message::Binary(b)) = fox.next(Duration::from_millis(300))
+                {
+                    assert_eq!(b[0], 1, "a MessageData");
+                    let sub = u32::from_le_bytes(b[1..5].try_into().unwrap()) as usize;
+                    let t = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                    got.push((sub - 1, t, b[13..].to_vec()));
+                }
+            }
+            got
+        })
+    };
+    let client = ServiceClient::new();
+    // 20 s of the drive (the stop at S1), a verify, then S1's walls built.
+    let peer = peer(
+        &dir.path().join("drive"),
+        0.0,
+        20.0,
+        false,
+        &dir.path().join("peer.json"),
+    );
+    let verified = client.call(true);
+    assert!(client.call(false).success);
+    std::thread::sleep(Duration::from_secs(2));
+    stop.store(true, std::sync::atomic::Ordering::Release);
+    let msgs = reader.join().unwrap();
+    let (status, last) = node.terminate();
+    assert!(status.success(), "{status}");
+    let on = |topic: &str| -> Vec<(u64, &[u8])> {
+        let k = expected.iter().position(|(t, _)| *t == topic).unwrap();
+        (msgs.iter())
+            .filter(|m| m.0 == k)
+            .map(|m| (m.1, m.2.as_slice()))
+            .collect()
+    };
+
+    // /pose: the poses the Cyclone peer received on DDS, one for one.
+    let dds = peer["poses"].as_array().unwrap();
+    let live = on("/pose");
+    assert!(dds.len() > 250, "{} poses on DDS", dds.len());
+    assert_eq!(live.len(), dds.len(), "poses in Foxglove and on DDS");
+    for ((t, data), p) in live.iter().zip(dds) {
+        let q = PoseInFrame::decode(*data).unwrap();
+        assert_eq!(q.frame_id, "map");
+        let stamp = q.timestamp.unwrap();
+        assert_eq!(
+            (u64::from(stamp.sec()), u64::from(stamp.nsec())),
+            (p["sec"].as_u64().unwrap(), p["nanosec"].as_u64().unwrap())
+        );
+        assert_eq!(
+            *t,
+            u64::from(stamp.sec()) * 1_000_000_000 + u64::from(stamp.nsec())
+        );
+        let xyz = q.pose.unwrap().position.unwrap();
+        assert!(
+            (xyz.x - p["x"].as_f64().unwrap()).abs() < 1e-9,
+            "{xyz:?} {p}"
+        );
+        assert!(
+            (xyz.y - p["y"].as_f64().unwrap()).abs() < 1e-9,
+            "{xyz:?} {p}"
+        );
+    }
+    // /scan, /tf, /pose_covariance: one per scan (with a pose, for /tf).
+    let scans = on("/scan");
+    assert!(scans.len() >= live.len(), "{} scans", scans.len());
+    let beams = LaserScan::decode(scans[0].1).unwrap();
+    assert_eq!(beams.frame_id, "laser");
+    assert_eq!(beams.ranges.len(), project.lidar.beam_count());
+    assert_eq!(on("/pose_covariance").len(), scans.len());
+    let tf = on("/tf");
+    assert_eq!(tf.len(), live.len());
+    let frames = FrameTransforms::decode(tf[0].1).unwrap();
+    let pairs: Vec<(&str, &str)> = (frames.transforms.iter())
+        .map(|f| (f.parent_frame_id.as_str(), f.child_frame_id.as_str()))
+        .collect();
+    assert_eq!(pairs, [("map", "base_link"), ("base_link", "laser")]);
+    // /verdict: the verify's record.
+    let verdicts = on("/verdict");
+    assert_eq!(verdicts.len(), 1);
+    let log = Log::decode(verdicts[0].1).unwrap();
+    let record: Value = serde_json::from_str(&verified.message).unwrap();
+    assert!(
+        log.message.starts_with(&format!(
+            "task S1 station {}: {}",
+            record["station"].as_str().unwrap_or("-"),
+            record["verdict"].as_str().unwrap()
+        )),
+        "{}",
+        log.message
+    );
+    // /drawing: on subscribing, after the verify, after the built; /plan on
+    // subscribing (S1) and after the built (S2).
+    let drawings = on("/drawing");
+    assert_eq!(drawings.len(), 3, "drawing updates");
+    let first = SceneUpdate::decode(drawings[0].1).unwrap();
+    let ids: Vec<&str> = first.entities.iter().map(|e| e.id.as_str()).collect();
+    for id in [
+        "walls/standing",
+        "walls/being-built",
+        "reflectors",
+        "stations",
+    ] {
+        assert!(ids.contains(&id), "{ids:?}");
+    }
+    let plans: Vec<PoseInFrame> = (on("/plan").iter())
+        .map(|(_, d)| PoseInFrame::decode(*d).unwrap())
+        .collect();
+    assert_eq!(plans.len(), 2, "plan updates");
+    for (p, k) in plans.iter().zip([0, 1]) {
+        let xyz = p.pose.as_ref().unwrap().position.unwrap();
+        let planned = project.tasks[k].planned.translation;
+        assert!((xyz.x - planned.x).hypot(xyz.y - planned.y) < 1e-9);
+    }
+
+    let (median, p99) = stopped_latency(&last);
+    println!(
+        "node latency with --foxglove and a client subscribed to every channel, {} scans at 15 Hz: \
+         median {median:.2} ms, p99 {p99:.2} ms; {} Foxglove messages",
+        live.len(),
+        msgs.len()
+    );
+    // As loose as the DDS test's bounds: the machine may be busy.
+    assert!(
+        median <= 10.0 && p99 <= 50.0,
+        "latency median {median} ms, p99 {p99} ms"
+    );
 }

@@ -444,7 +444,7 @@ fn work(
                     core.record_latency(received.elapsed().as_secs_f64() * 1000.0);
                     // After the latency: the view never delays the pose.
                     if let Some(l) = live.as_mut() {
-                        l.scan(&core, &out.point);
+                        l.scan(&core, &out.point, m.header.stamp);
                     }
                     let now = Some(out.point.status);
                     status_changed = level != now;

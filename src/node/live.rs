@@ -10,6 +10,7 @@
 
 use super::core::{NodeCore, NodeError};
 use super::dds::unix_now;
+use super::msg::Time;
 use crate::geom::PoseXYT;
 use crate::pipeline::StationRecord;
 use crate::report::foxglove::{
@@ -41,6 +42,8 @@ impl ServerListener for Resend {
 
 /// The live view: the WebSocket server and what the worker logs to it.
 pub struct LiveView {
+    /// The channels and the server hold it weakly: it lives here.
+    _ctx: Arc<Context>,
     ch: Channels,
     server: Option<WebSocketServerHandle>,
     addr: SocketAddr,
@@ -71,6 +74,7 @@ impl LiveView {
             .map_err(|e| NodeError::Foxglove(format!("{}: {e}", SocketAddr::new(bind, port))))?;
         let addr = SocketAddr::new(bind, server.port());
         Ok(LiveView {
+            _ctx: ctx,
             ch,
             server: Some(server),
             addr,
@@ -92,11 +96,10 @@ impl LiveView {
         Timestamp::saturating_from_epoch_secs_f64(t)
     }
 
-    /// `/drawing` and `/plan` at the core's build step (with `record`'s
-    /// measured walls and reflectors when it is the step's verify).
-    fn state(&mut self, core: &NodeCore, record: Option<&StationRecord>) {
+    /// `/drawing` at the core's build step (with `record`'s measured walls
+    /// and reflectors when it is the step's verify).
+    fn draw(&mut self, core: &NodeCore, record: Option<&StationRecord>) {
         let (project, k) = (core.project(), core.step());
-        self.step = Some(k);
         let ts = Self::now(core);
         let record = record.filter(|r| r.index == k);
         if self.ch.drawing.has_sinks() {
@@ -104,6 +107,12 @@ impl LiveView {
             let update = drawing(project, k, record, &off_plan, &[], ts);
             self.ch.drawing.log_with_time(&update, ts);
         }
+    }
+
+    /// `/plan`: the current task's planned pose (none when all are built).
+    fn plan(&mut self, core: &NodeCore) {
+        let (project, k) = (core.project(), core.step());
+        let ts = Self::now(core);
         if let Some(t) = project.tasks.get(k)
             && self.ch.plan.has_sinks()
         {
@@ -117,15 +126,21 @@ impl LiveView {
     pub fn refresh(&mut self, core: &NodeCore) {
         let asked = self.resend.swap(false, Ordering::AcqRel);
         if asked || self.step != Some(core.step()) {
+            self.step = Some(core.step());
             let record = core.last_record().cloned();
-            self.state(core, record.as_ref());
+            self.draw(core, record.as_ref());
+            self.plan(core);
         }
     }
 
-    /// One tracked scan: `/scan`, and with a pose `/tf` (`map → base_link →
-    /// laser`), `/pose`; `/pose_covariance` (its deletion while LOST).
-    pub fn scan(&mut self, core: &NodeCore, point: &TrackPoint) {
-        let ts = Timestamp::saturating_from_epoch_secs_f64(point.time);
+    /// One tracked scan (`stamp`: its header's): `/scan`, and with a pose
+    /// `/tf` (`map → base_link → laser`), `/pose`; `/pose_covariance` (its
+    /// deletion while LOST). Stamped as the scan is, to the nanosecond.
+    pub fn scan(&mut self, core: &NodeCore, point: &TrackPoint, stamp: Time) {
+        let ts = u32::try_from(stamp.sec)
+            .ok()
+            .and_then(|sec| Timestamp::new_checked(sec, stamp.nanosec))
+            .unwrap_or_else(|| Timestamp::saturating_from_epoch_secs_f64(point.time));
         if self.ch.scan.has_sinks()
             && let Some((_, s)) = core.last_scan()
         {
@@ -159,7 +174,7 @@ impl LiveView {
             self.ch.verdict.log_with_time(&verdict(r, ts), ts);
         }
         let r = r.clone();
-        self.state(core, Some(&r));
+        self.draw(core, Some(&r));
     }
 }
 
