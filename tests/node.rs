@@ -736,16 +736,20 @@ fn inner_foxglove() {
         })
     };
     let client = ServiceClient::new();
-    // 20 s of the drive (the stop at S1), a verify, then S1's walls built.
-    let peer = peer(
+    // As the DDS test drives (its latency figures compare): the first 40 s,
+    // S1's walls built 6 s in; then a verify at S2.
+    let peer = Peer::start(
         &dir.path().join("drive"),
         0.0,
-        20.0,
+        40.0,
         false,
         &dir.path().join("peer.json"),
     );
-    let verified = client.call(true);
+    peer.replaying();
+    std::thread::sleep(Duration::from_secs(6));
     assert!(client.call(false).success);
+    let peer = peer.finish();
+    let verified = client.call(true);
     std::thread::sleep(Duration::from_secs(2));
     stop.store(true, std::sync::atomic::Ordering::Release);
     let msgs = reader.join().unwrap();
@@ -762,7 +766,7 @@ fn inner_foxglove() {
     // /pose: the poses the Cyclone peer received on DDS, one for one.
     let dds = peer["poses"].as_array().unwrap();
     let live = on("/pose");
-    assert!(dds.len() > 250, "{} poses on DDS", dds.len());
+    assert!(dds.len() > 500, "{} poses on DDS", dds.len());
     assert_eq!(live.len(), dds.len(), "poses in Foxglove and on DDS");
     for ((t, data), p) in live.iter().zip(dds) {
         let q = PoseInFrame::decode(*data).unwrap();
@@ -807,14 +811,14 @@ fn inner_foxglove() {
     let record: Value = serde_json::from_str(&verified.message).unwrap();
     assert!(
         log.message.starts_with(&format!(
-            "task S1 station {}: {}",
+            "task S2 station {}: {}",
             record["station"].as_str().unwrap_or("-"),
             record["verdict"].as_str().unwrap()
         )),
         "{}",
         log.message
     );
-    // /drawing: on subscribing, after the verify, after the built; /plan on
+    // /drawing: on subscribing, after the built, after the verify; /plan on
     // subscribing (S1) and after the built (S2).
     let drawings = on("/drawing");
     assert_eq!(drawings.len(), 3, "drawing updates");
