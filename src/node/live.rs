@@ -186,3 +186,24 @@ impl Drop for LiveView {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn port_0_picks_a_free_port_and_a_port_in_use_is_an_error_naming_it() {
+        let lo = IpAddr::from([127, 0, 0, 1]);
+        let first = LiveView::start(lo, 0).unwrap_or_else(|e| panic!("{e}"));
+        let port = first.addr().port();
+        assert_ne!(port, 0);
+        match LiveView::start(lo, port) {
+            Ok(_) => panic!("two servers on port {port}"),
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains(&format!("127.0.0.1:{port}")), "{e}");
+                assert!(e.contains("in use"), "{e}");
+            }
+        }
+    }
+}
