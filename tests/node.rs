@@ -843,6 +843,7 @@ fn inner_foxglove() {
     }
 
     let (median, p99) = stopped_latency(&last);
+    assert!(last.contains(" 0 dropped"), "{last}");
     println!(
         "node latency with --foxglove and a client subscribed to every channel, {} scans at 15 Hz: \
          median {median:.2} ms, p99 {p99:.2} ms; {} Foxglove messages",

@@ -430,6 +430,7 @@ fn work(
         let mut status_changed = false;
         match rx.recv_timeout(wait) {
             Ok(Cmd::Scan(m, received)) => {
+                let mut tracked = None;
                 if let Ok(out) = core.scan(&m, unix_now()) {
                     if let Some(p) = out.pose
                         && let Err(e) = pubs.pose.publish(p)
@@ -442,15 +443,17 @@ fn work(
                         failed("tf", format!("{e:?}"));
                     }
                     core.record_latency(received.elapsed().as_secs_f64() * 1000.0);
-                    // After the latency: the view never delays the pose.
-                    if let Some(l) = live.as_mut() {
-                        l.scan(&core, &out.point, m.header.stamp);
-                    }
                     let now = Some(out.point.status);
                     status_changed = level != now;
                     level = now;
+                    tracked = Some(out.point);
                 }
                 gate.done();
+                // The live view once the pose is out and the gate open: a
+                // scan that comes meanwhile waits, and its latency says so.
+                if let (Some(l), Some(p)) = (live.as_mut(), &tracked) {
+                    l.scan(&core, p, m.header.stamp);
+                }
             }
             Ok(Cmd::Odom(m)) => core.odometry(&m, unix_now()),
             Ok(Cmd::Bad(b)) => core.count_bad(&b),

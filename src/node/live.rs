@@ -4,9 +4,10 @@
 //! of their own that only the server reads.
 //!
 //! Nothing is encoded for a channel no client subscribes to, and the worker
-//! logs a scan's messages after its pose is on DDS (and its latency
-//! recorded): the SDK queues them per client and a tokio task of its own
-//! sends them, so a slow viewer loses messages, never the robot's pose.
+//! logs a scan's messages after its pose is on DDS: a scan that arrives
+//! meanwhile waits, so the node's latency figure includes the view's cost.
+//! The SDK queues the messages per client and a tokio task of its own sends
+//! them, so a slow viewer loses messages, never the robot's pose.
 
 use super::core::{NodeCore, NodeError};
 use super::dds::unix_now;
