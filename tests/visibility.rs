@@ -5,7 +5,9 @@
 mod caster; // ray casting
 #[path = "visibility/common.rs"]
 mod common; // scene builders
+#[path = "visibility/masked.rs"]
+mod masked;
 #[path = "visibility/reflectors.rs"]
 mod reflectors; // reflector states
 #[path = "visibility/surfaces.rs"]
-mod surfaces; // walls, condition, report
+mod surfaces; // walls, condition, report // one caster for a build sequence, walls masked by build step

@@ -21,7 +21,9 @@ use crate::landmarks::nominal_diameter;
 use crate::plan::PlanError;
 use crate::sequence::Project;
 use crate::verify::Tolerance;
+use crate::visibility::SceneCaster;
 use nalgebra::Matrix3;
+use rayon::prelude::*;
 
 /// Tuning of `advise`.
 #[derive(Clone, Debug, PartialEq)]
@@ -80,8 +82,11 @@ pub enum AdviseError {
 pub fn advise(project: &Project, params: &AdviseParams) -> Result<Advice, AdviseError> {
     let (diameter, spacing) = diameter_and_spacing(project, params)?;
     let radius = diameter / 2.0;
+    // One caster for the sequence; the stations in parallel, in task order.
+    let caster = SceneCaster::for_sequence(project);
     let stations: Vec<StationModel> = (0..project.tasks.len())
-        .map(|k| StationModel::new(project, k))
+        .into_par_iter()
+        .map(|k| StationModel::with_caster(project, k, &caster))
         .collect();
     let positions: Vec<Point> = project
         .tasks
@@ -199,8 +204,9 @@ fn seen_by(
     radius: f64,
 ) -> Vec<Vec<(usize, Matrix3<f64>)>> {
     let min_cos = grazing_cap(project);
+    // Candidates in parallel, in order.
     cands
-        .iter()
+        .par_iter()
         .map(|c| {
             stations
                 .iter()

@@ -6,7 +6,8 @@ use super::station::StationModel;
 use crate::mapping::{MapParams, MapStatus, PredictedStation, predict_map};
 use crate::sequence::Project;
 use crate::verify::Tolerance;
-use crate::visibility::{ReflectorState, ReflectorVisibility, WorkingCondition};
+use crate::visibility::{ReflectorState, ReflectorVisibility, SceneCaster, WorkingCondition};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write;
 
@@ -93,8 +94,13 @@ pub fn check_project(project: &Project) -> CheckReport {
     let mut tasks = Vec::with_capacity(n);
     let mut seen = Vec::with_capacity(n);
     let mut predicted = Vec::with_capacity(n);
-    for k in 0..n {
-        let s = StationModel::new(project, k);
+    // One caster for the sequence; the stations in parallel, in task order.
+    let caster = SceneCaster::for_sequence(project);
+    let stations: Vec<StationModel> = (0..n)
+        .into_par_iter()
+        .map(|k| StationModel::with_caster(project, k, &caster))
+        .collect();
+    for s in stations {
         tasks.push(station_check(project, &s));
         // The mapping works in the lidar's frame, where the detections are.
         predicted.push(PredictedStation {

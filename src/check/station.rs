@@ -8,7 +8,7 @@ use crate::geom::Pose;
 use crate::landmarks::{ExtractParams, nominal_diameter};
 use crate::localize::icp::wall_fisher_information;
 use crate::sequence::{Project, Scene};
-use crate::visibility::{self, Prediction, SceneCaster};
+use crate::visibility::{self, PredictParams, Prediction, SceneCaster};
 use nalgebra::{Matrix2, Matrix3};
 
 /// A station with everything predicted at its planned pose.
@@ -42,15 +42,24 @@ pub struct StationModel {
 impl StationModel {
     /// Predicts task `k` of `project`.
     pub fn new(project: &Project, k: usize) -> StationModel {
+        StationModel::with_caster(project, k, &SceneCaster::for_sequence(project))
+    }
+
+    /// Predicts task `k` of `project` with the sequence's caster
+    /// ([`SceneCaster::for_sequence`]), shared by every station.
+    pub fn with_caster(project: &Project, k: usize, sequence: &SceneCaster) -> StationModel {
         let scene = project.scene_at(k);
-        let caster = SceneCaster::new(&scene);
+        let caster = sequence.standing(project.standing_count(k));
         let planned = project.tasks[k].planned;
         let lidar = &project.lidar;
-        let prediction = visibility::predict(&scene, &caster, &planned, lidar);
         // The beams start at the lidar; the information about its pose is
         // carried over to the robot's, which the tolerance is about.
         let at = lidar.lidar_pose(&planned);
         let hits = caster.cast_scan(&at, lidar);
+        // `visibility::predict` from the scan already cast at the lidar's pose.
+        let mut prediction =
+            visibility::predict_from_scan(&scene, &hits, &at, lidar, &PredictParams::default());
+        prediction.pose = planned;
         let min_cos = grazing_cap(project);
         let reflector_centres = centre_informations(&scene.reflectors, &hits, &at, lidar, min_cos);
         let to_robot = |i: Matrix3<f64>| lidar.mount.robot_information(&at, &i);

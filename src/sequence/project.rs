@@ -140,6 +140,16 @@ impl Project {
             .collect()
     }
 
+    /// How many walls stand while the robot localizes at task `k`:
+    /// `standing_at(k).len()`, without listing them. The walls of
+    /// `scene_at(k)` are the first this many of `scene_at(tasks.len())`'s.
+    pub fn standing_count(&self, k: usize) -> usize {
+        self.tasks[..k.min(self.tasks.len())]
+            .iter()
+            .map(|t| t.build.len())
+            .sum()
+    }
+
     /// The scene at task `k`: fixed structures, reflectors and the walls built
     /// before task `k` (the walls of task `k` itself are not standing yet).
     pub fn scene_at(&self, k: usize) -> Scene {

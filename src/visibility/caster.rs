@@ -1,6 +1,12 @@
 //! The ray caster over a [`Scene`]: one BVH (parry's `Bvh`) over every wall and
 //! fixed-structure segment and every circle (reflectors, round columns).
 //!
+//! One caster serves a whole build sequence: built over the scene of the last
+//! task, [`SceneCaster::standing`] gives the caster of an earlier task (the
+//! walls not yet built are masked, skipped in the fan sweep and the BVH
+//! search) without building anything. The BVH itself is built on the first
+//! cast that needs it: a uniform fan (every lidar scan) sweeps the leaves.
+//!
 //! # Units
 //! Metres and radians, drawing frame. nalgebra types are converted to parry's
 //! glam vectors here and only here ([`to_glam`], [`from_glam`]).
@@ -9,12 +15,14 @@ use super::ray_shapes::{LeafHit, ray_circle, ray_segment};
 use crate::geom::{Point, Pose, Vec2};
 use crate::lidar::LidarModel;
 use crate::plan::Geometry;
-use crate::sequence::Scene;
+use crate::sequence::{Project, Scene};
 use parry2d_f64::bounding_volume::Aabb;
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use serde::Serialize;
 use std::f64::consts::TAU;
+use std::ops::Range;
+use std::sync::{Arc, OnceLock};
 
 /// What a beam hit, by index into the scene's vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -213,20 +221,36 @@ pub(crate) fn from_glam(v: Vector) -> Point {
 
 /// A ray caster built once per scene. Owns its geometry (no borrow of the
 /// scene); the [`Target`] indices refer to the scene it was built from.
+/// Cloning it, or taking [`standing`](Self::standing), shares the geometry.
 #[derive(Clone, Debug)]
 pub struct SceneCaster {
+    shared: Arc<Shared>,
+    /// The leaves of the walls not standing (`Target::Wall(i)` with `i` at
+    /// or beyond the standing count): skipped. Empty when every wall stands.
+    masked: Range<usize>,
+}
+
+/// The geometry every view of one caster shares.
+#[derive(Debug)]
+struct Shared {
+    /// Walls (in scene order), then fixed structures, then reflectors.
     leaves: Vec<Leaf>,
-    bvh: Bvh,
+    /// `wall_end[i]`: the end of wall `i`'s leaves (walls come first).
+    wall_end: Vec<usize>,
+    /// Built on the first cast that searches it.
+    bvh: OnceLock<Bvh>,
 }
 
 impl SceneCaster {
-    /// Builds the BVH over walls, fixed structures and reflectors. Degenerate
+    /// Builds the caster over walls, fixed structures and reflectors. Degenerate
     /// items (non-finite coordinates, non-positive radius) are left out; an
     /// empty scene gives a caster where every ray misses.
     pub fn new(scene: &Scene) -> SceneCaster {
         let mut leaves = Vec::new();
+        let mut wall_end = Vec::with_capacity(scene.walls.len());
         for (i, w) in scene.walls.iter().enumerate() {
             push_geometry(&mut leaves, &w.geometry, Target::Wall(i));
+            wall_end.push(leaves.len());
         }
         for (i, f) in scene.fixed.iter().enumerate() {
             push_geometry(&mut leaves, &f.geometry, Target::Fixed(i));
@@ -239,14 +263,63 @@ impl SceneCaster {
                 Target::Reflector(i),
             );
         }
-        let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
-        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
-        SceneCaster { leaves, bvh }
+        let shared = Shared {
+            leaves,
+            wall_end,
+            bvh: OnceLock::new(),
+        };
+        SceneCaster {
+            shared: Arc::new(shared),
+            masked: 0..0,
+        }
     }
 
-    /// Number of primitives (segments and circles) in the BVH.
+    /// The caster of a whole build sequence: over the scene of the last
+    /// task (every wall the sequence builds); [`standing`](Self::standing)
+    /// with `project.standing_count(k)` gives task `k`'s.
+    pub fn for_sequence(project: &Project) -> SceneCaster {
+        SceneCaster::new(&project.scene_at(project.tasks.len()))
+    }
+
+    /// This caster with only the first `walls` walls of its scene standing
+    /// (all of them if there are fewer): the caster of the scene whose walls
+    /// are that prefix, as a build sequence's scenes are (`Project::scene_at`),
+    /// with the same hits. Shares the geometry: nothing is built.
+    pub fn standing(&self, walls: usize) -> SceneCaster {
+        let ends = &self.shared.wall_end;
+        let (Some(&all), from) = (ends.last(), walls.min(ends.len())) else {
+            return self.clone();
+        };
+        let start = if from == 0 { 0 } else { ends[from - 1] };
+        SceneCaster {
+            shared: Arc::clone(&self.shared),
+            masked: start..all,
+        }
+    }
+
+    /// The leaves that take part, with their ids (the masked ones left out).
+    fn active(&self) -> impl Iterator<Item = (usize, &Leaf)> {
+        let leaves = &self.shared.leaves;
+        let Range { start, end } = self.masked;
+        (leaves[..start].iter().enumerate()).chain(
+            leaves[end..]
+                .iter()
+                .enumerate()
+                .map(move |(i, l)| (end + i, l)),
+        )
+    }
+
+    /// The BVH over every leaf (masked ones too), built on first use.
+    fn bvh(&self) -> &Bvh {
+        self.shared.bvh.get_or_init(|| {
+            let aabbs: Vec<Aabb> = self.shared.leaves.iter().map(Leaf::aabb).collect();
+            Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs)
+        })
+    }
+
+    /// Number of primitives (segments and circles) that take part.
     pub fn primitive_count(&self) -> usize {
-        self.leaves.len()
+        self.shared.leaves.len() - self.masked.len()
     }
 
     /// The first hit of the ray from `origin` along `dir` (any length but not
@@ -279,11 +352,13 @@ impl SceneCaster {
         max_range: f64,
         hint: Option<u32>,
     ) -> Option<(Hit, u32)> {
-        if self.leaves.is_empty() || !origin.is_finite() {
+        if self.primitive_count() == 0 || !origin.is_finite() {
             return None;
         }
-        let hinted = hint.and_then(|id| {
-            let h = self.leaves.get(id as usize)?.cast(origin, dir, max_range)?;
+        let leaves = &self.shared.leaves;
+        let masked = |id: u32| self.masked.contains(&(id as usize));
+        let hinted = hint.filter(|&id| !masked(id)).and_then(|id| {
+            let h = leaves.get(id as usize)?.cast(origin, dir, max_range)?;
             Some((id, h))
         });
         // A hit at exactly the hinted distance is the hint's: search strictly below it.
@@ -291,11 +366,14 @@ impl SceneCaster {
         // Best-first BVH search with our own slab test: the reciprocal direction
         // is computed once per ray (parry's generic `Aabb` ray cast does not).
         let inv = Vector::ONE / dir;
-        let found = self.bvh.find_best(
+        let found = self.bvh().find_best(
             bound,
             |node, best| slab(node.mins(), node.maxs(), origin, inv, best),
             |id, best| {
-                let h = self.leaves[id as usize].cast(origin, dir, best)?;
+                if masked(id) {
+                    return None;
+                }
+                let h = leaves[id as usize].cast(origin, dir, best)?;
                 Some((h.toi, h))
             },
         );
@@ -309,7 +387,7 @@ impl SceneCaster {
     }
 
     fn hit(&self, leaf_id: u32, origin: Vector, dir: Vector, h: &LeafHit) -> Hit {
-        let leaf = &self.leaves[leaf_id as usize];
+        let leaf = &self.shared.leaves[leaf_id as usize];
         let cos = (-dir.dot(h.normal)).clamp(0.0, 1.0);
         Hit {
             range: h.toi,
@@ -332,7 +410,7 @@ impl SceneCaster {
             })
             .collect();
         let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
-        for (id, leaf) in self.leaves.iter().enumerate() {
+        for (id, leaf) in self.active() {
             let Some((start, span)) = leaf.subtends(origin, max_range) else {
                 continue;
             };
