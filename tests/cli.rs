@@ -117,17 +117,32 @@ fn predict_gives_the_working_conditions_and_what_is_in_view() {
     // Each new plate hides a reflector and is one more wall in view.
     assert_eq!(get("reflectors_visible"), [4, 3, 2, 2, 1, 0]);
     assert_eq!(get("walls_visible"), [0, 1, 2, 3, 4, 5]);
-    for r in rows {
-        let states: Vec<&str> = r["reflectors"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x["state"].as_str().unwrap())
-            .collect();
-        let visible = states.iter().filter(|s| **s == "visible").count() as u64;
-        assert_eq!(visible, r["reflectors_visible"].as_u64().unwrap(), "{r}");
+    for (k, r) in rows.iter().enumerate() {
+        // Only the visible reflectors are listed.
+        let visible = r["reflectors"].as_array().unwrap();
+        assert_eq!(
+            visible.len() as u64,
+            r["reflectors_visible"].as_u64().unwrap(),
+            "{r}"
+        );
+        assert!(
+            visible.iter().all(|x| x["hits"].as_u64().unwrap() >= 3),
+            "{r}"
+        );
         assert_eq!(r["beams"], 2117, "0.17° over 360°");
         assert!(r["total_hits"].as_u64().unwrap() <= 2117);
+        // One wall more stands at each task; the visible walls are listed, or
+        // named when the same as at the task before.
+        assert_eq!(r["walls_standing"], k as u64, "{r}");
+        let listed =
+            r["walls"].as_array().unwrap().len() + r["walls_unchanged"].as_array().unwrap().len();
+        assert!(listed as u64 >= r["walls_visible"].as_u64().unwrap(), "{r}");
+        for w in r["walls"].as_array().unwrap() {
+            assert!(
+                w["hits"].as_u64().unwrap() > 0 && w["intervals"][0]["from"].is_array(),
+                "{w}"
+            );
+        }
     }
     // The text table shows the same conditions.
     let text = expect(&["predict", &t], 0);
@@ -252,11 +267,12 @@ fn check_gives_each_stations_verdict_and_where_reflectors_are_lost() {
             .unwrap()
             .iter()
             .find(|t| {
-                t["reflectors"]
+                // Only the visible reflectors are listed: lost where it is not.
+                !t["reflectors"]
                     .as_array()
                     .unwrap()
                     .iter()
-                    .any(|x| x["id"] == id && x["state"] != "visible")
+                    .any(|x| x["id"] == id)
             })
             .map(|t| t["task"].as_str().unwrap());
         assert_eq!(r["first_task"].as_str(), first, "{id}");

@@ -351,3 +351,32 @@ fn missing_task_file_is_an_io_error_naming_it() {
     assert!(matches!(*e.kind, K::Io(_)));
     assert!(e.to_string().contains("/nonexistent/tasks.toml"));
 }
+
+#[test]
+fn sequence_scene_predicts_every_task_as_a_scene_and_caster_built_for_it() {
+    use plansight::visibility::{PredictParams, SceneCaster, SequenceScene, predict_with};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["seed-site", "demo-floor", "hidden-corner"] {
+        let p = Project::load(root.join(format!("tasks/{name}.toml"))).unwrap();
+        let seq = SequenceScene::new(&p);
+        let params = PredictParams::default();
+        for (k, t) in p.tasks.iter().enumerate() {
+            let scene = p.scene_at(k);
+            assert_eq!(seq.standing_count(k), scene.walls.len());
+            assert_eq!(p.standing_count(k), scene.walls.len());
+            let fresh = predict_with(
+                &scene,
+                &SceneCaster::new(&scene),
+                &t.planned,
+                &p.lidar,
+                &params,
+            );
+            assert_eq!(
+                seq.predict_at(k, &t.planned, &p.lidar, &params),
+                fresh,
+                "{name} {}",
+                t.id
+            );
+        }
+    }
+}

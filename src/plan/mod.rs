@@ -90,7 +90,16 @@ impl Geometry {
     /// Length of the outline in metres (perimeter for closed shapes).
     pub fn length(&self) -> f64 {
         match self {
-            Geometry::Polyline { .. } => self.segments().iter().map(Segment::length).sum(),
+            // As the sum over `segments()`, in that order, without the Vec.
+            Geometry::Polyline { points, closed } => {
+                let open: f64 = (points.windows(2))
+                    .map(|w| Segment::new(w[0], w[1]).length())
+                    .sum();
+                match (*closed && points.len() > 2, points.first(), points.last()) {
+                    (true, Some(&first), Some(&last)) => open + Segment::new(last, first).length(),
+                    _ => open,
+                }
+            }
             Geometry::Circle { radius, .. } => std::f64::consts::TAU * radius,
         }
     }

@@ -235,23 +235,20 @@ impl Reader<'_> {
     /// poses on the drawing, every wall built once.
     fn tasks(&self, file: &TaskFile, plan: &SitePlan) -> Result<Vec<Task>, SequenceError> {
         let walls = WallIndex::new(plan);
-        let mut first_line: HashMap<String, usize> = HashMap::new();
+        // Where each task id first appears (byte offset; the line is counted
+        // only for the error: counting it for every task is quadratic).
+        let mut first_at: HashMap<String, usize> = HashMap::new();
         let mut built_by: Vec<Option<usize>> = vec![None; plan.walls.len()];
         let mut tasks: Vec<Task> = Vec::with_capacity(file.tasks.len());
         for entry in &file.tasks {
             let t = entry.get_ref();
             let id = t.id.get_ref().clone();
             let id_at = t.id.span().start;
-            if let Some(&line) = first_line.get(&id) {
-                return Err(self.at(
-                    id_at,
-                    K::DuplicateTask {
-                        id,
-                        first_line: line,
-                    },
-                ));
+            if let Some(&first) = first_at.get(&id) {
+                let first_line = Location::of_offset(self.text, first).line;
+                return Err(self.at(id_at, K::DuplicateTask { id, first_line }));
             }
-            first_line.insert(id.clone(), Location::of_offset(self.text, id_at).line);
+            first_at.insert(id.clone(), id_at);
 
             let planned = planned_pose(plan, t, &id)
                 .map_err(|(off, k)| self.at(off.unwrap_or(entry.span().start), *k))?;

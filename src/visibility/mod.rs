@@ -4,6 +4,8 @@
 //! Scene ──SceneCaster::new──▶ SceneCaster ──cast_scan(pose, lidar)──▶ [Option<Hit>] per beam
 //!                                   └──predict(scene, caster, pose, lidar)──▶ Prediction
 //! Prediction(s) ──TaskPrediction::new──▶ PredictionReport (JSON, table)
+//!               ──PredictionWriter::push──▶ `predict --json` (streamed, visible items only)
+//! Project ──SequenceScene::new──▶ one scene + caster for every task (walls masked by build step)
 //! ```
 //!
 //! # Definitions
@@ -31,13 +33,16 @@ mod predict;
 mod ray_shapes;
 mod reflectors;
 mod report;
+mod stream;
 mod surfaces;
 
 pub use caster::{Hit, SceneCaster, Target, TargetKind};
 pub use predict::{
     Blocker, Interval, PredictParams, Prediction, ReflectorState, ReflectorVisibility,
-    SurfaceVisibility, WorkingCondition, predict, predict_from_scan, predict_many, predict_with,
+    SequenceScene, SurfaceVisibility, WorkingCondition, predict, predict_from_scan, predict_many,
+    predict_with,
 };
 pub use report::{
     PredictionReport, PredictionTable, ReflectorReport, SurfaceReport, TaskPrediction,
 };
+pub use stream::PredictionWriter;

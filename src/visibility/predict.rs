@@ -10,7 +10,7 @@ use super::reflectors::classify_reflectors;
 use super::surfaces::{SurfaceKind, surface_visibility};
 use crate::geom::{Point, Pose};
 use crate::lidar::LidarModel;
-use crate::sequence::Scene;
+use crate::sequence::{Project, Scene};
 use serde::{Serialize, Serializer};
 
 /// Tuning of the prediction that is not a property of the sensor.
@@ -249,11 +249,26 @@ pub fn predict_from_scan(
     lidar: &LidarModel,
     params: &PredictParams,
 ) -> Prediction {
+    let walls = scene.walls.len();
+    predict_standing(scene, walls, scan, world_from_robot, lidar, params)
+}
+
+/// [`predict_from_scan`] on the scene whose walls are the first `walls` of
+/// `scene`'s (a build sequence's scene at an earlier task).
+fn predict_standing(
+    scene: &Scene,
+    walls: usize,
+    scan: &[Option<Hit>],
+    world_from_robot: &Pose,
+    lidar: &LidarModel,
+    params: &PredictParams,
+) -> Prediction {
     let returns = |h: &&Hit| h.range >= lidar.min_range_m;
     let reflectors = classify_reflectors(scene, scan, world_from_robot, lidar);
     let full = (lidar.fov_deg - 360.0).abs() < 1e-9;
-    let walls = surface_visibility(scene, scan, SurfaceKind::Wall, lidar.min_range_m, full);
-    let fixed = surface_visibility(scene, scan, SurfaceKind::Fixed, lidar.min_range_m, full);
+    let (min, wall) = (lidar.min_range_m, SurfaceKind::Wall);
+    let fixed = surface_visibility(scene, walls, scan, SurfaceKind::Fixed, min, full);
+    let walls = surface_visibility(scene, walls, scan, wall, min, full);
     let reflectors_visible = reflectors
         .iter()
         .filter(|r| r.state == ReflectorState::Visible)
@@ -272,6 +287,66 @@ pub fn predict_from_scan(
         walls_visible,
         beams: scan.len(),
         returns: scan.iter().flatten().filter(returns).count(),
+    }
+}
+
+/// A build sequence prepared once for predicting at any of its tasks: the
+/// scene of the last task (every wall the sequence builds) and its caster.
+/// Task `k`'s prediction is the prediction on `project.scene_at(k)` with a
+/// caster built from it, without building either.
+#[derive(Clone, Debug)]
+pub struct SequenceScene {
+    /// `project.scene_at(project.tasks.len())`.
+    pub scene: Scene,
+    /// Its caster.
+    pub caster: SceneCaster,
+    /// Walls standing at each task (`project.standing_count(k)`).
+    standing: Vec<usize>,
+}
+
+impl SequenceScene {
+    /// Prepares `project`'s sequence.
+    pub fn new(project: &Project) -> SequenceScene {
+        let scene = project.scene_at(project.tasks.len());
+        let caster = SceneCaster::new(&scene);
+        let mut standing = Vec::with_capacity(project.tasks.len() + 1);
+        let mut n = 0;
+        for t in &project.tasks {
+            standing.push(n);
+            n += t.build.len();
+        }
+        standing.push(n);
+        SequenceScene {
+            scene,
+            caster,
+            standing,
+        }
+    }
+
+    /// Walls standing at task `k` (all of them past the last task).
+    pub fn standing_count(&self, k: usize) -> usize {
+        self.standing[k.min(self.standing.len() - 1)]
+    }
+
+    /// The caster of task `k`'s scene.
+    pub fn caster_at(&self, k: usize) -> SceneCaster {
+        self.caster.standing(self.standing_count(k))
+    }
+
+    /// [`predict_with`] at `world_from_robot` on task `k`'s scene.
+    pub fn predict_at(
+        &self,
+        k: usize,
+        world_from_robot: &Pose,
+        lidar: &LidarModel,
+        params: &PredictParams,
+    ) -> Prediction {
+        let walls = self.standing_count(k);
+        let world_from_lidar = lidar.lidar_pose(world_from_robot);
+        let scan = self.caster_at(k).cast_scan(&world_from_lidar, lidar);
+        let mut p = predict_standing(&self.scene, walls, &scan, &world_from_lidar, lidar, params);
+        p.pose = *world_from_robot;
+        p
     }
 }
 

@@ -179,22 +179,80 @@ pub struct PredictionTable {
 impl PredictionTable {
     /// Adds `t`'s row.
     pub fn push(&mut self, t: &TaskPrediction) {
-        let unlocalizable = t.condition == WorkingCondition::Unlocalizable;
-        self.rows.push([
+        let walls = format!("{}/{}", t.walls_visible, t.walls.len());
+        self.push_row(
             t.task.clone(),
-            t.station.clone().unwrap_or_else(|| "-".into()),
-            format!(
-                "{}{}",
-                t.condition.label(),
-                if unlocalizable { " !!" } else { "" }
-            ),
+            t.station.as_deref(),
+            t.condition,
             t.visible(),
             t.hidden(),
-            format!("{}/{}", t.walls_visible, t.walls.len()),
-            t.total_hits.to_string(),
+            walls,
+            t.total_hits,
+        );
+    }
+
+    /// Adds the row of task `task_id` at `station` from its prediction: the
+    /// row [`push`](Self::push) adds for `TaskPrediction::new(.., p)`.
+    pub fn push_prediction(&mut self, task_id: &str, station: Option<&str>, p: &Prediction) {
+        let visible: Vec<&str> = (p.reflectors.iter())
+            .filter(|r| r.state == ReflectorState::Visible)
+            .map(|r| r.id.as_str())
+            .collect();
+        let hidden: Vec<String> = (p.reflectors.iter())
+            .filter_map(|r| {
+                let why = match &r.state {
+                    ReflectorState::Visible => return None,
+                    ReflectorState::Occluded { by: Some(b) } => b.id.as_str(),
+                    ReflectorState::Occluded { by: None } => "few",
+                    ReflectorState::OutOfRange => "range",
+                    ReflectorState::OutsideFov => "fov",
+                };
+                Some(format!("{}({why})", r.id))
+            })
+            .collect();
+        let walls = format!("{}/{}", p.walls_visible, p.walls.len());
+        let (visible, hidden) = (
+            dash_if_empty(visible.join(",")),
+            dash_if_empty(hidden.join(",")),
+        );
+        self.push_row(
+            task_id.to_string(),
+            station,
+            p.condition,
+            visible,
+            hidden,
+            walls,
+            p.returns,
+        );
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push_row(
+        &mut self,
+        task: String,
+        station: Option<&str>,
+        condition: WorkingCondition,
+        visible: String,
+        hidden: String,
+        walls: String,
+        hits: usize,
+    ) {
+        let unlocalizable = condition == WorkingCondition::Unlocalizable;
+        self.rows.push([
+            task.clone(),
+            station.unwrap_or("-").to_string(),
+            format!(
+                "{}{}",
+                condition.label(),
+                if unlocalizable { " !!" } else { "" }
+            ),
+            visible,
+            hidden,
+            walls,
+            hits.to_string(),
         ]);
         if unlocalizable {
-            self.lost.push(t.task.clone());
+            self.lost.push(task);
         }
     }
 

@@ -33,18 +33,19 @@ impl SurfaceKind {
 /// A raw interval: (item index, segment, t0, t1).
 type Raw = (usize, usize, f64, f64);
 
-/// One [`SurfaceVisibility`] per wall (or fixed structure) of `scene`, in order.
+/// One [`SurfaceVisibility`] per wall (the first `walls` of `scene`'s: those
+/// standing) or fixed structure of `scene`, in order.
 /// `wraps`: the last beam is adjacent to the first (a 360° scan).
 pub(crate) fn surface_visibility(
     scene: &Scene,
+    walls: usize,
     scan: &[Option<Hit>],
     kind: SurfaceKind,
     min_range: f64,
     wraps: bool,
 ) -> Vec<SurfaceVisibility> {
     let items: Vec<(&str, &Geometry)> = match kind {
-        SurfaceKind::Wall => scene
-            .walls
+        SurfaceKind::Wall => scene.walls[..walls.min(scene.walls.len())]
             .iter()
             .map(|w| (w.id.as_str(), &w.geometry))
             .collect(),

@@ -6,7 +6,7 @@ use approx::assert_relative_eq;
 use plansight::geom::{Point, pose};
 use plansight::plan::{Fixed, Geometry};
 use plansight::visibility::{
-    PredictionReport, SceneCaster, TaskPrediction, WorkingCondition, predict,
+    PredictionReport, PredictionWriter, SceneCaster, TaskPrediction, WorkingCondition, predict,
 };
 
 #[test]
@@ -181,4 +181,52 @@ fn report_json_and_table_carry_every_reflector_and_a_loud_condition_0() {
     assert!(lines[1].starts_with("t1") && lines[1].contains("R1(W1)") && lines[1].contains("R2"));
     assert!(lines[2].contains("0 UNLOCALIZABLE") && lines[2].contains("R9(range)"));
     assert!(lines[3].contains("UNLOCALIZABLE") && lines[3].contains("t2"));
+}
+
+#[test]
+fn prediction_writer_lists_visible_items_and_names_walls_unchanged_since_the_entry_before() {
+    let s = scene(
+        vec![
+            rect("W1", 5.0, -1.0, 5.2, 1.0),
+            rect("W2", -3.0, 4.0, 3.0, 4.2),
+        ],
+        vec![
+            reflector("R1", 10.0, 0.0, 0.1),
+            reflector("R2", 0.0, -6.0, 0.1),
+        ],
+        vec![],
+    );
+    let l = lidar(0.17);
+    let c = SceneCaster::new(&s);
+    let (a, b) = (pose(0.0, 0.0, 0.5), pose(0.5, 0.0, 0.5));
+    let (pa, pb) = (predict(&s, &c, &a, &l), predict(&s, &c, &b, &l));
+    let mut w = PredictionWriter::new(Vec::new()).unwrap();
+    w.push("t1", Some("S1"), &a, &pa).unwrap();
+    w.push("t2", None, &a, &pa).unwrap(); // the same again: nothing repeated
+    w.push("t3", None, &b, &pb).unwrap(); // moved: both walls listed anew
+    let text = String::from_utf8(w.finish().unwrap()).unwrap();
+    assert_eq!(text.lines().count(), 5, "one line per task: {text}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let t = v["tasks"].as_array().unwrap();
+    let ids = |x: &serde_json::Value| -> Vec<String> {
+        (x.as_array().unwrap().iter())
+            .map(|e| {
+                e.as_str()
+                    .map_or_else(|| e["id"].as_str().unwrap().to_string(), str::to_string)
+            })
+            .collect()
+    };
+    // R1 stands behind W1: only R2 is listed, with its hits.
+    assert_eq!(ids(&t[0]["reflectors"]), ["R2"]);
+    assert!(t[0]["reflectors"][0]["hits"].as_u64().unwrap() >= 3);
+    assert_eq!(t[0]["condition"], 2);
+    assert_eq!(t[0]["walls_standing"], 2);
+    assert_eq!(ids(&t[0]["walls"]), ["W1", "W2"]);
+    assert!(t[0]["walls"][0]["intervals"][0]["from"].is_array());
+    assert!(ids(&t[0]["walls_unchanged"]).is_empty());
+    assert!(ids(&t[1]["walls"]).is_empty());
+    assert_eq!(ids(&t[1]["walls_unchanged"]), ["W1", "W2"]);
+    assert_eq!(ids(&t[2]["walls"]), ["W1", "W2"]);
+    assert!(ids(&t[2]["walls_unchanged"]).is_empty());
+    assert_eq!(t[2]["walls_visible"], pb.walls_visible);
 }
