@@ -34,25 +34,28 @@ echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo '+dirty')"
 echo
 
-# time_cmd LABEL CMD...: RUNS wall-clock runs (stdout to $DIR/out), prints min–max, median.
+# time_cmd LABEL CMD...: RUNS runs (stdout to $DIR/out); prints the wall time
+# (min–max, median) and the median CPU time (user + sys: what the process
+# itself used, less sensitive to other jobs on the core).
 time_cmd() {
   local label=$1; shift
-  local ts=()
+  local walls=() cpus=()
   for _ in $(seq "$RUNS"); do
-    local t0 t1
-    t0=$(date +%s.%N)
-    taskset -c "$CORE" "$@" >"$DIR/out" 2>/dev/null || true
-    t1=$(date +%s.%N)
-    ts+=("$(echo "$t1 - $t0" | bc)")
+    local TIMEFORMAT='%3R %3U %3S'
+    { time taskset -c "$CORE" "$@" >"$DIR/out" 2>/dev/null; } 2>"$DIR/time" || true
+    read -r e u s < <(tail -1 "$DIR/time")
+    walls+=("$e")
+    cpus+=("$(echo "$u + $s" | bc)")
   done
-  local sorted
-  sorted=$(printf '%s\n' "${ts[@]}" | sort -n)
-  printf '%-34s %6.3f–%6.3f s  median %6.3f s' "$label" \
-    "$(echo "$sorted" | head -1)" "$(echo "$sorted" | tail -1)" \
-    "$(echo "$sorted" | sed -n "$(( (RUNS + 1) / 2 ))p")"
+  local w c mid=$(( (RUNS + 1) / 2 ))
+  w=$(printf '%s\n' "${walls[@]}" | sort -n)
+  c=$(printf '%s\n' "${cpus[@]}" | sort -n)
+  printf '%-28s %6.3f–%6.3f s  median %6.3f s  cpu %6.3f s' "$label" \
+    "$(echo "$w" | head -1)" "$(echo "$w" | tail -1)" \
+    "$(echo "$w" | sed -n "${mid}p")" "$(echo "$c" | sed -n "${mid}p")"
 }
 
-printf '%-34s %s\n' "command (runs: $RUNS)" "wall time, one core"
+printf '%-28s %s\n' "command (runs: $RUNS)" "wall time, one core; median CPU time"
 for site in w1 w4; do
   segs=$([ $site = w1 ] && echo 2000 || echo 8000)
   time_cmd "predict ($segs seg)" "$BIN" predict "$DIR/$site/tasks.toml"; echo

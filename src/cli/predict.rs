@@ -25,7 +25,7 @@ pub struct Args {
 }
 
 /// Tasks predicted in parallel at a time, then written in order.
-const BATCH: usize = 64;
+const BATCH: usize = 16;
 
 pub fn run(a: Args) -> Result<Outcome> {
     let project = Project::load(&a.tasks)?;

@@ -16,7 +16,7 @@ use crate::geom::{Point, Pose, Vec2};
 use crate::lidar::LidarModel;
 use crate::plan::Geometry;
 use crate::sequence::{Project, Scene};
-use parry2d_f64::bounding_volume::Aabb;
+use parry2d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use serde::Serialize;
@@ -239,6 +239,97 @@ struct Shared {
     wall_end: Vec<usize>,
     /// Built on the first cast that searches it.
     bvh: OnceLock<Bvh>,
+    /// The leaves by grid cell, for the fan sweep.
+    grid: Grid,
+}
+
+/// The leaves bucketed on a uniform grid by the centre of their box, each
+/// cell with the box of its leaves: a fan sweep visits only the cells whose
+/// box comes within the lidar's reach (the leaves of the others are out of
+/// range).
+#[derive(Debug)]
+struct Grid {
+    /// Per cell: the union of its leaves' boxes (`None` when empty), and
+    /// its leaves as `ids[starts[c]..starts[c + 1]]`.
+    boxes: Vec<Option<Aabb>>,
+    starts: Vec<usize>,
+    ids: Vec<u32>,
+}
+
+impl Grid {
+    fn new(leaves: &[Leaf]) -> Grid {
+        let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
+        let (mut min, mut max) = (Vector::splat(f64::MAX), Vector::splat(f64::MIN));
+        for b in &aabbs {
+            (min, max) = (min.min(b.center()), max.max(b.center()));
+        }
+        // About 8 leaves a cell, on a grid as square as the site.
+        let size = (max - min).max(Vector::splat(1e-9));
+        let cells = (leaves.len() / 8).clamp(1, 1 << 16) as f64;
+        let side = (size.x * size.y / cells).sqrt().max(1e-9);
+        let nx = ((size.x / side).ceil() as usize).clamp(1, 1 << 16);
+        let ny = ((size.y / side).ceil() as usize).clamp(1, 1 << 16);
+        let cell = Vector::new(size.x / nx as f64, size.y / ny as f64);
+        let at = |b: &Aabb| {
+            let c = (b.center() - min) / cell;
+            let (i, j) = (c.x.max(0.0) as usize, c.y.max(0.0) as usize);
+            i.min(nx - 1) + nx * j.min(ny - 1)
+        };
+        let n = if leaves.is_empty() { 0 } else { nx * ny };
+        let mut counts = vec![0usize; n + 1];
+        let mut boxes: Vec<Option<Aabb>> = vec![None; n];
+        for b in &aabbs {
+            let c = at(b);
+            counts[c + 1] += 1;
+            boxes[c] = Some(boxes[c].map_or(*b, |u| u.merged(b)));
+        }
+        for c in 0..n {
+            counts[c + 1] += counts[c];
+        }
+        let starts = counts.clone();
+        let mut ids = vec![0u32; leaves.len()];
+        for (id, b) in aabbs.iter().enumerate() {
+            let c = at(b);
+            ids[counts[c]] = id as u32;
+            counts[c] += 1;
+        }
+        Grid { boxes, starts, ids }
+    }
+
+    /// The cells whose box comes within `range` of `origin` (every leaf
+    /// within `range` is in one of them), with the box's distance, nearest
+    /// first.
+    fn near(&self, origin: Vector, range: f64) -> Vec<(f64, usize)> {
+        let mut near: Vec<(f64, usize)> = (self.boxes.iter().enumerate())
+            .filter_map(|(c, b)| {
+                let b = b.as_ref()?;
+                let d = (b.mins - origin).max(origin - b.maxs).max(Vector::ZERO);
+                let d = d.length();
+                (d <= range).then_some((d, c))
+            })
+            .collect();
+        near.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near
+    }
+
+    /// The leaves of cell `c`.
+    fn leaves(&self, c: usize) -> &[u32] {
+        &self.ids[self.starts[c]..self.starts[c + 1]]
+    }
+
+    /// An angle (start, counter-clockwise extent, radians) holding every
+    /// direction from `origin` into cell `c`'s box, padded by a microradian:
+    /// that of the box's circumcircle. `None` from inside that circle.
+    fn subtends(&self, c: usize, origin: Vector) -> Option<(f64, f64)> {
+        let b = self.boxes[c].as_ref()?;
+        let (p, rho) = (b.center() - origin, b.half_extents().length());
+        let d = p.length();
+        if d <= rho * (1.0 + 1e-9) {
+            return None;
+        }
+        let half = (rho / d).asin() + 1e-6;
+        Some((p.y.atan2(p.x) - half, 2.0 * half))
+    }
 }
 
 impl SceneCaster {
@@ -264,6 +355,7 @@ impl SceneCaster {
             );
         }
         let shared = Shared {
+            grid: Grid::new(&leaves),
             leaves,
             wall_end,
             bvh: OnceLock::new(),
@@ -295,18 +387,6 @@ impl SceneCaster {
             shared: Arc::clone(&self.shared),
             masked: start..all,
         }
-    }
-
-    /// The leaves that take part, with their ids (the masked ones left out).
-    fn active(&self) -> impl Iterator<Item = (usize, &Leaf)> {
-        let leaves = &self.shared.leaves;
-        let Range { start, end } = self.masked;
-        (leaves[..start].iter().enumerate()).chain(
-            leaves[end..]
-                .iter()
-                .enumerate()
-                .map(move |(i, l)| (end + i, l)),
-        )
     }
 
     /// The BVH over every leaf (masked ones too), built on first use.
@@ -401,7 +481,10 @@ impl SceneCaster {
 
     /// A uniform fan swept leaf by leaf: each leaf is tested against the
     /// beams inside the angle it subtends, and each beam keeps its nearest
-    /// hit (a z-buffer over beams). Per beam the same exact tests as a cast.
+    /// hit (a z-buffer over beams; at equal range the lower leaf id, so the
+    /// order the leaves come in does not matter). Per beam the same exact
+    /// tests as a cast. Only the grid cells within reach are visited, nearest
+    /// first, and those already hidden behind nearer hits are skipped.
     fn sweep(&self, origin: Vector, fan: &Fan, angles: &[f64], max_range: f64) -> Vec<Option<Hit>> {
         let dirs: Vec<Vector> = (angles.iter())
             .map(|a| {
@@ -410,16 +493,34 @@ impl SceneCaster {
             })
             .collect();
         let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
-        for (id, leaf) in self.active() {
-            let Some((start, span)) = leaf.subtends(origin, max_range) else {
-                continue;
+        let (leaves, grid) = (&self.shared.leaves, &self.shared.grid);
+        // Cells nearest first; a cell whose every beam already stops short
+        // of its box is skipped (its leaves could neither hit nor tie).
+        for (d, c) in grid.near(origin, max_range) {
+            let hidden = |(start, span)| {
+                let mut beams = fan.beams_within(start, span);
+                beams.all(|i| best[i].is_some_and(|(_, h): (u32, LeafHit)| h.toi < d))
             };
-            for i in fan.beams_within(start, span) {
-                let bound = best[i].map_or(max_range, |(_, h)| h.toi);
-                if let Some(h) = leaf.cast(origin, dirs[i], bound)
-                    && best[i].is_none_or(|(_, b)| h.toi < b.toi)
-                {
-                    best[i] = Some((id as u32, h));
+            if grid.subtends(c, origin).is_some_and(hidden) {
+                continue;
+            }
+            for &id in grid.leaves(c) {
+                let (id, leaf) = (id as usize, &leaves[id as usize]);
+                if self.masked.contains(&id) {
+                    continue;
+                }
+                let Some((start, span)) = leaf.subtends(origin, max_range) else {
+                    continue;
+                };
+                for i in fan.beams_within(start, span) {
+                    let bound = best[i].map_or(max_range, |(_, h)| h.toi);
+                    if let Some(h) = leaf.cast(origin, dirs[i], bound)
+                        && best[i].is_none_or(|(b_id, b)| {
+                            h.toi < b.toi || (h.toi == b.toi && (id as u32) < b_id)
+                        })
+                    {
+                        best[i] = Some((id as u32, h));
+                    }
                 }
             }
         }
@@ -514,5 +615,124 @@ fn push_circle(leaves: &mut Vec<Leaf>, center: Vector, radius: f64, target: Targ
             target,
             part: 0,
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{Reflector, Source, Wall};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The sweep before the grid: every active leaf in id order, the first
+    /// of equal ranges kept.
+    fn sweep_in_order(
+        c: &SceneCaster,
+        o: Vector,
+        fan: &Fan,
+        angles: &[f64],
+        max: f64,
+    ) -> Vec<Option<Hit>> {
+        let dirs: Vec<Vector> = (angles.iter())
+            .map(|a| {
+                let (s, c) = a.sin_cos();
+                Vector::new(c, s)
+            })
+            .collect();
+        let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
+        for (id, leaf) in c.shared.leaves.iter().enumerate() {
+            if c.masked.contains(&id) {
+                continue;
+            }
+            let Some((start, span)) = leaf.subtends(o, max) else {
+                continue;
+            };
+            for i in fan.beams_within(start, span) {
+                let bound = best[i].map_or(max, |(_, h)| h.toi);
+                if let Some(h) = leaf.cast(o, dirs[i], bound)
+                    && best[i].is_none_or(|(_, b)| h.toi < b.toi)
+                {
+                    best[i] = Some((id as u32, h));
+                }
+            }
+        }
+        (best.iter().zip(&dirs))
+            .map(|(b, d)| b.map(|(id, h)| c.hit(id, o, *d, &h)))
+            .collect()
+    }
+
+    #[test]
+    fn grid_sweep_gives_the_hits_of_the_sweep_in_leaf_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2023);
+        let source = Source {
+            layer: "T".into(),
+            handle: "T".into(),
+        };
+        for _ in 0..20 {
+            // Axis-aligned walls on a metre grid, some coincident: exact ties
+            // at shared corners and overlapping faces.
+            let walls: Vec<Wall> = (0..rng.random_range(1..120))
+                .map(|i| {
+                    let (x, y) = (
+                        rng.random_range(0..30) as f64,
+                        rng.random_range(0..30) as f64,
+                    );
+                    let (w, h) = (
+                        rng.random_range(1..5) as f64,
+                        rng.random_range(0..3) as f64 * 0.1 + 0.1,
+                    );
+                    let pts = [(x, y), (x + w, y), (x + w, y + h), (x, y + h)];
+                    Wall {
+                        id: format!("W{i}"),
+                        source: source.clone(),
+                        geometry: Geometry::Polyline {
+                            points: pts.iter().map(|&(x, y)| Point::new(x, y)).collect(),
+                            closed: rng.random_bool(0.7),
+                        },
+                    }
+                })
+                .collect();
+            let reflectors = (0..5)
+                .map(|k| Reflector {
+                    id: format!("R{k}"),
+                    source: source.clone(),
+                    center: Point::new(rng.random_range(0.0..30.0), rng.random_range(0.0..30.0)),
+                    diameter: 0.1,
+                    sigma_m: None,
+                })
+                .collect();
+            let n = walls.len();
+            let scene = Scene {
+                task_index: 0,
+                fixed: vec![],
+                reflectors,
+                walls,
+            };
+            let all = SceneCaster::new(&scene);
+            for standing in [0, n / 3, n] {
+                let c = all.standing(standing);
+                for _ in 0..10 {
+                    let o = Vector::new(rng.random_range(-5.0..35.0), rng.random_range(-5.0..35.0));
+                    // Origins on the grid too, now and then: beams through corners.
+                    let o = if rng.random_bool(0.3) {
+                        o.round() + Vector::splat(0.5)
+                    } else {
+                        o
+                    };
+                    let (first, step, max) = (
+                        rng.random_range(-3.2..3.2),
+                        TAU / 720.0,
+                        rng.random_range(2.0..30.0),
+                    );
+                    let angles: Vec<f64> = (0..720).map(|i| first + i as f64 * step).collect();
+                    let fan = Fan::of(&angles).unwrap();
+                    assert_eq!(
+                        c.sweep(o, &fan, &angles, max),
+                        sweep_in_order(&c, o, &fan, &angles, max)
+                    );
+                }
+            }
+        }
     }
 }
