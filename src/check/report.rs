@@ -94,21 +94,27 @@ pub fn check_project(project: &Project) -> CheckReport {
     let mut tasks = Vec::with_capacity(n);
     let mut seen = Vec::with_capacity(n);
     let mut predicted = Vec::with_capacity(n);
-    // One caster for the sequence; the stations in parallel, in task order.
+    // One caster for the sequence; the stations in parallel, in task order,
+    // each kept only as what the report needs (a station's scene is not).
     let caster = SceneCaster::for_sequence(project);
-    let stations: Vec<StationModel> = (0..n)
+    let stations: Vec<_> = (0..n)
         .into_par_iter()
-        .map(|k| StationModel::with_caster(project, k, &caster))
+        .map(|k| {
+            let s = StationModel::with_caster(project, k, &caster);
+            let check = station_check(project, &s);
+            // The mapping works in the lidar's frame, where the detections are.
+            let predicted = PredictedStation {
+                planned: s.lidar_pose,
+                wall_information: s.wall_info_at_lidar,
+                centres: s.reflector_centres,
+            };
+            (check, predicted, (s.task, s.prediction.reflectors))
+        })
         .collect();
-    for s in stations {
-        tasks.push(station_check(project, &s));
-        // The mapping works in the lidar's frame, where the detections are.
-        predicted.push(PredictedStation {
-            planned: s.lidar_pose,
-            wall_information: s.wall_info_at_lidar,
-            centres: s.reflector_centres,
-        });
-        seen.push((s.task, s.prediction.reflectors));
+    for (check, station, reflectors) in stations {
+        tasks.push(check);
+        predicted.push(station);
+        seen.push(reflectors);
     }
     let map = predict_map(project, &predicted, &MapParams::for_project(project));
     CheckReport {
