@@ -250,14 +250,16 @@ pub fn predict_from_scan(
     params: &PredictParams,
 ) -> Prediction {
     let walls = scene.walls.len();
-    predict_standing(scene, walls, scan, world_from_robot, lidar, params)
+    predict_standing(scene, walls, None, scan, world_from_robot, lidar, params)
 }
 
 /// [`predict_from_scan`] on the scene whose walls are the first `walls` of
-/// `scene`'s (a build sequence's scene at an earlier task).
+/// `scene`'s (a build sequence's scene at an earlier task); `lengths`: the
+/// outline lengths of `scene`'s walls and fixed structures, if known.
 fn predict_standing(
     scene: &Scene,
     walls: usize,
+    lengths: Option<&Lengths>,
     scan: &[Option<Hit>],
     world_from_robot: &Pose,
     lidar: &LidarModel,
@@ -267,8 +269,9 @@ fn predict_standing(
     let reflectors = classify_reflectors(scene, scan, world_from_robot, lidar);
     let full = (lidar.fov_deg - 360.0).abs() < 1e-9;
     let (min, wall) = (lidar.min_range_m, SurfaceKind::Wall);
-    let fixed = surface_visibility(scene, walls, scan, SurfaceKind::Fixed, min, full);
-    let walls = surface_visibility(scene, walls, scan, wall, min, full);
+    let (wl, fl) = (lengths.map(|l| &l.walls[..]), lengths.map(|l| &l.fixed[..]));
+    let fixed = surface_visibility(scene, walls, fl, scan, SurfaceKind::Fixed, min, full);
+    let walls = surface_visibility(scene, walls, wl, scan, wall, min, full);
     let reflectors_visible = reflectors
         .iter()
         .filter(|r| r.state == ReflectorState::Visible)
@@ -302,6 +305,15 @@ pub struct SequenceScene {
     pub caster: SceneCaster,
     /// Walls standing at each task (`project.standing_count(k)`).
     standing: Vec<usize>,
+    /// The outline lengths of the scene's walls and fixed structures.
+    lengths: Lengths,
+}
+
+/// Outline lengths (`Geometry::length`) of a scene's walls and fixed structures.
+#[derive(Clone, Debug)]
+struct Lengths {
+    walls: Vec<f64>,
+    fixed: Vec<f64>,
 }
 
 impl SequenceScene {
@@ -316,10 +328,15 @@ impl SequenceScene {
             n += t.build.len();
         }
         standing.push(n);
+        let lengths = Lengths {
+            walls: scene.walls.iter().map(|w| w.geometry.length()).collect(),
+            fixed: scene.fixed.iter().map(|f| f.geometry.length()).collect(),
+        };
         SequenceScene {
             scene,
             caster,
             standing,
+            lengths,
         }
     }
 
@@ -344,7 +361,16 @@ impl SequenceScene {
         let walls = self.standing_count(k);
         let world_from_lidar = lidar.lidar_pose(world_from_robot);
         let scan = self.caster_at(k).cast_scan(&world_from_lidar, lidar);
-        let mut p = predict_standing(&self.scene, walls, &scan, &world_from_lidar, lidar, params);
+        let lengths = Some(&self.lengths);
+        let mut p = predict_standing(
+            &self.scene,
+            walls,
+            lengths,
+            &scan,
+            &world_from_lidar,
+            lidar,
+            params,
+        );
         p.pose = *world_from_robot;
         p
     }

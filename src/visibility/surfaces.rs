@@ -35,10 +35,13 @@ type Raw = (usize, usize, f64, f64);
 
 /// One [`SurfaceVisibility`] per wall (the first `walls` of `scene`'s: those
 /// standing) or fixed structure of `scene`, in order.
-/// `wraps`: the last beam is adjacent to the first (a 360° scan).
+/// `wraps`: the last beam is adjacent to the first (a 360° scan). `lengths`:
+/// the items' outline lengths if known (`Geometry::length` of each, in order;
+/// they are computed otherwise).
 pub(crate) fn surface_visibility(
     scene: &Scene,
     walls: usize,
+    lengths: Option<&[f64]>,
     scan: &[Option<Hit>],
     kind: SurfaceKind,
     min_range: f64,
@@ -77,7 +80,12 @@ pub(crate) fn surface_visibility(
         }
     }
     raw.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)).then(a.2.total_cmp(&b.2)));
-    summaries(&items, &hits, merge(raw))
+    let length = |i: usize, g: &Geometry| {
+        lengths
+            .and_then(|l| l.get(i).copied())
+            .unwrap_or_else(|| g.length())
+    };
+    summaries(&items, &hits, merge(raw), length)
 }
 
 /// A beam's return on the surfaces summarised: (item, segment, param, is circle).
@@ -130,6 +138,7 @@ fn summaries(
     items: &[(&str, &Geometry)],
     hits: &[usize],
     merged: Vec<Raw>,
+    length: impl Fn(usize, &Geometry) -> f64,
 ) -> Vec<SurfaceVisibility> {
     let mut out: Vec<SurfaceVisibility> = items
         .iter()
@@ -138,7 +147,7 @@ fn summaries(
             index: i,
             id: id.to_string(),
             hits: hits[i],
-            length: g.length(),
+            length: length(i, g),
             visible_fraction: 0.0,
             intervals: Vec::new(),
         })
