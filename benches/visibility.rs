@@ -1,6 +1,6 @@
 //! The whole visibility map of a generated large site, single thread:
 //! 2,000 wall segments, 60 reflectors, 300 stations, 0.17° over 360° (2,117 beams).
-//! Also walls ×4 (same site, each wall cut in four: only the BVH grows) and
+//! Also walls ×4 (same site, each wall cut in four: only the caster grows) and
 //! stations ×4. Run with `taskset -c 0 cargo bench --bench visibility`.
 //!
 //! Times are the bench thread's on-CPU time (`CLOCK_THREAD_CPUTIME_ID`), so
