@@ -1,6 +1,12 @@
 //! The ray caster over a [`Scene`]: one BVH (parry's `Bvh`) over every wall and
 //! fixed-structure segment and every circle (reflectors, round columns).
 //!
+//! One caster serves a whole build sequence: built over the scene of the last
+//! task, [`SceneCaster::standing`] gives the caster of an earlier task (the
+//! walls not yet built are masked, skipped in the fan sweep and the BVH
+//! search) without building anything. The BVH itself is built on the first
+//! cast that needs it: a uniform fan (every lidar scan) sweeps the leaves.
+//!
 //! # Units
 //! Metres and radians, drawing frame. nalgebra types are converted to parry's
 //! glam vectors here and only here ([`to_glam`], [`from_glam`]).
@@ -9,12 +15,14 @@ use super::ray_shapes::{LeafHit, ray_circle, ray_segment};
 use crate::geom::{Point, Pose, Vec2};
 use crate::lidar::LidarModel;
 use crate::plan::Geometry;
-use crate::sequence::Scene;
-use parry2d_f64::bounding_volume::Aabb;
+use crate::sequence::{Project, Scene};
+use parry2d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry2d_f64::math::Vector;
 use parry2d_f64::partitioning::{Bvh, BvhBuildStrategy};
 use serde::Serialize;
 use std::f64::consts::TAU;
+use std::ops::Range;
+use std::sync::{Arc, OnceLock};
 
 /// What a beam hit, by index into the scene's vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -213,20 +221,127 @@ pub(crate) fn from_glam(v: Vector) -> Point {
 
 /// A ray caster built once per scene. Owns its geometry (no borrow of the
 /// scene); the [`Target`] indices refer to the scene it was built from.
+/// Cloning it, or taking [`standing`](Self::standing), shares the geometry.
 #[derive(Clone, Debug)]
 pub struct SceneCaster {
+    shared: Arc<Shared>,
+    /// The leaves of the walls not standing (`Target::Wall(i)` with `i` at
+    /// or beyond the standing count): skipped. Empty when every wall stands.
+    masked: Range<usize>,
+}
+
+/// The geometry every view of one caster shares.
+#[derive(Debug)]
+struct Shared {
+    /// Walls (in scene order), then fixed structures, then reflectors.
     leaves: Vec<Leaf>,
-    bvh: Bvh,
+    /// `wall_end[i]`: the end of wall `i`'s leaves (walls come first).
+    wall_end: Vec<usize>,
+    /// Built on the first cast that searches it.
+    bvh: OnceLock<Bvh>,
+    /// The leaves by grid cell, for the fan sweep.
+    grid: Grid,
+}
+
+/// The leaves bucketed on a uniform grid by the centre of their box, each
+/// cell with the box of its leaves: a fan sweep visits only the cells whose
+/// box comes within the lidar's reach (the leaves of the others are out of
+/// range).
+#[derive(Debug)]
+struct Grid {
+    /// Per cell: the union of its leaves' boxes (`None` when empty), and
+    /// its leaves as `ids[starts[c]..starts[c + 1]]`.
+    boxes: Vec<Option<Aabb>>,
+    starts: Vec<usize>,
+    ids: Vec<u32>,
+}
+
+impl Grid {
+    fn new(leaves: &[Leaf]) -> Grid {
+        let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
+        let (mut min, mut max) = (Vector::splat(f64::MAX), Vector::splat(f64::MIN));
+        for b in &aabbs {
+            (min, max) = (min.min(b.center()), max.max(b.center()));
+        }
+        // About 8 leaves a cell, on a grid as square as the site.
+        let size = (max - min).max(Vector::splat(1e-9));
+        let cells = (leaves.len() / 8).clamp(1, 1 << 16) as f64;
+        let side = (size.x * size.y / cells).sqrt().max(1e-9);
+        let nx = ((size.x / side).ceil() as usize).clamp(1, 1 << 16);
+        let ny = ((size.y / side).ceil() as usize).clamp(1, 1 << 16);
+        let cell = Vector::new(size.x / nx as f64, size.y / ny as f64);
+        let at = |b: &Aabb| {
+            let c = (b.center() - min) / cell;
+            let (i, j) = (c.x.max(0.0) as usize, c.y.max(0.0) as usize);
+            i.min(nx - 1) + nx * j.min(ny - 1)
+        };
+        let n = if leaves.is_empty() { 0 } else { nx * ny };
+        let mut counts = vec![0usize; n + 1];
+        let mut boxes: Vec<Option<Aabb>> = vec![None; n];
+        for b in &aabbs {
+            let c = at(b);
+            counts[c + 1] += 1;
+            boxes[c] = Some(boxes[c].map_or(*b, |u| u.merged(b)));
+        }
+        for c in 0..n {
+            counts[c + 1] += counts[c];
+        }
+        let starts = counts.clone();
+        let mut ids = vec![0u32; leaves.len()];
+        for (id, b) in aabbs.iter().enumerate() {
+            let c = at(b);
+            ids[counts[c]] = id as u32;
+            counts[c] += 1;
+        }
+        Grid { boxes, starts, ids }
+    }
+
+    /// The cells whose box comes within `range` of `origin` (every leaf
+    /// within `range` is in one of them), with the box's distance, nearest
+    /// first.
+    fn near(&self, origin: Vector, range: f64) -> Vec<(f64, usize)> {
+        let mut near: Vec<(f64, usize)> = (self.boxes.iter().enumerate())
+            .filter_map(|(c, b)| {
+                let b = b.as_ref()?;
+                let d = (b.mins - origin).max(origin - b.maxs).max(Vector::ZERO);
+                let d = d.length();
+                (d <= range).then_some((d, c))
+            })
+            .collect();
+        near.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near
+    }
+
+    /// The leaves of cell `c`.
+    fn leaves(&self, c: usize) -> &[u32] {
+        &self.ids[self.starts[c]..self.starts[c + 1]]
+    }
+
+    /// An angle (start, counter-clockwise extent, radians) holding every
+    /// direction from `origin` into cell `c`'s box, padded by a microradian:
+    /// that of the box's circumcircle. `None` from inside that circle.
+    fn subtends(&self, c: usize, origin: Vector) -> Option<(f64, f64)> {
+        let b = self.boxes[c].as_ref()?;
+        let (p, rho) = (b.center() - origin, b.half_extents().length());
+        let d = p.length();
+        if d <= rho * (1.0 + 1e-9) {
+            return None;
+        }
+        let half = (rho / d).asin() + 1e-6;
+        Some((p.y.atan2(p.x) - half, 2.0 * half))
+    }
 }
 
 impl SceneCaster {
-    /// Builds the BVH over walls, fixed structures and reflectors. Degenerate
+    /// Builds the caster over walls, fixed structures and reflectors. Degenerate
     /// items (non-finite coordinates, non-positive radius) are left out; an
     /// empty scene gives a caster where every ray misses.
     pub fn new(scene: &Scene) -> SceneCaster {
         let mut leaves = Vec::new();
+        let mut wall_end = Vec::with_capacity(scene.walls.len());
         for (i, w) in scene.walls.iter().enumerate() {
             push_geometry(&mut leaves, &w.geometry, Target::Wall(i));
+            wall_end.push(leaves.len());
         }
         for (i, f) in scene.fixed.iter().enumerate() {
             push_geometry(&mut leaves, &f.geometry, Target::Fixed(i));
@@ -239,14 +354,52 @@ impl SceneCaster {
                 Target::Reflector(i),
             );
         }
-        let aabbs: Vec<Aabb> = leaves.iter().map(Leaf::aabb).collect();
-        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
-        SceneCaster { leaves, bvh }
+        let shared = Shared {
+            grid: Grid::new(&leaves),
+            leaves,
+            wall_end,
+            bvh: OnceLock::new(),
+        };
+        SceneCaster {
+            shared: Arc::new(shared),
+            masked: 0..0,
+        }
     }
 
-    /// Number of primitives (segments and circles) in the BVH.
+    /// The caster of a whole build sequence: over the scene of the last
+    /// task (every wall the sequence builds); [`standing`](Self::standing)
+    /// with `project.standing_count(k)` gives task `k`'s.
+    pub fn for_sequence(project: &Project) -> SceneCaster {
+        SceneCaster::new(&project.scene_at(project.tasks.len()))
+    }
+
+    /// This caster with only the first `walls` walls of its scene standing
+    /// (all of them if there are fewer): the caster of the scene whose walls
+    /// are that prefix, as a build sequence's scenes are (`Project::scene_at`),
+    /// with the same hits. Shares the geometry: nothing is built.
+    pub fn standing(&self, walls: usize) -> SceneCaster {
+        let ends = &self.shared.wall_end;
+        let (Some(&all), from) = (ends.last(), walls.min(ends.len())) else {
+            return self.clone();
+        };
+        let start = if from == 0 { 0 } else { ends[from - 1] };
+        SceneCaster {
+            shared: Arc::clone(&self.shared),
+            masked: start..all,
+        }
+    }
+
+    /// The BVH over every leaf (masked ones too), built on first use.
+    fn bvh(&self) -> &Bvh {
+        self.shared.bvh.get_or_init(|| {
+            let aabbs: Vec<Aabb> = self.shared.leaves.iter().map(Leaf::aabb).collect();
+            Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs)
+        })
+    }
+
+    /// Number of primitives (segments and circles) that take part.
     pub fn primitive_count(&self) -> usize {
-        self.leaves.len()
+        self.shared.leaves.len() - self.masked.len()
     }
 
     /// The first hit of the ray from `origin` along `dir` (any length but not
@@ -279,11 +432,13 @@ impl SceneCaster {
         max_range: f64,
         hint: Option<u32>,
     ) -> Option<(Hit, u32)> {
-        if self.leaves.is_empty() || !origin.is_finite() {
+        if self.primitive_count() == 0 || !origin.is_finite() {
             return None;
         }
-        let hinted = hint.and_then(|id| {
-            let h = self.leaves.get(id as usize)?.cast(origin, dir, max_range)?;
+        let leaves = &self.shared.leaves;
+        let masked = |id: u32| self.masked.contains(&(id as usize));
+        let hinted = hint.filter(|&id| !masked(id)).and_then(|id| {
+            let h = leaves.get(id as usize)?.cast(origin, dir, max_range)?;
             Some((id, h))
         });
         // A hit at exactly the hinted distance is the hint's: search strictly below it.
@@ -291,11 +446,14 @@ impl SceneCaster {
         // Best-first BVH search with our own slab test: the reciprocal direction
         // is computed once per ray (parry's generic `Aabb` ray cast does not).
         let inv = Vector::ONE / dir;
-        let found = self.bvh.find_best(
+        let found = self.bvh().find_best(
             bound,
             |node, best| slab(node.mins(), node.maxs(), origin, inv, best),
             |id, best| {
-                let h = self.leaves[id as usize].cast(origin, dir, best)?;
+                if masked(id) {
+                    return None;
+                }
+                let h = leaves[id as usize].cast(origin, dir, best)?;
                 Some((h.toi, h))
             },
         );
@@ -309,7 +467,7 @@ impl SceneCaster {
     }
 
     fn hit(&self, leaf_id: u32, origin: Vector, dir: Vector, h: &LeafHit) -> Hit {
-        let leaf = &self.leaves[leaf_id as usize];
+        let leaf = &self.shared.leaves[leaf_id as usize];
         let cos = (-dir.dot(h.normal)).clamp(0.0, 1.0);
         Hit {
             range: h.toi,
@@ -323,7 +481,10 @@ impl SceneCaster {
 
     /// A uniform fan swept leaf by leaf: each leaf is tested against the
     /// beams inside the angle it subtends, and each beam keeps its nearest
-    /// hit (a z-buffer over beams). Per beam the same exact tests as a cast.
+    /// hit (a z-buffer over beams; at equal range the lower leaf id, so the
+    /// order the leaves come in does not matter). Per beam the same exact
+    /// tests as a cast. Only the grid cells within reach are visited, nearest
+    /// first, and those already hidden behind nearer hits are skipped.
     fn sweep(&self, origin: Vector, fan: &Fan, angles: &[f64], max_range: f64) -> Vec<Option<Hit>> {
         let dirs: Vec<Vector> = (angles.iter())
             .map(|a| {
@@ -332,16 +493,34 @@ impl SceneCaster {
             })
             .collect();
         let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
-        for (id, leaf) in self.leaves.iter().enumerate() {
-            let Some((start, span)) = leaf.subtends(origin, max_range) else {
-                continue;
+        let (leaves, grid) = (&self.shared.leaves, &self.shared.grid);
+        // Cells nearest first; a cell whose every beam already stops short
+        // of its box is skipped (its leaves could neither hit nor tie).
+        for (d, c) in grid.near(origin, max_range) {
+            let hidden = |(start, span)| {
+                let mut beams = fan.beams_within(start, span);
+                beams.all(|i| best[i].is_some_and(|(_, h): (u32, LeafHit)| h.toi < d))
             };
-            for i in fan.beams_within(start, span) {
-                let bound = best[i].map_or(max_range, |(_, h)| h.toi);
-                if let Some(h) = leaf.cast(origin, dirs[i], bound)
-                    && best[i].is_none_or(|(_, b)| h.toi < b.toi)
-                {
-                    best[i] = Some((id as u32, h));
+            if grid.subtends(c, origin).is_some_and(hidden) {
+                continue;
+            }
+            for &id in grid.leaves(c) {
+                let (id, leaf) = (id as usize, &leaves[id as usize]);
+                if self.masked.contains(&id) {
+                    continue;
+                }
+                let Some((start, span)) = leaf.subtends(origin, max_range) else {
+                    continue;
+                };
+                for i in fan.beams_within(start, span) {
+                    let bound = best[i].map_or(max_range, |(_, h)| h.toi);
+                    if let Some(h) = leaf.cast(origin, dirs[i], bound)
+                        && best[i].is_none_or(|(b_id, b)| {
+                            h.toi < b.toi || (h.toi == b.toi && (id as u32) < b_id)
+                        })
+                    {
+                        best[i] = Some((id as u32, h));
+                    }
                 }
             }
         }
@@ -436,5 +615,124 @@ fn push_circle(leaves: &mut Vec<Leaf>, center: Vector, radius: f64, target: Targ
             target,
             part: 0,
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{Reflector, Source, Wall};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The sweep before the grid: every active leaf in id order, the first
+    /// of equal ranges kept.
+    fn sweep_in_order(
+        c: &SceneCaster,
+        o: Vector,
+        fan: &Fan,
+        angles: &[f64],
+        max: f64,
+    ) -> Vec<Option<Hit>> {
+        let dirs: Vec<Vector> = (angles.iter())
+            .map(|a| {
+                let (s, c) = a.sin_cos();
+                Vector::new(c, s)
+            })
+            .collect();
+        let mut best: Vec<Option<(u32, LeafHit)>> = vec![None; angles.len()];
+        for (id, leaf) in c.shared.leaves.iter().enumerate() {
+            if c.masked.contains(&id) {
+                continue;
+            }
+            let Some((start, span)) = leaf.subtends(o, max) else {
+                continue;
+            };
+            for i in fan.beams_within(start, span) {
+                let bound = best[i].map_or(max, |(_, h)| h.toi);
+                if let Some(h) = leaf.cast(o, dirs[i], bound)
+                    && best[i].is_none_or(|(_, b)| h.toi < b.toi)
+                {
+                    best[i] = Some((id as u32, h));
+                }
+            }
+        }
+        (best.iter().zip(&dirs))
+            .map(|(b, d)| b.map(|(id, h)| c.hit(id, o, *d, &h)))
+            .collect()
+    }
+
+    #[test]
+    fn grid_sweep_gives_the_hits_of_the_sweep_in_leaf_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2023);
+        let source = Source {
+            layer: "T".into(),
+            handle: "T".into(),
+        };
+        for _ in 0..20 {
+            // Axis-aligned walls on a metre grid, some coincident: exact ties
+            // at shared corners and overlapping faces.
+            let walls: Vec<Wall> = (0..rng.random_range(1..120))
+                .map(|i| {
+                    let (x, y) = (
+                        rng.random_range(0..30) as f64,
+                        rng.random_range(0..30) as f64,
+                    );
+                    let (w, h) = (
+                        rng.random_range(1..5) as f64,
+                        rng.random_range(0..3) as f64 * 0.1 + 0.1,
+                    );
+                    let pts = [(x, y), (x + w, y), (x + w, y + h), (x, y + h)];
+                    Wall {
+                        id: format!("W{i}"),
+                        source: source.clone(),
+                        geometry: Geometry::Polyline {
+                            points: pts.iter().map(|&(x, y)| Point::new(x, y)).collect(),
+                            closed: rng.random_bool(0.7),
+                        },
+                    }
+                })
+                .collect();
+            let reflectors = (0..5)
+                .map(|k| Reflector {
+                    id: format!("R{k}"),
+                    source: source.clone(),
+                    center: Point::new(rng.random_range(0.0..30.0), rng.random_range(0.0..30.0)),
+                    diameter: 0.1,
+                    sigma_m: None,
+                })
+                .collect();
+            let n = walls.len();
+            let scene = Scene {
+                task_index: 0,
+                fixed: vec![],
+                reflectors,
+                walls,
+            };
+            let all = SceneCaster::new(&scene);
+            for standing in [0, n / 3, n] {
+                let c = all.standing(standing);
+                for _ in 0..10 {
+                    let o = Vector::new(rng.random_range(-5.0..35.0), rng.random_range(-5.0..35.0));
+                    // Origins on the grid too, now and then: beams through corners.
+                    let o = if rng.random_bool(0.3) {
+                        o.round() + Vector::splat(0.5)
+                    } else {
+                        o
+                    };
+                    let (first, step, max) = (
+                        rng.random_range(-3.2..3.2),
+                        TAU / 720.0,
+                        rng.random_range(2.0..30.0),
+                    );
+                    let angles: Vec<f64> = (0..720).map(|i| first + i as f64 * step).collect();
+                    let fan = Fan::of(&angles).unwrap();
+                    assert_eq!(
+                        c.sweep(o, &fan, &angles, max),
+                        sweep_in_order(&c, o, &fan, &angles, max)
+                    );
+                }
+            }
+        }
     }
 }
