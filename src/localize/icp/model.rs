@@ -136,6 +136,11 @@ impl WallModel {
         self.grid.segments().is_empty()
     }
 
+    /// How many structures (owner indices) the model has.
+    pub fn owner_count(&self) -> usize {
+        self.owners.len()
+    }
+
     /// The structure behind an owner index of a [`Registration`].
     pub fn owner(&self, k: usize) -> &ModelOwner {
         &self.owners[k]

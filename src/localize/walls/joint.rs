@@ -391,7 +391,14 @@ impl Problem<'_> {
         let faces = &assoc.as_ref().expect("associated above").faces;
         let grid = self.model.grid();
         let sensor = Point::from(at.translation.vector);
-        let mut out = Normal::default();
+        let mut out = Normal {
+            abs: Vec::with_capacity(self.points.len()),
+            ..Normal::default()
+        };
+        // The walls met in this pass: owner, frame, offset, block; and each
+        // owner's index among them (no map lookup per point).
+        let mut met: Vec<(usize, WallFrame, Offset, Block)> = Vec::new();
+        let mut index = vec![u32::MAX; self.model.owner_count()];
         for (p, face) in self.points.iter().zip(faces) {
             let Some(k) = face else {
                 continue;
@@ -406,11 +413,20 @@ impl Problem<'_> {
             if d * d - across * across > gate * gate {
                 continue;
             }
-            let st = state
-                .entry(s.owner)
-                .or_insert_with(|| self.owner_state(s.owner));
-            let jo = face_jacobian(&st.frame, s, &w);
-            let r = across - jo.dot(&st.x);
+            let i = match index[s.owner] {
+                u32::MAX => {
+                    let st = state
+                        .entry(s.owner)
+                        .or_insert_with(|| self.owner_state(s.owner));
+                    met.push((s.owner, st.frame, st.x, Block::default()));
+                    index[s.owner] = (met.len() - 1) as u32;
+                    met.len() - 1
+                }
+                i => i as usize,
+            };
+            let (_, frame, x, b) = &mut met[i];
+            let jo = face_jacobian(frame, s, &w);
+            let r = across - jo.dot(x);
             if r.abs() > gate || !r.is_finite() {
                 continue;
             }
@@ -426,7 +442,6 @@ impl Problem<'_> {
             let jo = -jo;
             out.h_pp += jp * jp.transpose() * wt;
             out.g_p += jp * (wt * r);
-            let b = out.blocks.entry(s.owner).or_default();
             b.h_oo += jo * jo.transpose() * wt;
             b.h_po += jp * jo.transpose() * wt;
             b.g_o += jo * (wt * r);
@@ -435,6 +450,10 @@ impl Problem<'_> {
             out.n += 1;
             out.abs.push(r.abs());
         }
+        out.blocks = (met.into_iter())
+            .filter(|m| m.3.points > 0)
+            .map(|(owner, _, _, b)| (owner, b))
+            .collect();
         out
     }
 }
@@ -494,11 +513,13 @@ fn schur_step(
         let (h_cc, h_pc) = gp.system(|o| (normal.blocks[&o].h_oo, normal.blocks[&o].h_po), 1.0);
         let g_c = gp.stack(|o| normal.blocks[&o].g_o)
             + &*gp.info * (gp.stack(|o| state[&o].x) - &gp.mean);
-        if let Some(hi) = h_cc.try_inverse() {
-            let k = &h_pc * &hi;
-            s_pp -= fixed3(&(&k * h_pc.transpose()));
-            s_g -= Vector3::from_iterator((&k * &g_c).iter().copied());
-            dense = Some((hi, h_pc, g_c));
+        // Cholesky solves, not an inverse: H_CC⁻¹ H_Cp and H_CC⁻¹ g_C.
+        if let Some(ch) = h_cc.cholesky() {
+            let x = ch.solve(&h_pc.transpose());
+            let y = ch.solve(&g_c);
+            s_pp -= fixed3(&(&h_pc * &x));
+            s_g -= Vector3::from_iterator((&h_pc * &y).iter().copied());
+            dense = Some((x, y));
         }
     }
     let dp = solve3(&s_pp, &s_g, length);
@@ -507,9 +528,9 @@ fn schur_step(
             st.x -= hi * (g + h_po.transpose() * dp);
         }
     }
-    if let (Some(gp), Some((hi, h_pc, g_c))) = (&group, dense) {
+    if let (Some(gp), Some((x, y))) = (&group, dense) {
         let dp_dyn = DVector::from_column_slice(dp.as_slice());
-        let dx = -(hi * (g_c + h_pc.transpose() * dp_dyn));
+        let dx = -(y + x * dp_dyn);
         for (i, o) in gp.owners.iter().enumerate() {
             if let Some(st) = state.get_mut(o) {
                 st.x += Vector4::from_iterator(dx.rows(4 * i, 4).iter().copied());
@@ -685,7 +706,7 @@ impl JointFit {
         }
         self.group_solved = self
             .group_system()
-            .and_then(|(_, h_cc, h_pc)| Some((h_cc.try_inverse()?, h_pc)));
+            .and_then(|(_, h_cc, h_pc)| Some((h_cc.cholesky()?.inverse(), h_pc)));
         if let Some((hi, h_pc)) = &self.group_solved {
             s -= fixed3(&(h_pc * hi * h_pc.transpose()));
         }
