@@ -21,6 +21,7 @@ use plansight::verify::Verdict;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -73,6 +74,7 @@ pub struct Args {
 
 /// Runs the sequence; `CheckFailed` unless every station passed.
 pub fn run(a: Args) -> Result<Outcome> {
+    let started = Instant::now();
     let out = match (&a.out, &a.tasks) {
         (Some(o), _) => o.clone(),
         (None, Some(t)) => PathBuf::from("out").join(stem(t)),
@@ -122,6 +124,7 @@ pub fn run(a: Args) -> Result<Outcome> {
     write_reports(&a, &out, &project, &runner, &report)?;
     write_as_built(&out, &project, &report.as_built, a.json)?;
     // Each station's scan is fetched again from its source, as for the pictures.
+    let mcap_started = Instant::now();
     let (w, _) = write_mcap(BufWriter::new(mcap_file), &project, &report, &|k| {
         runner.scan_at(k).ok().map(|s| s.0)
     })
@@ -131,7 +134,15 @@ pub fn run(a: Args) -> Result<Outcome> {
         .map_err(|e| e.into_error())
         .with_context(|| format!("writing {}", mcap_path.display()))?;
     if !a.json {
-        say!("foxglove: {}", mcap_path.display())?;
+        // What the MCAP costs, so that anyone can check it on their machine.
+        let (t, total) = (mcap_started.elapsed(), started.elapsed());
+        let mb = std::fs::metadata(&mcap_path).map_or(0.0, |m| m.len() as f64 / 1e6);
+        say!(
+            "foxglove: {} ({mb:.1} MB, written in {:.0} ms: {:.0} % of the run)",
+            mcap_path.display(),
+            t.as_secs_f64() * 1000.0,
+            100.0 * t.as_secs_f64() / total.as_secs_f64().max(1e-9)
+        )?;
     }
     Ok(Outcome::passed(
         report.stations.iter().all(|r| r.verdict == Verdict::Pass),
