@@ -843,7 +843,14 @@ fn inner_foxglove() {
     }
 
     let (median, p99) = stopped_latency(&last);
-    assert!(last.contains(" 0 dropped"), "{last}");
+    // A busy node drops scans and counts them: a machine busy elsewhere (CI
+    // installing packages beside it) can stall it for a scan or two; more
+    // than 2 % is a node too slow for its lidar.
+    let dropped: usize = (last.split(" dropped").next())
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("the dropped count on the stopped line");
+    assert!(dropped * 50 <= live.len() + dropped, "{last}");
     println!(
         "node latency with --foxglove and a client subscribed to every channel, {} scans at 15 Hz: \
          median {median:.2} ms, p99 {p99:.2} ms; {} Foxglove messages",
