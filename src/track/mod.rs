@@ -262,11 +262,15 @@ impl<'p> Tracker<'p> {
             est = scene.estimate_from(scan, &prior, false, lidar, &self.station);
         }
         let (status, reasons) = self.correct(&est, time, odom);
-        if status == ScanStatus::Ok && !est.walls_measured.is_empty() {
-            self.measured = Some((est.walls_measured.clone(), est.walls_joint.clone()));
-        }
         self.update_pending();
         let mut point = self.point(time, step, status, reasons, &est, used_odometry);
+        // Moved, not copied: the point is made and the estimate is done with.
+        if status == ScanStatus::Ok && !est.walls_measured.is_empty() {
+            self.measured = Some((
+                std::mem::take(&mut est.walls_measured),
+                est.walls_joint.take(),
+            ));
+        }
         point.time_ms = t0.elapsed().as_secs_f64() * 1000.0;
         Ok(point)
     }

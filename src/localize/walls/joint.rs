@@ -23,9 +23,10 @@
 //! the linearized problem, because the reflectors measure the pose only.
 
 use super::super::icp::{
-    Degeneracy, ModelOwner, ModelSegment, WallModel, covariance_and_degeneracy, scan_tangents,
+    Degeneracy, ModelOwner, ModelSegment, PointToLineParams, WallModel, covariance_and_degeneracy,
+    scan_tangents,
 };
-use super::map::{JointBelief, WallMap};
+use super::map::{JointBelief, WallMap, block};
 use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
 use crate::plan::WallFrame;
 use crate::sequence::Scene;
@@ -188,12 +189,6 @@ const MAX_ITERATIONS: usize = 8;
 const FIRST_GATE_M: f64 = 0.08;
 /// The gate never shrinks below this, metres.
 const MIN_GATE_M: f64 = 0.015;
-/// Huber's threshold, σ.
-const HUBER_K: f64 = 3.0;
-/// Floor of cos²β in the residual variance σ² cos²β (as gb-model's).
-const COS2_FLOOR: f64 = 0.01;
-/// Beams more grazing than this (|cos β|) are not matched (as gb-model's).
-const MIN_COS_INCIDENCE: f64 = 0.02;
 /// A wall with fewer points measures nothing.
 const MIN_POINTS: usize = 6;
 /// The points' faces are found again once the pose has moved this far
@@ -318,6 +313,9 @@ struct Problem<'a> {
     points: &'a [Point],
     tangents: Vec<(Vec2, f64)>,
     sigma2: f64,
+    /// gb-model's Huber threshold, incidence limit and cos²β floor: the two
+    /// fits weigh a point alike.
+    p2l: PointToLineParams,
     sigmas: &'a ReferenceSigmas,
     beliefs: &'a WallMap,
     free: &'a [String],
@@ -360,7 +358,7 @@ impl Problem<'_> {
                 let accept = |s: &ModelSegment| {
                     let along = s.normal.dot(&tangent);
                     s.seen_from(&sensor, &enclosing)
-                        && s.normal.dot(&beam).abs() >= MIN_COS_INCIDENCE
+                        && s.normal.dot(&beam).abs() >= self.p2l.min_cos_incidence
                         && along * along <= *limit2
                 };
                 (grid.nearest_where(&w, accept))
@@ -430,9 +428,11 @@ impl Problem<'_> {
             if r.abs() > gate || !r.is_finite() {
                 continue;
             }
-            let ml = 1.0 / (self.sigma2 * s.normal.dot(&beam).powi(2).max(COS2_FLOOR));
+            let floor = self.p2l.weight_cos2_floor;
+            let ml = 1.0 / (self.sigma2 * s.normal.dot(&beam).powi(2).max(floor));
+            let k = self.p2l.huber_k;
             let z = r.abs() * ml.sqrt();
-            let wt = if z <= HUBER_K { ml } else { ml * HUBER_K / z };
+            let wt = if z <= k { ml } else { ml * k / z };
             let rel = w - sensor;
             let jp = Vector3::new(
                 s.normal.x,
@@ -568,6 +568,7 @@ pub fn fit_jointly(
         points,
         tangents: scan_tangents(points, range_sigma_m.max(1e-4)),
         sigma2: range_sigma_m.max(1e-4).powi(2),
+        p2l: PointToLineParams::default(),
         sigmas,
         beliefs,
         free,
@@ -683,14 +684,13 @@ impl JointWall {
 impl JointFit {
     /// The correlated walls' normal equations (data scaled by χ²), when there
     /// is such a group.
-    fn group_system(&self) -> Option<(&GroupPrior, DMatrix<f64>, DMatrix<f64>)> {
+    fn group_system(&self) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         let g = self.group.as_ref()?;
         let wall = |o: usize| self.walls.iter().find(|w| w.owner == o);
-        let (h_cc, h_pc) = g.system(
+        Some(g.system(
             |o| wall(o).map_or((Matrix4::zeros(), Matrix3x4::zeros()), |w| (w.h_oo, w.h_po)),
             self.scale,
-        );
-        Some((g, h_cc, h_pc))
+        ))
     }
 
     /// The pose's marginal covariance from the data and the walls' priors
@@ -706,7 +706,7 @@ impl JointFit {
         }
         self.group_solved = self
             .group_system()
-            .and_then(|(_, h_cc, h_pc)| Some((h_cc.cholesky()?.inverse(), h_pc)));
+            .and_then(|(h_cc, h_pc)| Some((h_cc.cholesky()?.inverse(), h_pc)));
         if let Some((hi, h_pc)) = &self.group_solved {
             s -= fixed3(&(h_pc * hi * h_pc.transpose()));
         }
@@ -771,13 +771,8 @@ impl JointFit {
     /// this station measured of each, its prior included.
     pub fn offsets_at(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<(&JointWall, OffsetBelief)> {
         let (mean, c) = self.posterior(p, cov);
-        let j = JointBelief {
-            ids: Vec::new(),
-            mean,
-            cov: c,
-        };
         (self.walls.iter().enumerate())
-            .map(|(i, w)| (w, j.marginal(i)))
+            .map(|(i, w)| (w, block(&mean, &c, i)))
             .collect()
     }
 

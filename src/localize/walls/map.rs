@@ -41,10 +41,15 @@ pub struct JointBelief {
 impl JointBelief {
     /// Wall `i`'s own belief.
     pub fn marginal(&self, i: usize) -> OffsetBelief {
-        let m = Vector4::from_iterator(self.mean.rows(4 * i, 4).iter().copied());
-        let c: Matrix4<f64> = self.cov.fixed_view::<4, 4>(4 * i, 4 * i).into_owned();
-        OffsetBelief::from_parts(&m, &c)
+        block(&self.mean, &self.cov, i)
     }
+}
+
+/// The belief of wall `i` of offsets stacked four by four.
+pub(crate) fn block(mean: &DVector<f64>, cov: &DMatrix<f64>, i: usize) -> OffsetBelief {
+    let m = Vector4::from_iterator(mean.rows(4 * i, 4).iter().copied());
+    let c: Matrix4<f64> = cov.fixed_view::<4, 4>(4 * i, 4 * i).into_owned();
+    OffsetBelief::from_parts(&m, &c)
 }
 
 /// The walls measured so far (see the module's text).
@@ -92,11 +97,7 @@ impl WallMap {
     /// Wall `id`'s own belief, when it has been measured.
     pub fn belief(&self, id: &str) -> Option<OffsetBelief> {
         match self.slot.get(id) {
-            Some(&s) => {
-                let m = Vector4::from_iterator(self.mean.rows(4 * s, 4).iter().copied());
-                let c: Matrix4<f64> = self.cov.fixed_view::<4, 4>(4 * s, 4 * s).into_owned();
-                Some(OffsetBelief::from_parts(&m, &c))
-            }
+            Some(&s) => Some(block(&self.mean, &self.cov, s)),
             None => self.detached.get(id).cloned(),
         }
     }
