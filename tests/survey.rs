@@ -1,7 +1,8 @@
 //! Issue 24: reflectors as they really stand. The survey import, the mapping
 //! (`map-reflectors`) and the run that reads the mapped survey, on the demo
-//! floor with its reflectors mounted 1–5 cm off their drawn spots (seeded)
-//! and two of them surveyed exactly.
+//! floor with its reflectors mounted 1–5 cm off their drawn spots (seeded),
+//! two of them surveyed exactly, and its walls built off their lines within
+//! the wall tolerance.
 
 mod bags;
 
@@ -9,11 +10,12 @@ use plansight::geom::Point;
 use plansight::lidar::Scan;
 use plansight::mapping::{MapParams, MapStatus, ReflectorMap, map_reflectors};
 use plansight::pipeline::{Runner, ScanSource, SimFaults, StationRecord};
-use plansight::plan::{SurveyRow, survey_text};
+use plansight::plan::{SurveyRow, WallFrame, survey_text};
 use plansight::sequence::Project;
 use plansight::verify::Verdict;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -63,8 +65,9 @@ fn mounted(drawn: &Project, seed: u64) -> BTreeMap<String, Point> {
 }
 
 /// The simulator for `p`: true poses within 2 mm / 0.06° of the plan, its
-/// reflectors where they really stand (`truth`), whatever `p` believes.
-fn simulator(p: &Project, truth: &BTreeMap<String, Point>) -> ScanSource {
+/// reflectors where they really stand (`truth`), whatever `p` believes, and
+/// its walls as [`walls_off`] builds them for `seed`.
+fn simulator(p: &Project, truth: &BTreeMap<String, Point>, seed: u64) -> ScanSource {
     let moved = (p.plan.reflectors.iter())
         .map(|r| {
             let d = truth[&r.id] - r.center;
@@ -78,13 +81,31 @@ fn simulator(p: &Project, truth: &BTreeMap<String, Point>) -> ScanSource {
         true_poses: BTreeMap::new(),
         faults: SimFaults {
             moved_reflectors: moved,
+            wall_offsets: walls_off(p, seed),
             ..SimFaults::default()
         },
     }
 }
 
+/// The walls as built: each shifted N(0, 8 mm) along its normal and turned
+/// N(0, 0.1°) (as in tests/as_built.rs), so that the station poses the walls
+/// give carry the as-built error their covariance allows for.
+fn walls_off(p: &Project, seed: u64) -> BTreeMap<String, (f64, f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x3a11);
+    let shift = Normal::new(0.0, 0.008).unwrap();
+    let turn = Normal::new(0.0, 0.1f64.to_radians()).unwrap();
+    (p.plan.walls.iter())
+        .map(|w| {
+            let s: f64 = shift.sample(&mut rng);
+            let th: f64 = turn.sample(&mut rng);
+            let f = WallFrame::of(&w.geometry);
+            (w.id.clone(), (s * f.normal.x, s * f.normal.y, th))
+        })
+        .collect()
+}
+
 fn scans(p: &Project, truth: &BTreeMap<String, Point>, seed: u64) -> Vec<Scan> {
-    let src = simulator(p, truth);
+    let src = simulator(p, truth, seed);
     (0..p.tasks.len())
         .map(|k| src.scan_for(p, seed, k).unwrap().0)
         .collect()
@@ -134,7 +155,7 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
     let (mut errors, mut nees) = (Vec::new(), Vec::new());
     let mut squared: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut predicted = BTreeMap::new();
-    let mut chi2 = Vec::new();
+    let (mut chi2, mut factors) = (Vec::new(), Vec::new());
     for seed in SEEDS {
         let (truth, map, site, _dir) = map_seed(seed);
         if predicted.is_empty() {
@@ -181,15 +202,20 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
             map.reduced_chi2, map.rejected
         );
         chi2.push(map.reduced_chi2.unwrap());
+        factors.push(map.sightings_variance_factor.unwrap());
     }
     let med = median(errors.clone());
     let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
     eprintln!(
-        "{} reflectors: median error {:.2} mm, mean NEES {mean_nees:.2}; χ²/dof {:.2}–{:.2}",
+        "{} reflectors: median error {:.2} mm, mean NEES {mean_nees:.2}; χ²/dof {:.2}–{:.2}; \
+         sightings' variance factor {:.2}–{:.2} (median {:.2})",
         errors.len(),
         med * 1e3,
         chi2.iter().copied().fold(f64::INFINITY, f64::min),
-        chi2.iter().copied().fold(0.0, f64::max)
+        chi2.iter().copied().fold(0.0, f64::max),
+        factors.iter().copied().fold(f64::INFINITY, f64::min),
+        factors.iter().copied().fold(0.0, f64::max),
+        median(factors.clone()),
     );
     // check's predicted σ (weakest direction) against the RMS error: for a
     // 2D error of covariance Σ, RMS = √trace Σ, between σ_max and √2 σ_max.
@@ -208,7 +234,14 @@ fn issue_24_mapped_reflectors_stand_within_2_mm_with_a_consistent_sigma() {
     }
     assert!(errors.len() >= 40, "{}", errors.len());
     assert!(med < 0.002, "median {:.2} mm", med * 1e3);
-    assert!((1.0..=4.0).contains(&mean_nees), "NEES {mean_nees}");
+    // A consistent σ gives a mean NEES of 2 (2 dof); the detections' own
+    // covariance, conservative for single fits, gives 1.6–1.7 here unless
+    // the adjustment estimates the sightings' variance factor.
+    assert!((2.0..=4.0).contains(&mean_nees), "NEES {mean_nees}");
+    // The factor is the detections' known conservatism at 5 beams or more
+    // (landmarks::circle_fit): below 1, and not far.
+    let mid = median(factors);
+    assert!((0.65..=0.95).contains(&mid), "variance factor {mid}");
 }
 
 /// What a run made of the demo floor: fused position errors of the stations
@@ -223,7 +256,7 @@ struct RunOutcome {
 }
 
 fn run(p: &Project, truth: &BTreeMap<String, Point>, seed: u64, out: &mut RunOutcome) {
-    let mut r = Runner::new(p, simulator(p, truth), seed);
+    let mut r = Runner::new(p, simulator(p, truth, seed), seed);
     for k in 0..p.tasks.len() {
         let rec: StationRecord = r.step(k).unwrap();
         out.errors.extend(rec.truth.and_then(|t| t.position_error));

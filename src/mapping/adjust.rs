@@ -52,7 +52,7 @@ pub struct ReflectorPrior {
 }
 
 /// The adjusted poses and positions.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Adjustment {
     /// Station poses, in input order.
     pub poses: Vec<Pose>,
@@ -66,8 +66,34 @@ pub struct Adjustment {
     pub cost: f64,
     /// Measurements minus unknowns (sightings and priors count 2 or 3 each).
     pub dof: i64,
+    /// The sightings' share: their summed χ² and their redundancy (the sum
+    /// over their components of 1 − leverage; all groups' add up to `dof`).
+    pub sightings: GroupFit,
+    /// The station priors' (the walls') share.
+    pub station_priors: GroupFit,
+    /// The reflector priors' (drawn or surveyed) share.
+    pub reflector_priors: GroupFit,
     /// Iterations used.
     pub iterations: usize,
+}
+
+/// One group of observations at the adjustment's minimum: what its
+/// residuals add to the cost, and how much of the redundancy is theirs.
+/// `chi2 / redundancy` estimates the group's variance factor (1 when its
+/// covariances are right), free of the other groups' weights.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GroupFit {
+    /// Summed squared Mahalanobis residuals.
+    pub chi2: f64,
+    /// Summed redundancy numbers (components minus their leverage).
+    pub redundancy: f64,
+}
+
+impl GroupFit {
+    /// χ² over redundancy; `None` when the group has none.
+    pub fn variance_factor(&self) -> Option<f64> {
+        (self.redundancy > 0.0).then(|| self.chi2 / self.redundancy)
+    }
 }
 
 /// The normal equations at one state, by block: a pose couples only to the
@@ -197,7 +223,7 @@ pub fn adjust(
     }
     // The reflectors' marginal covariance is the inverse of the undamped
     // reduced system.
-    let (s, _, _) = lin.reduce(0.0)?;
+    let (s, _, inv) = lin.reduce(0.0)?;
     let cov = s.cholesky()?.inverse();
     let covariances = (0..reflectors.len())
         .map(|j| {
@@ -210,6 +236,8 @@ pub fn adjust(
             )
         })
         .collect();
+    let (sightings, station_priors, reflector_priors) =
+        group_fits(stations, reflectors, &poses, &centers, &lin, &cov, &inv)?;
     let chi2 = stations
         .iter()
         .zip(&poses)
@@ -241,8 +269,79 @@ pub fn adjust(
         chi2,
         cost: lin.cost,
         dof: measurements as i64 - unknowns as i64,
+        sightings,
+        station_priors,
+        reflector_priors,
         iterations,
     })
+}
+
+/// The χ² and redundancy of the sightings, the station priors and the
+/// reflector priors at the minimum. An observation's leverage is
+/// tr(W J Σ Jᵀ), Σ the joint covariance of the unknowns it touches; the poses'
+/// blocks follow from the reduced reflector covariance `cov` by
+/// back-substitution: Σ_pr = −H_pp⁻¹ H_pr Σ_rr and
+/// Σ_pp = H_pp⁻¹ + H_pp⁻¹ H_pr Σ_rr H_rp H_pp⁻¹.
+fn group_fits(
+    stations: &[StationInput],
+    reflectors: &[ReflectorPrior],
+    poses: &[Vector3<f64>],
+    centers: &[Vec2],
+    lin: &Linear,
+    cov: &DMatrix<f64>,
+    inv: &[Matrix3<f64>],
+) -> Option<(GroupFit, GroupFit, GroupFit)> {
+    let rr =
+        |a: usize, b: usize| -> Matrix2<f64> { cov.fixed_view::<2, 2>(2 * a, 2 * b).into_owned() };
+    let (mut sight, mut spri, mut rpri) = (
+        GroupFit::default(),
+        GroupFit::default(),
+        GroupFit::default(),
+    );
+    for (s, st) in stations.iter().enumerate() {
+        let a = &inv[s];
+        let couplings = &lin.hpr[s];
+        // H_pr Σ_rr per reflector this station saw: 3×2 each.
+        let m: Vec<Matrix3x2<f64>> = (couplings.iter())
+            .map(|&(j, _)| {
+                (couplings.iter()).fold(Matrix3x2::zeros(), |acc, (k, h)| acc + h * rr(*k, j))
+            })
+            .collect();
+        let spread = (couplings.iter().zip(&m)).fold(Matrix3::zeros(), |acc, ((_, h), mj)| {
+            acc + mj * h.transpose()
+        });
+        let pp = a + a * spread * a;
+        // One coupling per sighting, in order (see `linearize`).
+        for (o, mo) in st.sightings.iter().zip(&m) {
+            let w = o.covariance.try_inverse()?;
+            let (e, jp, jc) = residual(&poses[s], &centers[o.reflector], o);
+            let pr = -(a * mo);
+            let cross = jp * pr * jc.transpose();
+            let jsj = jp * pp * jp.transpose()
+                + cross
+                + cross.transpose()
+                + jc * rr(o.reflector, o.reflector) * jc.transpose();
+            sight.chi2 += (e.transpose() * w * e)[0];
+            sight.redundancy += 2.0 - (w * jsj).trace();
+        }
+        if let Some((p, c)) = &st.prior {
+            let w = c.try_inverse()?;
+            let x = &poses[s];
+            let e = Vector3::new(
+                p.translation.x - x[0],
+                p.translation.y - x[1],
+                wrap_angle(p.rotation.angle() - x[2]),
+            );
+            spri.chi2 += (e.transpose() * w * e)[0];
+            spri.redundancy += 3.0 - (w * pp).trace();
+        }
+    }
+    for (j, r) in reflectors.iter().enumerate() {
+        let w = 1.0 / (r.sigma_m * r.sigma_m);
+        rpri.chi2 += w * (r.center.coords - centers[j]).norm_squared();
+        rpri.redundancy += 2.0 - w * rr(j, j).trace();
+    }
+    Some((sight, spri, rpri))
 }
 
 /// e = z − Rᵀ(c − t) for pose (x, y, θ), with ∂h/∂(t, θ) and ∂h/∂c (h the
@@ -385,6 +484,14 @@ mod tests {
         let sigma = a.covariances[2].symmetric_eigenvalues().max().sqrt();
         assert!(sigma < 0.003, "{sigma}");
         assert_eq!(a.dof, 2 * 6 + 2 * 3 - (3 * 2 + 2 * 3));
+        // The groups' redundancy numbers add up to the dof (the hat matrix's
+        // trace is the number of unknowns); exact sightings leave χ² ≈ 0 but
+        // for the weak prior's pull.
+        let groups = [a.sightings, a.station_priors, a.reflector_priors];
+        let total: f64 = groups.iter().map(|g| g.redundancy).sum();
+        assert!((total - a.dof as f64).abs() < 1e-6, "{groups:?}");
+        assert!(a.sightings.redundancy > 0.0 && a.reflector_priors.redundancy > 0.0);
+        assert_eq!(a.station_priors, GroupFit::default());
 
         // A station with one sighting and no wall prior: its pose is free.
         let mut lone = stations[0].clone();
@@ -392,5 +499,73 @@ mod tests {
         assert!(adjust(&[lone.clone()], &priors, 30).is_none());
         lone.prior = Some((poses[0], Matrix3::identity() * 1e-6));
         assert!(adjust(&[lone], &priors, 30).is_some());
+    }
+
+    /// The sightings' χ² over their redundancy recovers the ratio of their
+    /// true scatter to the covariance they claim, whatever the priors weigh:
+    /// 30 stations with wall priors of the right σ, 6 reflectors under weak
+    /// drawn priors 30 mm off, sightings claiming 1 mm and scattering 1 mm
+    /// or 0.5 mm (factor 1 or 0.25).
+    #[test]
+    fn the_sightings_variance_factor_is_their_true_scatter_over_their_claim() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::{Distribution, Normal};
+        for (true_sigma, want) in [(0.001, 1.0), (0.0005, 0.25)] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(24);
+            let truth: Vec<Point> = (0..6)
+                .map(|k| Point::new(10.0 * (k % 3) as f64, 8.0 * (k / 3) as f64))
+                .collect();
+            let noise = Normal::new(0.0, true_sigma).unwrap();
+            let (pose_sigma, heading_sigma) = (0.002, 0.001);
+            let stations: Vec<StationInput> = (0..30)
+                .map(|_| {
+                    let p = pose(
+                        rng.random_range(1.0..19.0),
+                        rng.random_range(1.0..7.0),
+                        rng.random_range(-3.0..3.0),
+                    );
+                    let n = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| {
+                        Normal::new(0.0, s).unwrap().sample(rng)
+                    };
+                    let prior = pose(
+                        p.translation.x + n(&mut rng, pose_sigma),
+                        p.translation.y + n(&mut rng, pose_sigma),
+                        p.rotation.angle() + n(&mut rng, heading_sigma),
+                    );
+                    let cov = Matrix3::from_diagonal(&Vector3::new(
+                        pose_sigma.powi(2),
+                        pose_sigma.powi(2),
+                        heading_sigma.powi(2),
+                    ));
+                    StationInput {
+                        init: prior,
+                        prior: Some((prior, cov)),
+                        sightings: (truth.iter().enumerate())
+                            .map(|(j, c)| Sighting {
+                                reflector: j,
+                                center: p.inverse_transform_point(c)
+                                    + Vec2::new(noise.sample(&mut rng), noise.sample(&mut rng)),
+                                covariance: Matrix2::identity() * 1e-6,
+                            })
+                            .collect(),
+                    }
+                })
+                .collect();
+            let priors: Vec<ReflectorPrior> = (truth.iter())
+                .map(|c| ReflectorPrior {
+                    center: c + Vec2::new(0.03, 0.0),
+                    sigma_m: 0.05,
+                })
+                .collect();
+            let a = adjust(&stations, &priors, 30).unwrap();
+            let f = a.sightings.variance_factor().unwrap();
+            assert!((f - want).abs() < 0.15 * want, "{true_sigma}: {f}");
+            let w = a.station_priors.variance_factor().unwrap();
+            assert!((0.6..1.4).contains(&w), "{w}");
+            // The drawn priors are 30 mm off under σ 50 mm: 0.18 per
+            // component, far below 1, and the whole χ²/dof with them.
+            let r = a.reflector_priors.variance_factor().unwrap();
+            assert!((0.1..0.3).contains(&r), "{r}");
+        }
     }
 }

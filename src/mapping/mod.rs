@@ -48,7 +48,13 @@ pub struct MapParams {
     pub unfixed_share: f64,
     /// Iteration cap of the adjustment.
     pub max_iterations: usize,
+    /// Least redundancy of the sightings for their variance factor to be
+    /// estimated and applied (its relative σ is √(2/r): 22 % at 40).
+    pub min_vce_redundancy: f64,
 }
+
+/// Re-adjustments with the sightings' variance factor (it settles in 2–3).
+const VCE_ITERATIONS: usize = 4;
 
 impl MapParams {
     /// Defaults for `project`: the drawn σ from `[tolerance] reflector_mm`,
@@ -62,6 +68,7 @@ impl MapParams {
             min_stations: 2,
             unfixed_share: 0.5,
             max_iterations: 50,
+            min_vce_redundancy: 40.0,
         }
     }
 }
@@ -173,9 +180,14 @@ pub struct ReflectorMap {
     pub sightings: usize,
     /// Sightings left out as inconsistent (χ² above the gate).
     pub rejected: usize,
-    /// χ² / dof of the adjustment (1 when the detections' covariances are right);
-    /// the covariances are scaled up by it when above 1.
+    /// χ² / dof of the adjustment (1 when every covariance is right), after
+    /// the sightings' variance factor; the covariances are scaled up by it
+    /// when above 1.
     pub reduced_chi2: Option<f64>,
+    /// What the sightings' covariances were scaled by, estimated from their
+    /// own residuals (χ² over redundancy), when their redundancy is at least
+    /// [`MapParams::min_vce_redundancy`].
+    pub sightings_variance_factor: Option<f64>,
     /// Why there is no adjustment, when there is none.
     pub failure: Option<String>,
 }
@@ -236,7 +248,13 @@ pub fn predict_map(
             sightings,
         });
     }
-    solve(project, inputs, uses, priors, params)
+    // Noise-free sightings have no residuals to estimate a variance factor
+    // from: the prediction takes their covariances as they are.
+    let params = MapParams {
+        min_vce_redundancy: f64::INFINITY,
+        ..params.clone()
+    };
+    solve(project, inputs, uses, priors, &params)
 }
 
 /// Each reflector's prior: surveyed (its σ) or drawn (the mounting tolerance).
@@ -355,6 +373,9 @@ fn solve(
     let plan = &project.plan;
     let mut rejected = 0;
     let mut outcome = None;
+    // What the sightings' covariances have been scaled by (see below), when
+    // their redundancy let it be estimated.
+    let mut factor = None;
     let mut failure = None;
     loop {
         // A station with no wall prior and a single sighting has a pose
@@ -379,7 +400,7 @@ fn solve(
         let active: Vec<usize> = (0..inputs.len())
             .filter(|&s| !inputs[s].sightings.is_empty())
             .collect();
-        let sub_stations: Vec<StationInput> = (active.iter())
+        let mut sub_stations: Vec<StationInput> = (active.iter())
             .map(|&s| {
                 let mut st = inputs[s].clone();
                 for o in &mut st.sightings {
@@ -389,10 +410,50 @@ fn solve(
             })
             .collect();
         let sub_priors: Vec<ReflectorPrior> = seen.iter().map(|&j| priors[j].clone()).collect();
-        let Some(a) = adjust(&sub_stations, &sub_priors, params.max_iterations) else {
+        let Some(mut a) = adjust(&sub_stations, &sub_priors, params.max_iterations) else {
             failure = Some("the adjustment is singular (a pose or reflector nothing fixes)".into());
             break;
         };
+        // The detection covariance is conservative on purpose: a single fit
+        // from few beams has heavy tails, and its covariance covers them
+        // (landmarks::circle_fit), so across the beam it overstates the
+        // typical scatter of a fit from 5 beams or more by some 20 % in
+        // variance. Over many sightings the tails average out and the
+        // adjustment's own residuals tell the level: the sightings' χ² over
+        // their redundancy (free of the priors' weights), applied both ways
+        // once the redundancy makes it a good estimate, and re-adjusted
+        // until it settles (variance component estimation).
+        for _ in 0..VCE_ITERATIONS {
+            // Only down: a factor above 1 may be an outlier the χ² gate
+            // below has still to take out, and scaled up, it would hide;
+            // what remains above 1 after the gate scales the result up.
+            let Some(f) = a.sightings.variance_factor().map(|f| f.min(1.0)) else {
+                break;
+            };
+            if a.sightings.redundancy < params.min_vce_redundancy {
+                break;
+            }
+            if (f - 1.0).abs() < 0.01 {
+                factor.get_or_insert(1.0);
+                break;
+            }
+            for o in sub_stations.iter_mut().flat_map(|s| &mut s.sightings) {
+                o.covariance *= f;
+            }
+            let Some(next) = adjust(&sub_stations, &sub_priors, params.max_iterations) else {
+                break;
+            };
+            a = next;
+            *factor.get_or_insert(1.0) *= f;
+            for (&s, sub) in active.iter().zip(&sub_stations) {
+                inputs[s].sightings = (inputs[s].sightings.iter().zip(&sub.sightings))
+                    .map(|(o, scaled)| Sighting {
+                        covariance: scaled.covariance,
+                        ..o.clone()
+                    })
+                    .collect();
+            }
+        }
         let worst = (a.chi2.iter().enumerate())
             .flat_map(|(s, v)| v.iter().enumerate().map(move |(o, c)| (s, o, *c)))
             .max_by(|x, y| x.2.total_cmp(&y.2));
@@ -426,24 +487,10 @@ fn solve(
         sightings: inputs.iter().map(|s| s.sightings.len()).sum(),
         rejected,
         reduced_chi2: None,
+        sightings_variance_factor: factor,
         failure,
     };
-    let (a, seen, active) = match outcome {
-        Some(o) => o,
-        None => (
-            Adjustment {
-                poses: Vec::new(),
-                centers: Vec::new(),
-                covariances: Vec::new(),
-                chi2: Vec::new(),
-                cost: 0.0,
-                dof: 0,
-                iterations: 0,
-            },
-            Vec::new(),
-            Vec::new(),
-        ),
-    };
+    let (a, seen, active) = outcome.unwrap_or_default();
     // The detections' covariances may understate their scatter; the
     // positions must not claim more than the stations agree on.
     let scale = if a.dof > 0 {

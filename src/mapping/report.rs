@@ -63,6 +63,10 @@ impl ReflectorMap {
             self.reduced_chi2
                 .map(|r| format!("; χ²/dof {r:.2}"))
                 .unwrap_or_default()
+                + &self
+                    .sightings_variance_factor
+                    .map(|f| format!(" with the sightings' variance factor {f:.2}"))
+                    .unwrap_or_default()
         );
         if let Some(f) = &self.failure {
             let _ = writeln!(s, "no adjustment: {f}");
