@@ -235,16 +235,20 @@ impl<'p> NodeCore<'p> {
             return Err(NodeError::NoTasks);
         }
         let header = node_header(project);
-        let (log, step) = if resume {
+        let (log, step, walls) = if resume {
             NodeLog::resume(log_path, &header)?
         } else {
-            (NodeLog::create(log_path, &header)?, 0)
+            (NodeLog::create(log_path, &header)?, 0, Vec::new())
         };
         let step = step.min(project.tasks.len());
         // The robot is at (or driving to) the current task's station; the
         // first scans refine that from the reflectors.
         let start = project.tasks[step.min(project.tasks.len() - 1)].planned;
-        let tracker = Tracker::new(project, TrackParams::new(project), &start, START_SIGMA);
+        let mut tracker = Tracker::new(project, TrackParams::new(project), &start, START_SIGMA);
+        // The wall map as it stood: the same measurements, in the same order.
+        for w in &walls {
+            tracker.restore_station(w);
+        }
         Ok(NodeCore {
             project,
             tracker,
@@ -349,7 +353,7 @@ impl<'p> NodeCore<'p> {
             sigma(c[35], 0.1f64.to_radians(), START_SIGMA.1),
         );
         let start = pose(p.position.x, p.position.y, yaw);
-        self.tracker = Tracker::new(self.project, TrackParams::new(self.project), &start, s);
+        self.tracker.restart(&start, s);
         self.last_point = None;
         Ok(())
     }
@@ -481,14 +485,19 @@ impl<'p> NodeCore<'p> {
         let Some(task) = self.project.tasks.get(self.step) else {
             return Answer::refused("every task is built already");
         };
+        // The station's wall measurement goes into the map now, and into the
+        // log with the `built`, so that a restart takes it in again.
+        let walls = self.tracker.pending_station();
         let event = NodeEvent::Built {
             index: self.step,
             task: task.id.clone(),
             after_scan: self.last_scan.as_ref().map(|s| s.0),
+            walls: walls.map(Box::new),
         };
         if let Err(e) = self.log.append(&event) {
             return Answer::refused(e.to_string());
         }
+        self.tracker.take_in_station();
         let id = task.id.clone();
         self.step += 1;
         let next = match self.project.tasks.get(self.step) {
@@ -612,7 +621,13 @@ mod tests {
     /// The lidar's scan at task k's planned pose, before anything is built
     /// (the node's scene until a `built`), as a driver sends it.
     fn scan_msg(project: &Project, k: usize, stamp: f64) -> LaserScan {
-        let scene = project.scene_at(0);
+        scan_msg_at(project, k, 0, stamp)
+    }
+
+    /// The lidar's scan at task k's planned pose with the walls of the tasks
+    /// before `step` standing.
+    fn scan_msg_at(project: &Project, k: usize, step: usize, stamp: f64) -> LaserScan {
+        let scene = project.scene_at(step);
         let lidar = &project.lidar;
         let at = lidar.lidar_pose(&project.tasks[k].planned);
         let s = simulate_scan(
@@ -661,6 +676,17 @@ mod tests {
 
     const T0: f64 = 1_700_000_000.0;
 
+    /// An operator's initial pose at `at` (in map, σ 1 cm / 0.6°).
+    fn initial_pose(at: &crate::geom::Pose, stamp: f64) -> PoseWithCovarianceStamped {
+        PoseWithCovarianceStamped {
+            header: Header {
+                stamp: Time::from_secs(stamp),
+                frame_id: "map".into(),
+            },
+            pose: pose_with_covariance(at, &[[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]]),
+        }
+    }
+
     #[test]
     fn a_scan_gives_the_pose_in_map_and_map_to_odom_that_composes_with_the_odometry() {
         let p = project();
@@ -704,16 +730,8 @@ mod tests {
         let mut core = NodeCore::new(&p, &dir.path().join("run.jsonl"), false, "/scan").unwrap();
         let k = p.tasks.len() - 1;
         let at = p.tasks[k].planned;
-        let mut msg = PoseWithCovarianceStamped {
-            header: Header {
-                stamp: Time::from_secs(T0),
-                frame_id: "odom".into(),
-            },
-            pose: pose_with_covariance(
-                &at,
-                &[[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]],
-            ),
-        };
+        let mut msg = initial_pose(&at, T0);
+        msg.header.frame_id = "odom".into();
         assert_eq!(core.initial_pose(&msg).unwrap_err().kind(), "initial_pose");
         msg.header.frame_id = "map".into();
         core.initial_pose(&msg).unwrap();
@@ -806,5 +824,44 @@ mod tests {
         let c = super::super::read_node_log(&log).unwrap();
         assert_eq!(c.built(), Ok(p.tasks.len()));
         assert_eq!(c.events.len(), p.tasks.len() + 1);
+    }
+
+    #[test]
+    fn a_resumed_node_has_the_wall_map_it_had() {
+        let mut p = project();
+        // Walls as uncertain references, so that each station measures them.
+        p.tolerance.wall_mm = 10.0;
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("run.jsonl");
+        let mut core = NodeCore::new(&p, &log, false, "/scan").unwrap();
+        let mut t = T0;
+        for k in 0..p.tasks.len() {
+            // Driven there between scans: the operator gives the pose.
+            core.initial_pose(&initial_pose(&p.tasks[k].planned, t))
+                .unwrap();
+            for _ in 0..2 {
+                core.scan(&scan_msg_at(&p, k, k, t), t).unwrap();
+                t += 0.1;
+            }
+            assert!(core.built().success);
+        }
+        let walls = |c: &NodeCore| c.tracker.as_built().walls(&p, &p.tolerance);
+        let before = walls(&core);
+        assert!(before.len() >= 2, "{} walls measured", before.len());
+        drop(core);
+        let c = super::super::read_node_log(&log).unwrap();
+        let logged = (c.events.iter())
+            .filter(|e| matches!(e, NodeEvent::Built { walls: Some(_), .. }))
+            .count();
+        assert!(logged >= 1);
+
+        let core = NodeCore::new(&p, &log, true, "/scan").unwrap();
+        assert_eq!(core.step(), p.tasks.len());
+        // The same measurements taken in again, in the same order: the same
+        // map, to the bit.
+        assert_eq!(walls(&core), before);
+        // Without the log's wall measurements the map would start empty.
+        let fresh = NodeCore::new(&p, &dir.path().join("other.jsonl"), false, "/scan").unwrap();
+        assert!(walls(&fresh).is_empty());
     }
 }

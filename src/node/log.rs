@@ -5,6 +5,7 @@
 
 use crate::pipeline::StationRecord;
 use crate::report::{LogError, RunHeader, RunLog};
+use crate::track::StationWalls;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -23,6 +24,11 @@ pub enum NodeEvent {
         /// The stamp of the last scan tracked before the walls went up, s
         /// (`None` before the first scan): later scans see them.
         after_scan: Option<f64>,
+        /// What the tracker took into its wall map then (the station's last
+        /// OK scan), for a restart to take in again; absent when it
+        /// measured no wall.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        walls: Option<Box<StationWalls>>,
     },
 }
 
@@ -109,11 +115,15 @@ impl NodeLog {
     }
 
     /// Continues the log at `path` if it is of the same run (`header`):
-    /// returns it and how many tasks it says are built. A missing log starts
-    /// afresh.
-    pub fn resume(path: &Path, header: &RunHeader) -> Result<(NodeLog, usize), LogError> {
+    /// returns it, how many tasks it says are built, and the wall
+    /// measurements taken in at those `built`s, in order. A missing log
+    /// starts afresh.
+    pub fn resume(
+        path: &Path,
+        header: &RunHeader,
+    ) -> Result<(NodeLog, usize, Vec<StationWalls>), LogError> {
         if !path.is_file() {
-            return Ok((NodeLog::create(path, header)?, 0));
+            return Ok((NodeLog::create(path, header)?, 0, Vec::new()));
         }
         let old = read_node_log(path)?;
         if old.header != *header {
@@ -126,11 +136,18 @@ impl NodeLog {
             ));
         }
         let built = old.built().map_err(|m| err(path, m))?;
+        let walls = (old.events.into_iter())
+            .filter_map(|e| match e {
+                NodeEvent::Built { walls, .. } => walls.map(|w| *w),
+                NodeEvent::Verdict(_) => None,
+            })
+            .collect();
         Ok((
             NodeLog {
                 log: RunLog::reopen(path, old.complete)?,
             },
             built,
+            walls,
         ))
     }
 
@@ -159,6 +176,7 @@ mod tests {
             index,
             task: format!("T{index}"),
             after_scan: Some(index as f64),
+            walls: None,
         }
     }
 
@@ -174,8 +192,11 @@ mod tests {
         let mut bytes = std::fs::read(&p).unwrap();
         bytes.extend_from_slice(b"{\"built\":{\"ind");
         std::fs::write(&p, bytes).unwrap();
-        let (mut log, n) = NodeLog::resume(&p, &header()).unwrap();
+        let (mut log, n, walls) = NodeLog::resume(&p, &header()).unwrap();
         assert_eq!(n, 2);
+        // A `built` that measured no wall carries none (nor does a log
+        // written before `built`s carried them).
+        assert!(walls.is_empty());
         log.append(&built(2)).unwrap();
         let c = read_node_log(&p).unwrap();
         assert_eq!(c.events, vec![built(0), built(1), built(2)]);

@@ -47,7 +47,7 @@ use crate::sequence::Project;
 use crate::verify::AsBuiltMap;
 use motion::{increment, unmeasured_directions};
 use nalgebra::{Matrix3, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// The reason of a WEAK scan that fixed part of the pose.
@@ -174,6 +174,19 @@ pub struct Tracker<'p> {
     measured: Option<(Vec<MeasuredWall>, Option<JointBelief>)>,
 }
 
+/// What one station measured of the walls, as the tracker takes it into its
+/// map: a node logs it with each `built`, so that a restart rebuilds the map
+/// by taking the same measurements in, in the same order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StationWalls {
+    /// The station (or task) it was measured at.
+    pub station: String,
+    /// Each wall in view.
+    pub measured: Vec<MeasuredWall>,
+    /// Their joint posterior.
+    pub joint: Option<JointBelief>,
+}
+
 impl<'p> Tracker<'p> {
     /// A tracker starting at `initial` (σ `initial_sigma` (m, rad)); the
     /// first scan refines it, from the whole reflector layout when in view.
@@ -201,6 +214,20 @@ impl<'p> Tracker<'p> {
         }
     }
 
+    /// Starts the track afresh at `initial` (σ `initial_sigma`), as
+    /// [`Tracker::new`] does, keeping what the stations measured of the walls:
+    /// an operator's initial pose moves the robot, not the building.
+    pub fn restart(&mut self, initial: &Pose, initial_sigma: (f64, f64)) {
+        let (sp, sth) = initial_sigma;
+        let cov = Matrix3::from_diagonal(&Vector3::new(sp * sp, sp * sp, sth * sth));
+        self.filter = MotionFilter::new(initial, &cov, &self.params.odometry);
+        self.pending_at = None;
+        self.lost = true;
+        self.candidate = None;
+        self.last = None;
+        self.velocity = Vector3::zeros();
+    }
+
     /// What the stations passed so far measured of the walls (empty when the
     /// walls are taken as drawn).
     pub fn as_built(&self) -> &AsBuiltMap {
@@ -219,16 +246,46 @@ impl<'p> Tracker<'p> {
     /// The latest OK scan's wall measurement, made at the station of build
     /// step `step`, into the map; the next scans localize with it.
     fn take_in_measured(&mut self, step: usize) {
-        let Some((measured, joint)) = self.measured.take() else {
-            return;
-        };
+        if let Some(w) = self.station_walls(step) {
+            self.measured = None;
+            self.restore_station(&w);
+        }
+    }
+
+    /// The measurement the tracker will take into its map when the build
+    /// moves on from the current step (the last OK scan's), without taking
+    /// it in.
+    pub fn pending_station(&self) -> Option<StationWalls> {
+        self.station_walls(self.prepared.as_ref()?.0)
+    }
+
+    /// Takes the pending measurement into the map now (a node's `built`);
+    /// returns it.
+    pub fn take_in_station(&mut self) -> Option<StationWalls> {
+        let w = self.pending_station()?;
+        self.measured = None;
+        self.restore_station(&w);
+        Some(w)
+    }
+
+    /// Takes a station's measurement (a logged one, on a restart) into the map.
+    pub fn restore_station(&mut self, w: &StationWalls) {
+        let tol = &self.project.tolerance;
+        self.as_built
+            .update(&w.station, &w.measured, w.joint.as_ref(), tol);
+        self.station.beliefs = std::sync::Arc::clone(self.as_built.map());
+    }
+
+    fn station_walls(&self, step: usize) -> Option<StationWalls> {
+        let (measured, joint) = self.measured.as_ref()?;
         let station = (self.project.tasks.get(step))
             .map(|t| t.station.clone().unwrap_or_else(|| t.id.clone()))
             .unwrap_or_else(|| "end".into());
-        let tol = &self.project.tolerance;
-        self.as_built
-            .update(&station, &measured, joint.as_ref(), tol);
-        self.station.beliefs = std::sync::Arc::clone(self.as_built.map());
+        Some(StationWalls {
+            station,
+            measured: measured.clone(),
+            joint: joint.clone(),
+        })
     }
 
     /// The filter: the pose (the last one kept while LOST) and the

@@ -28,7 +28,7 @@ pub const MAX_CORRELATED_WALLS: usize = 64;
 
 /// A joint belief over some walls: their ids, and mean and covariance of
 /// their offsets stacked four by four in that order.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JointBelief {
     /// Wall or fixed-structure ids.
     pub ids: Vec<String>,
