@@ -20,6 +20,7 @@ try:
     from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
     from foxglove_schemas_protobuf.Log_pb2 import Log
     from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+    from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 except ImportError as e:  # the Rust test skips (fails under PLANSIGHT_STRICT=1)
     print(f"missing Python package: {e}", file=sys.stderr)
@@ -61,6 +62,55 @@ def same_pose(got, want, what):
         and abs(wrap(t - want["theta"])) <= 1e-9,
         f"{what}: {got} != {want}",
     )
+
+
+def meta(entity, key):
+    return next((m.value for m in entity.metadata if m.key == key), None)
+
+
+def check_drawing(updates, stations):
+    """/drawing carries changes by entity id: replays them in order, as a
+    viewer does, and checks the state after each message against the run."""
+    n = len(stations)
+    view = {}
+    states = []  # per message, {wall id: state}
+    for k, (t, up) in enumerate(updates):
+        kinds = [d.type for d in up.deletions]
+        if k == 0 or k == n:
+            check(kinds[:1] == [SceneEntityDeletion.ALL], f"/drawing message {k} is not a snapshot")
+        for d in up.deletions:
+            if d.type == SceneEntityDeletion.ALL:
+                view.clear()
+            else:
+                view.pop(d.id, None)
+        for e in up.entities:
+            view[e.id] = e
+        walls = {i[len("wall/"):]: meta(e, "state") for i, e in view.items() if i.startswith("wall/")}
+        check(all(v in ("standing", "being-built", "not-yet-built", "off-plan") for v in walls.values()),
+              f"/drawing {k}: wall states {set(walls.values())}")
+        check(not states or set(walls) == set(states[0]), f"/drawing {k}: the walls drawn change")
+        states.append(walls)
+        check(len(view["stations"].arrows) == n, "one arrow per station")
+        check("fixed" in view, "no fixed structures entity")
+        if k < n:
+            s = stations[k]
+            current = view.get("stations/current")
+            check(current is not None and meta(current, "task") == s["task"], f"/drawing {k}: current station")
+            for w in s["walls_excluded"]:
+                check(walls.get(w["id"]) == "off-plan", f"{s['task']}: wall {w['id']} not drawn off-plan")
+            check(("walls/measured" in view) == bool(s.get("walls_measured")), f"{s['task']}: walls/measured")
+            for i, e in view.items():
+                if i.startswith("reflector/"):
+                    rid = i[len("reflector/"):]
+                    want = ("used" if rid in s["reflectors_used"] else
+                            "predicted" if rid in s["reflectors_predicted"] else "hidden")
+                    check(meta(e, "look") == want, f"{s['task']}: reflector {rid} {meta(e, 'look')}, want {want}")
+        else:
+            check("stations/current" not in view, "a current station after the last")
+            check("being-built" not in walls.values(), "a wall still being built at the end")
+    built = [sum(v in ("standing", "off-plan") for v in w.values()) for w in states]
+    check(all(a <= b for a, b in zip(built, built[1:])), f"a built wall is unbuilt: {built}")
+    check(built[-1] > built[0], f"no wall gets built: {built}")
 
 
 def main(mcap_path, report_path):
@@ -157,20 +207,7 @@ def main(mcap_path, report_path):
             check(abs(cx - e["x"]) < 1e-6 and abs(cy - e["y"]) < 1e-6, "ellipse not around the estimate")
         else:
             check(len(cov.deletions) == 1, "no deletion of the ellipse")
-    n_walls = None
-    for t, up in msgs["/drawing"]:
-        ids = {e.id for e in up.entities}
-        for want in ("walls/standing", "walls/being-built", "walls/not-yet-built", "walls/off-plan",
-                     "reflectors", "stations"):
-            check(want in ids, f"/drawing lacks {want}")
-        walls = sum(len(e.lines[0].points) for e in up.entities if e.id.startswith("walls/"))
-        check(n_walls in (None, walls), "the drawing changes its walls")
-        n_walls = walls
-        stations_entity = next(e for e in up.entities if e.id == "stations")
-        check(len(stations_entity.arrows) == n, "one arrow per station")
-    standing = [sum(len(e.lines[0].points) for e in up.entities if e.id == "walls/standing")
-                for _, up in msgs["/drawing"]]
-    check(standing[-1] > standing[0], f"no wall gets built: {standing}")
+    check_drawing(msgs["/drawing"], stations)
 
     counts = {t: [SCHEMAS[t][0], len(msgs[t])] for t in SCHEMAS}
     counts["station_times_s"] = [t / 1e9 for t in station_times]

@@ -822,16 +822,63 @@ fn inner_foxglove() {
     // subscribing (S1) and after the built (S2).
     let drawings = on("/drawing");
     assert_eq!(drawings.len(), 3, "drawing updates");
-    let first = SceneUpdate::decode(drawings[0].1).unwrap();
-    let ids: Vec<&str> = first.entities.iter().map(|e| e.id.as_str()).collect();
-    for id in [
-        "walls/standing",
-        "walls/being-built",
-        "reflectors",
-        "stations",
-    ] {
-        assert!(ids.contains(&id), "{ids:?}");
+    // The first (the client subscribed) is a snapshot; the others carry what
+    // changed, by entity id: replayed in order they give the build state, S1's
+    // walls being built at S1 and standing after the built.
+    let updates: Vec<SceneUpdate> = (drawings.iter())
+        .map(|(_, d)| SceneUpdate::decode(*d).unwrap())
+        .collect();
+    assert_eq!(
+        updates[0].deletions.first().map(|d| d.r#type),
+        Some(1),
+        "the first /drawing is a snapshot (deletes all)"
+    );
+    let flagged: Vec<&str> = (record["walls_excluded"].as_array().unwrap().iter())
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
+    let mut view = std::collections::HashMap::new();
+    for (m, (u, step)) in updates.iter().zip([0, 1, 1]).enumerate() {
+        for d in &u.deletions {
+            if d.r#type == 1 {
+                view.clear();
+            } else {
+                view.remove(&d.id);
+            }
+        }
+        for e in &u.entities {
+            view.insert(e.id.clone(), e.clone());
+        }
+        for id in ["stations", "stations/current", "fixed"] {
+            assert!(view.contains_key(id), "{id} at step {step}");
+        }
+        let standing = project.standing_at(step);
+        for (i, w) in project.plan.walls.iter().enumerate() {
+            let e = &view[&format!("wall/{}", w.id)];
+            let state = (e.metadata.iter().find(|m| m.key == "state")).map(|m| m.value.as_str());
+            let want = if m == 2 && flagged.contains(&w.id.as_str()) {
+                "off-plan"
+            } else if standing.contains(&i) {
+                "standing"
+            } else if project.tasks[step].build.contains(&i) {
+                "being-built"
+            } else {
+                "not-yet-built"
+            };
+            assert_eq!(state, Some(want), "wall {} at step {step}", w.id);
+        }
+        for r in &project.plan.reflectors {
+            assert!(view.contains_key(&format!("reflector/{}", r.id)));
+        }
     }
+    // After the verify: the walls it measured.
+    let measured = !record["walls_measured"].as_array().unwrap().is_empty();
+    assert_eq!(view.contains_key("walls/measured"), measured);
+    assert!(
+        updates[1].entities.len() < updates[0].entities.len() / 2,
+        "the built sends what changed, not the drawing: {} of {} entities",
+        updates[1].entities.len(),
+        updates[0].entities.len()
+    );
     let plans: Vec<PoseInFrame> = (on("/plan").iter())
         .map(|(_, d)| PoseInFrame::decode(*d).unwrap())
         .collect();

@@ -15,7 +15,8 @@ use super::msg::Time;
 use crate::geom::PoseXYT;
 use crate::pipeline::StationRecord;
 use crate::report::foxglove::{
-    Channels, covariance_of, drawing, laser_scan, pose_in_map, robot_frames, verdict,
+    Channels, DrawingAt, DrawingStream, covariance_of, laser_scan, pose_in_map, robot_frames,
+    verdict,
 };
 use crate::track::TrackPoint;
 use foxglove::messages::Timestamp;
@@ -53,6 +54,10 @@ pub struct LiveView {
     flagged: BTreeSet<String>,
     /// The build step last drawn.
     step: Option<usize>,
+    /// `/drawing` as last sent: each message carries the changes, a client
+    /// that subscribes gets a snapshot (made with the first drawing: the
+    /// project comes with the core).
+    drawing: Option<DrawingStream>,
 }
 
 impl LiveView {
@@ -82,6 +87,7 @@ impl LiveView {
             resend,
             flagged: BTreeSet::new(),
             step: None,
+            drawing: None,
         })
     }
 
@@ -98,15 +104,26 @@ impl LiveView {
     }
 
     /// `/drawing` at the core's build step (with `record`'s measured walls
-    /// and reflectors when it is the step's verify).
-    fn draw(&mut self, core: &NodeCore, record: Option<&StationRecord>) {
+    /// and reflectors when it is the step's verify): the changes since the
+    /// last message, or a snapshot when `snapshot`.
+    fn draw(&mut self, core: &NodeCore, record: Option<&StationRecord>, snapshot: bool) {
         let (project, k) = (core.project(), core.step());
         let ts = Self::now(core);
         let record = record.filter(|r| r.index == k);
         if self.ch.drawing.has_sinks() {
             let off_plan: BTreeSet<&str> = self.flagged.iter().map(String::as_str).collect();
-            let update = drawing(project, k, record, &off_plan, &[], ts);
+            let at = DrawingAt {
+                k,
+                record,
+                off_plan: &off_plan,
+                as_built: &[],
+            };
+            let stream = (self.drawing).get_or_insert_with(|| DrawingStream::new(project));
+            let update = stream.update(project, &at, snapshot, ts);
             self.ch.drawing.log_with_time(&update, ts);
+        } else if let Some(stream) = &mut self.drawing {
+            // Nobody got this state: the next client starts from a snapshot.
+            stream.resync();
         }
     }
 
@@ -122,14 +139,15 @@ impl LiveView {
         }
     }
 
-    /// Logs the state again when a client subscribed to it, or when the
-    /// build step moved (`~/built`).
+    /// Logs the state again when a client subscribed to it (the whole
+    /// drawing: a snapshot), or when the build step moved (`~/built`: what
+    /// changed).
     pub fn refresh(&mut self, core: &NodeCore) {
         let asked = self.resend.swap(false, Ordering::AcqRel);
         if asked || self.step != Some(core.step()) {
             self.step = Some(core.step());
             let record = core.last_record().cloned();
-            self.draw(core, record.as_ref());
+            self.draw(core, record.as_ref(), asked);
             self.plan(core);
         }
     }
@@ -175,7 +193,7 @@ impl LiveView {
             self.ch.verdict.log_with_time(&verdict(r, ts), ts);
         }
         let r = r.clone();
-        self.draw(core, Some(&r));
+        self.draw(core, Some(&r), false);
     }
 }
 

@@ -7,7 +7,7 @@
 //!
 //! | topic | schema | messages |
 //! |---|---|---|
-//! | `/drawing` | `foxglove.SceneUpdate` | one per station (the build state while the robot localizes there, and the walls it measured at their measured pose: `walls/measured`) and one after the last (everything built, and every wall as built: `walls/as-built` within tolerance, `walls/as-built-beyond` beyond) |
+//! | `/drawing` | `foxglove.SceneUpdate` | one per station (what changed of the build state while the robot localizes there, and the walls it measured at their measured pose: `walls/measured`) and one after the last (a snapshot: everything built, and every wall as built: `walls/as-built` within tolerance, `walls/as-built-beyond` beyond); entities by id, the first message a snapshot ([`drawing`]) |
 //! | `/scan` | `foxglove.LaserScan` (frame `laser`) | one per station whose scan the source gives again |
 //! | `/tf` | `foxglove.FrameTransforms` | one per station: `map → base_link` (the estimate; the planned pose when LOST) and `base_link → laser` (`[lidar] mount`) |
 //! | `/pose` | `foxglove.PoseInFrame` (frame `map`) | one per station with an estimate |
@@ -28,14 +28,17 @@ use crate::sequence::Project;
 use crate::track::TrackPoint;
 use crate::verify::Verdict;
 use foxglove::messages::{
-    ArrowPrimitive, Color, CylinderPrimitive, FrameTransform, FrameTransforms, LaserScan,
-    LinePrimitive, Log, Point3, Pose, PoseInFrame, Quaternion, SceneEntity, SceneEntityDeletion,
-    SceneUpdate, Timestamp, Vector3, line_primitive, log, scene_entity_deletion,
+    Color, FrameTransform, FrameTransforms, LaserScan, LinePrimitive, Log, Point3, Pose,
+    PoseInFrame, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, Timestamp, Vector3,
+    line_primitive, log, scene_entity_deletion,
 };
 use foxglove::{Channel, Context, McapWriter};
 use std::collections::BTreeSet;
 use std::io::{Seek, Write};
 use std::sync::Arc;
+
+mod drawing;
+pub(crate) use drawing::{DrawingAt, DrawingStream};
 
 /// The drawing frame.
 pub const MAP_FRAME: &str = "map";
@@ -141,6 +144,7 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
     let mut n = McapCounts::default();
     let mut clock: Option<f64> = None;
     let mut flagged: BTreeSet<String> = BTreeSet::new();
+    let mut stream = DrawingStream::new(project);
     for r in &report.stations {
         let scan = scan_at(r.index);
         let t = match (clock, scan.as_ref().and_then(|s| s.stamp)) {
@@ -153,8 +157,14 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         flagged.extend(r.walls_excluded.iter().map(|e| e.id.clone()));
 
         let excluded: BTreeSet<&str> = r.walls_excluded.iter().map(|e| e.id.as_str()).collect();
+        let at = DrawingAt {
+            k: r.index,
+            record: Some(r),
+            off_plan: &excluded,
+            as_built: &[],
+        };
         ch.drawing
-            .log_with_time(&drawing(project, r.index, Some(r), &excluded, &[], ts), ts);
+            .log_with_time(&stream.update(project, &at, false, ts), ts);
         n.drawing += 1;
 
         if let Some(s) = &scan {
@@ -183,15 +193,15 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         let t = clock.unwrap_or(0.0) + STATION_PERIOD_S;
         let ts = Timestamp::saturating_from_epoch_secs_f64(t);
         let excluded: BTreeSet<&str> = flagged.iter().map(String::as_str).collect();
-        let at_end = drawing(
-            project,
-            last.index + 1,
-            None,
-            &excluded,
-            &report.as_built,
-            ts,
-        );
-        ch.drawing.log_with_time(&at_end, ts);
+        let at = DrawingAt {
+            k: last.index + 1,
+            record: None,
+            off_plan: &excluded,
+            as_built: &report.as_built,
+        };
+        // A snapshot: a viewer that seeks to the end sees the whole site.
+        ch.drawing
+            .log_with_time(&stream.update(project, &at, true, ts), ts);
         n.drawing += 1;
     }
     let writer = handle.close()?;
@@ -227,11 +237,19 @@ pub fn write_track_mcap<W: Write + Seek + Send + 'static>(
     let handle = McapWriter::new().context(&ctx).create(writer)?;
     let mut n = TrackMcapCounts::default();
     let (mut step, mut last_status) = (None, None);
+    let mut stream = DrawingStream::new(project);
+    let none = BTreeSet::new();
     for (i, p) in points.iter().enumerate() {
         let ts = Timestamp::saturating_from_epoch_secs_f64(p.time);
         if step != Some(p.step) {
             step = Some(p.step);
-            let update = drawing(project, p.step, None, &BTreeSet::new(), &[], ts);
+            let at = DrawingAt {
+                k: p.step,
+                record: None,
+                off_plan: &none,
+                as_built: &[],
+            };
+            let update = stream.update(project, &at, false, ts);
             ch.drawing.log_with_time(&update, ts);
             n.drawing += 1;
         }
@@ -393,147 +411,6 @@ fn lines_entity(id: &str, points: Vec<Point3>, colour: Color, ts: Timestamp) -> 
             ..Default::default()
         }],
         ..entity(id, ts)
-    }
-}
-
-/// The drawing while the robot localizes at task `k` (`record` its record;
-/// `None` and `k` = the number of tasks for the finished site): walls by
-/// build state, fixed structures, reflectors, the stations; the walls
-/// `record` measured, or the walls `as_built`, at their measured pose.
-pub(crate) fn drawing(
-    project: &Project,
-    k: usize,
-    record: Option<&StationRecord>,
-    off_plan: &BTreeSet<&str>,
-    as_built: &[crate::verify::AsBuiltWall],
-    ts: Timestamp,
-) -> SceneUpdate {
-    let plan = &project.plan;
-    let mut standing = vec![false; plan.walls.len()];
-    for i in project.standing_at(k) {
-        if let Some(s) = standing.get_mut(i) {
-            *s = true;
-        }
-    }
-    let building: &[usize] = project.tasks.get(k).map_or(&[], |t| &t.build);
-    let mut by_state: [Vec<Point3>; 4] = Default::default();
-    for (i, w) in plan.walls.iter().enumerate() {
-        let state = if off_plan.contains(w.id.as_str()) {
-            3
-        } else if standing[i] {
-            0
-        } else if building.contains(&i) {
-            1
-        } else {
-            2
-        };
-        segments(&w.geometry, &mut by_state[state]);
-    }
-    let mut entities = Vec::new();
-    let [standing_pts, building_pts, not_yet_pts, off_plan_pts] = by_state;
-    entities.push(lines_entity("walls/standing", standing_pts, STANDING, ts));
-    entities.push(lines_entity(
-        "walls/being-built",
-        building_pts,
-        BUILDING,
-        ts,
-    ));
-    entities.push(lines_entity(
-        "walls/not-yet-built",
-        not_yet_pts,
-        NOT_YET,
-        ts,
-    ));
-    entities.push(lines_entity("walls/off-plan", off_plan_pts, OFF_PLAN, ts));
-    let outline = |id: &str, m: &[f64; 4], out: &mut Vec<Point3>| {
-        if let Some(g) = super::as_built::geometry_of(project, id) {
-            let closed = matches!(
-                g,
-                Geometry::Polyline { closed: true, .. } | Geometry::Circle { .. }
-            );
-            let points = super::as_built::outline_at(g, m);
-            segments(&Geometry::Polyline { points, closed }, out);
-        }
-    };
-    if let Some(r) = record {
-        let mut measured = Vec::new();
-        for w in &r.walls_measured {
-            outline(&w.id, &w.offset.mean, &mut measured);
-        }
-        entities.push(lines_entity("walls/measured", measured, AS_BUILT, ts));
-    }
-    if !as_built.is_empty() {
-        let (mut within, mut beyond) = (Vec::new(), Vec::new());
-        for w in as_built {
-            let out = if w.within_tolerance {
-                &mut within
-            } else {
-                &mut beyond
-            };
-            outline(&w.id, &w.estimate.mean, out);
-        }
-        entities.push(lines_entity("walls/as-built", within, AS_BUILT, ts));
-        entities.push(lines_entity(
-            "walls/as-built-beyond",
-            beyond,
-            AS_BUILT_BEYOND,
-            ts,
-        ));
-    }
-    let mut fixed = Vec::new();
-    for f in &plan.fixed {
-        segments(&f.geometry, &mut fixed);
-    }
-    entities.push(lines_entity("fixed", fixed, FIXED, ts));
-
-    let cylinders = plan
-        .reflectors
-        .iter()
-        .map(|rf| {
-            let colour = match record {
-                Some(r) if r.reflectors_used.contains(&rf.id) => USED,
-                Some(r) if r.reflectors_predicted.contains(&rf.id) => PREDICTED,
-                Some(_) => HIDDEN,
-                None => PREDICTED,
-            };
-            CylinderPrimitive {
-                pose: Some(Pose {
-                    position: Some(v3(rf.center.x, rf.center.y, REFLECTOR_HEIGHT_M / 2.0)),
-                    orientation: Some(yaw(0.0)),
-                }),
-                size: Some(v3(rf.diameter, rf.diameter, REFLECTOR_HEIGHT_M)),
-                bottom_scale: 1.0,
-                top_scale: 1.0,
-                color: Some(colour),
-            }
-        })
-        .collect();
-    entities.push(SceneEntity {
-        cylinders,
-        ..entity("reflectors", ts)
-    });
-
-    let size = (0.04 * plan.extents.size().x.max(plan.extents.size().y)).clamp(0.2, 2.0);
-    let arrows = project
-        .tasks
-        .iter()
-        .enumerate()
-        .map(|(i, t)| ArrowPrimitive {
-            pose: Some(pose(&PoseXYT::from(&t.planned), 0.05)),
-            shaft_length: size * 0.7,
-            shaft_diameter: size * 0.08,
-            head_length: size * 0.3,
-            head_diameter: size * 0.2,
-            color: Some(if i == k { PLANNED } else { STATION }),
-        })
-        .collect();
-    entities.push(SceneEntity {
-        arrows,
-        ..entity("stations", ts)
-    });
-    SceneUpdate {
-        deletions: Vec::new(),
-        entities,
     }
 }
 
