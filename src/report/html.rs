@@ -1,9 +1,11 @@
-//! `report.html`: one page with the verdict table and every station's picture.
+//! `report.html`: one page with the verdict table and every station's
+//! picture; a summary on a long sequence ([`FULL_PAGE_MAX_STATIONS`]).
 
 use super::{RunReport, station_svg};
 use crate::lidar::Scan;
 use crate::pipeline::StationRecord;
 use crate::sequence::Project;
+use crate::verify::Verdict;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -17,6 +19,17 @@ fn esc(s: &str) -> String {
 /// Station pictures larger than this in total are linked from the page
 /// rather than put in it, bytes.
 pub const INLINE_PICTURES_MAX_BYTES: usize = 16 << 20;
+
+/// Above this many stations the page is a summary (a long sequence's page
+/// of every station would be hundreds of MB, and drawing a picture per
+/// station took longer than the run's stepping): the verdict table lists
+/// only the stations that did not pass, the first [`SUMMARY_PICTURES`] of
+/// them get their panel and picture, and the predicted-accuracy strip is
+/// left to `plansight check`. report.json and run.mcap keep every station.
+pub const FULL_PAGE_MAX_STATIONS: usize = 500;
+
+/// Panels (picture and methods) on a summary page.
+pub const SUMMARY_PICTURES: usize = 50;
 
 /// Writes `report.html` and one `stationNN-<id>.svg` per station into `dir`;
 /// returns the paths written. `scans[k]` is station k's scan, when known.
@@ -51,8 +64,36 @@ pub fn write_html_with(
     let mut written = Vec::new();
     let mut h = String::new();
     write_head(&mut h, report);
-    write_check_strip(&mut h, project);
-    write_verdict_table(&mut h, report);
+    let summary = report.stations.len() > FULL_PAGE_MAX_STATIONS;
+    let panels: Vec<&StationRecord> = if summary {
+        let shown = (report.stations.iter()).filter(|r| r.verdict != Verdict::Pass);
+        shown.take(SUMMARY_PICTURES).collect()
+    } else {
+        report.stations.iter().collect()
+    };
+    if summary {
+        let not_passed = (report.stations.iter())
+            .filter(|r| r.verdict != Verdict::Pass)
+            .count();
+        let _ = writeln!(
+            h,
+            "<p class=\"note\">A summary of {} stations (more than {FULL_PAGE_MAX_STATIONS}): the table lists the {not_passed} that did not pass, \
+             and the first {} of them have their picture below. report.json and run.mcap hold every station; \
+             <code>plansight check</code> predicts the accuracy at each task.</p>",
+            report.stations.len(),
+            panels.len()
+        );
+        write_verdict_table(
+            &mut h,
+            report
+                .stations
+                .iter()
+                .filter(|r| r.verdict != Verdict::Pass),
+        );
+    } else {
+        write_check_strip(&mut h, project);
+        write_verdict_table(&mut h, report.stations.iter());
+    }
     write_as_built(&mut h, project, report);
     // The pictures go in the page while they are small in total: a single
     // file to mail. A big site's pictures (hundreds of stations over
@@ -61,7 +102,7 @@ pub fn write_html_with(
     let (mut pictures, inline_bytes) = write_pictures(
         dir,
         project,
-        report,
+        &panels,
         scan_of,
         inline_max_bytes,
         &mut written,
@@ -75,7 +116,7 @@ pub fn write_html_with(
             inline_bytes as f64 / 1e6
         );
     }
-    for (r, (name, svg)) in report.stations.iter().zip(&mut pictures) {
+    for (r, (name, svg)) in panels.iter().zip(&mut pictures) {
         let picture = match svg.take() {
             Some(svg) if inline => svg,
             _ => format!(
@@ -149,14 +190,15 @@ fn write_check_strip(h: &mut String, project: &Project) {
     h.push_str("</div>\n");
 }
 
-/// The verdict table: one row per station, its task linked to its panel.
-fn write_verdict_table(h: &mut String, report: &RunReport) {
+/// The verdict table: one row per station of `stations`, its task linked to
+/// its panel.
+fn write_verdict_table<'r>(h: &mut String, stations: impl Iterator<Item = &'r StationRecord>) {
     h.push_str(
         "<table id=\"verdicts\"><tr><th class=\"l\">task</th><th class=\"l\">station</th><th>condition</th>\
          <th class=\"l\">verdict</th><th>error [mm]</th><th>error [°]</th><th>correction fwd, left [mm], turn [°]</th>\
          <th class=\"l\">reflectors used</th><th class=\"l\">walls used</th><th class=\"l\">reasons</th></tr>\n",
     );
-    for r in &report.stations {
+    for r in stations {
         let (e, ed) = r
             .error_to_plan
             .map(|e| {
@@ -251,20 +293,20 @@ fn write_as_built(h: &mut String, project: &Project, report: &RunReport) {
 /// A station picture's file name, and its SVG while it is kept for the page.
 type Picture = (String, Option<String>);
 
-/// Writes every station's SVG file into `dir` (appending its path to
-/// `written`); returns each picture's file name with its SVG while it is
-/// kept for the page, and the pictures' total size in bytes.
+/// Writes the SVG file of each station of `stations` into `dir` (appending
+/// its path to `written`); returns each picture's file name with its SVG
+/// while it is kept for the page, and the pictures' total size in bytes.
 fn write_pictures(
     dir: &Path,
     project: &Project,
-    report: &RunReport,
+    stations: &[&StationRecord],
     scan_of: &dyn Fn(usize) -> Option<Scan>,
     inline_max_bytes: usize,
     written: &mut Vec<PathBuf>,
 ) -> std::io::Result<(Vec<Picture>, usize)> {
-    let mut pictures: Vec<Picture> = Vec::with_capacity(report.stations.len());
+    let mut pictures: Vec<Picture> = Vec::with_capacity(stations.len());
     let mut inline_bytes = 0usize;
-    for r in &report.stations {
+    for r in stations {
         let svg = station_svg(project, r, scan_of(r.index).as_ref());
         let name = format!("station{:02}-{}.svg", r.index + 1, sanitize(&r.task));
         let path = dir.join(&name);
@@ -372,4 +414,87 @@ fn reasons_and_notes(r: &StationRecord) -> String {
         cell.push_str(&format!("<span class=\"note\">note: {}</span>", esc(n)));
     }
     cell
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::{Runner, ScanSource};
+    use crate::report::Summary;
+
+    /// A report of `n` stations on the seed site's drawing (its tasks
+    /// repeated), every third passing, from one real record.
+    fn long_run(n: usize) -> (Project, RunReport) {
+        let mut project =
+            Project::load(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/seed-site.toml")).unwrap();
+        let one = Runner::new(&project, ScanSource::simulated(0.005, 0.002), 1)
+            .step(0)
+            .unwrap();
+        let tasks = project.tasks.clone();
+        project.tasks = (0..n)
+            .map(|k| {
+                let mut t = tasks[k % tasks.len()].clone();
+                t.id = format!("T{k}");
+                t.build.clear();
+                t
+            })
+            .collect();
+        let stations: Vec<StationRecord> = (0..n)
+            .map(|k| {
+                let mut r = one.clone();
+                (r.index, r.task) = (k, format!("T{k}"));
+                r.verdict = match k % 3 {
+                    0 => Verdict::Pass,
+                    1 => Verdict::Degraded,
+                    _ => Verdict::Lost,
+                };
+                r
+            })
+            .collect();
+        let report = RunReport {
+            plansight: "test".into(),
+            task_file: "t.toml".into(),
+            plan: "p.dxf".into(),
+            seed: 1,
+            source: "simulated".into(),
+            tolerance: [10.0, 0.5],
+            summary: Summary::of(&stations),
+            stations,
+            as_built: Vec::new(),
+        };
+        (project, report)
+    }
+
+    #[test]
+    fn a_long_run_gets_a_summary_page_and_a_short_one_every_station() {
+        for n in [FULL_PAGE_MAX_STATIONS, FULL_PAGE_MAX_STATIONS + 1] {
+            let (project, report) = long_run(n);
+            let dir = tempfile::tempdir().unwrap();
+            let written = write_html_with(dir.path(), &project, &report, &|_| None, 0).unwrap();
+            let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+            let rows = page.matches("<tr><td class=\"l\"><a href=\"#task-").count();
+            let panels = page.matches("<section class=\"panel\"").count();
+            let not_passed = (report.stations.iter())
+                .filter(|r| r.verdict != Verdict::Pass)
+                .count();
+            if n > FULL_PAGE_MAX_STATIONS {
+                assert_eq!(
+                    rows, not_passed,
+                    "the table lists the stations that did not pass"
+                );
+                assert_eq!(panels, SUMMARY_PICTURES);
+                assert!(page.contains("A summary of"));
+                assert!(!page.contains("check-strip"));
+                // Only the stations that did not pass are pictured.
+                assert!(!page.contains("id=\"task-T0\""));
+                assert!(page.contains("id=\"task-T1\""));
+            } else {
+                assert_eq!(rows, n);
+                assert_eq!(panels, n);
+                assert!(page.contains("check-strip"));
+            }
+            // The pictures and the page.
+            assert_eq!(written.len(), panels + 1);
+        }
+    }
 }

@@ -11,8 +11,11 @@ mod svg;
 pub use as_built::{
     AS_BUILT_LAYER, AsBuiltReport, as_built_outline, write_as_built_dxf, write_as_built_json,
 };
-pub use foxglove::{McapCounts, McapError, TrackMcapCounts, write_mcap, write_track_mcap};
-pub use html::{INLINE_PICTURES_MAX_BYTES, write_html, write_html_with};
+pub use foxglove::{McapCounts, McapError, RunMcap, TrackMcapCounts, write_mcap, write_track_mcap};
+pub use html::{
+    FULL_PAGE_MAX_STATIONS, INLINE_PICTURES_MAX_BYTES, SUMMARY_PICTURES, write_html,
+    write_html_with,
+};
 pub use log::{LogError, RunHeader, RunLog, read_log};
 pub use svg::station_svg;
 
