@@ -9,7 +9,7 @@ use plansight::lidar::stations::select_scan_indices;
 use plansight::lidar::{StationTiming, StopParams, read_timed_scans, scans_for_tasks};
 use plansight::pipeline::{Runner, ScanSource, StationRecord};
 use plansight::report::{
-    INLINE_PICTURES_MAX_BYTES, RunReport, Summary, summary_table, write_html_with, write_mcap,
+    INLINE_PICTURES_MAX_BYTES, RunMcap, RunReport, Summary, summary_table, write_html_with,
 };
 use plansight::report::{RunHeader, RunLog, read_log};
 use plansight::sequence::Project;
@@ -19,9 +19,9 @@ use plansight::track::{
 };
 use plansight::verify::Verdict;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -108,7 +108,14 @@ pub fn run(a: Args) -> Result<Outcome> {
         .with_extra(extra)
         .with_priors(priors);
     let log_path = out.join("run.jsonl");
-    let records = step_all(&a, &project, &mut runner, &log_path, &header)?;
+    // The MCAP is written as the run steps: each station's scan is at hand
+    // then (fetched again afterwards, a simulated one is simulated twice).
+    let mut mcap = Mcap {
+        writer: RunMcap::create(BufWriter::new(mcap_file), &project)
+            .with_context(|| format!("writing {}", mcap_path.display()))?,
+        time: Duration::ZERO,
+    };
+    let records = step_all(&a, &project, &mut runner, &log_path, &header, &mut mcap)?;
 
     let report = RunReport {
         plansight: env!("CARGO_PKG_VERSION").into(),
@@ -121,27 +128,26 @@ pub fn run(a: Args) -> Result<Outcome> {
         stations: records,
         as_built: runner.as_built().walls(&project, &project.tolerance),
     };
-    write_reports(&a, &out, &project, &runner, &report)?;
-    write_as_built(&out, &project, &report.as_built, a.json)?;
-    // Each station's scan is fetched again from its source, as for the pictures.
     let mcap_started = Instant::now();
-    let (w, _) = write_mcap(BufWriter::new(mcap_file), &project, &report, &|k| {
-        runner.scan_at(k).ok().map(|s| s.0)
-    })
-    .with_context(|| format!("writing {}", mcap_path.display()))?;
+    let (w, _) = (mcap.writer)
+        .finish(&project, &report.as_built)
+        .with_context(|| format!("writing {}", mcap_path.display()))?;
     let _file: File = w
         .into_inner()
         .map_err(|e| e.into_error())
         .with_context(|| format!("writing {}", mcap_path.display()))?;
+    let mcap_time = mcap.time + mcap_started.elapsed();
+    write_reports(&a, &out, &project, &runner, &report)?;
+    write_as_built(&out, &project, &report.as_built, a.json)?;
     if !a.json {
         // What the MCAP costs, so that anyone can check it on their machine.
-        let (t, total) = (mcap_started.elapsed(), started.elapsed());
+        let total = started.elapsed();
         let mb = std::fs::metadata(&mcap_path).map_or(0.0, |m| m.len() as f64 / 1e6);
         say!(
             "foxglove: {} ({mb:.1} MB, written in {:.0} ms: {:.0} % of the run)",
             mcap_path.display(),
-            t.as_secs_f64() * 1000.0,
-            100.0 * t.as_secs_f64() / total.as_secs_f64().max(1e-9)
+            mcap_time.as_secs_f64() * 1000.0,
+            100.0 * mcap_time.as_secs_f64() / total.as_secs_f64().max(1e-9)
         )?;
     }
     Ok(Outcome::passed(
@@ -247,14 +253,30 @@ fn tracked_at_stops(
         .collect())
 }
 
-/// Steps through every station, appending each record to the run log; with
-/// `--resume`, after replaying the stations the log already holds.
+/// The run's MCAP being written, and the time spent writing it.
+struct Mcap {
+    writer: RunMcap<BufWriter<File>>,
+    time: Duration,
+}
+
+impl Mcap {
+    fn station(&mut self, project: &Project, r: &StationRecord, scan: &plansight::lidar::Scan) {
+        let t = Instant::now();
+        self.writer.station(project, r, Some(scan));
+        self.time += t.elapsed();
+    }
+}
+
+/// Steps through every station, appending each record to the run log and
+/// the MCAP; with `--resume`, after replaying the stations the log already
+/// holds.
 fn step_all(
     a: &Args,
     project: &Project,
     runner: &mut Runner,
     log_path: &Path,
     header: &RunHeader,
+    mcap: &mut Mcap,
 ) -> Result<Vec<StationRecord>> {
     // Resume: replay the finished stations to rebuild the runner's state (walls
     // flagged off-plan, MALOBAL's memory, the previous scan), keep their records.
@@ -271,7 +293,8 @@ fn step_all(
             );
         }
         for (k, r) in done.into_iter().enumerate() {
-            runner.step(k)?;
+            let (_, scan) = runner.step_with_scan(k)?;
+            mcap.station(project, &r, &scan);
             records.push(r);
         }
         RunLog::reopen(log_path, complete)?
@@ -287,8 +310,9 @@ fn step_all(
     bar.set_position(records.len() as u64);
     for k in records.len()..project.tasks.len() {
         bar.set_message(project.tasks[k].id.clone());
-        let r = runner.step(k)?;
+        let (r, scan) = runner.step_with_scan(k)?;
         log.append(&r)?;
+        mcap.station(project, &r, &scan);
         records.push(r);
         bar.inc(1);
     }
@@ -306,8 +330,8 @@ fn write_reports(
     report: &RunReport,
 ) -> Result<()> {
     let json_path = out.join("report.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(report)? + "\n")
-        .with_context(|| format!("writing {}", json_path.display()))?;
+    // Straight to the file: a long run's report is tens of MB as a string.
+    write_json(&json_path, report).with_context(|| format!("writing {}", json_path.display()))?;
     // Each picture's scan is fetched again from the source (simulated ones
     // are a function of the task and seed): a long run keeps none of them.
     write_html_with(
@@ -319,7 +343,10 @@ fn write_reports(
     )
     .with_context(|| format!("writing the HTML report in {}", out.display()))?;
     if a.json {
-        say!("{}", serde_json::to_string_pretty(report)?)?;
+        let mut stdout = std::io::stdout().lock();
+        serde_json::to_writer_pretty(&mut stdout, report)?;
+        writeln!(stdout)?;
+        stdout.flush()?;
     } else {
         print_text(&summary_table(report))?;
         say!(
@@ -329,5 +356,14 @@ fn write_reports(
             out.join("run.jsonl").display()
         )?;
     }
+    Ok(())
+}
+
+/// `value` as pretty JSON and a newline, into a new file at `path`.
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let mut w = BufWriter::new(File::create(path)?);
+    serde_json::to_writer_pretty(&mut w, value)?;
+    writeln!(w)?;
+    w.flush()?;
     Ok(())
 }

@@ -104,9 +104,17 @@ impl<'a> Runner<'a> {
 
     /// Localizes and verifies at task k (call for k = 0, 1, 2, ... in order).
     pub fn step(&mut self, k: usize) -> Result<StationRecord, PipelineError> {
+        self.step_with_scan(k).map(|(record, _)| record)
+    }
+
+    /// [`step`](Self::step), also giving the station's scan (e.g. for a
+    /// report written as the run steps: fetching it again costs a second
+    /// simulation).
+    pub fn step_with_scan(&mut self, k: usize) -> Result<(StationRecord, Scan), PipelineError> {
         let (scan, scan_source, truth) = self.source.scan_for(self.project, self.seed, k)?;
         let prior = self.priors.get(k).copied().flatten();
-        Ok(self.step_scan(k, scan, scan_source, truth, prior))
+        let record = self.step_on(k, &scan, scan_source, truth, prior);
+        Ok((record, scan))
     }
 
     /// Localizes and verifies at task k from a scan given here (a live
@@ -116,6 +124,18 @@ impl<'a> Runner<'a> {
         &mut self,
         k: usize,
         scan: Scan,
+        scan_source: String,
+        truth: Option<Pose>,
+        prior: Option<Pose>,
+    ) -> StationRecord {
+        self.step_on(k, &scan, scan_source, truth, prior)
+    }
+
+    /// [`step_scan`](Self::step_scan) on a borrowed scan.
+    fn step_on(
+        &mut self,
+        k: usize,
+        scan: &Scan,
         scan_source: String,
         truth: Option<Pose>,
         prior: Option<Pose>,
@@ -135,7 +155,7 @@ impl<'a> Runner<'a> {
             &self.flagged_walls,
             &prior,
             lidar,
-            &scan,
+            scan,
             self.previous.as_ref(),
             &mut self.malobal,
             &self.params,
@@ -153,7 +173,7 @@ impl<'a> Runner<'a> {
         // The scan's points go with the lidar's pose.
         let as_built = match &est.lidar_estimate {
             Some(e) => {
-                let pts = building_points(&scan, lidar.intensity_threshold);
+                let pts = building_points(scan, lidar.intensity_threshold);
                 wall_deviations(&est.model, &pts, &e.pose, self.params.as_built_tolerance_m)
             }
             None => Vec::new(),

@@ -137,24 +137,59 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
     report: &RunReport,
     scan_at: &dyn Fn(usize) -> Option<Scan>,
 ) -> Result<(W, McapCounts), McapError> {
-    // A context of its own: nothing else logged in this process ends up here.
-    let ctx = Context::new();
-    let ch = Channels::new(&ctx);
-    let handle = McapWriter::new().context(&ctx).create(writer)?;
-    let mut n = McapCounts::default();
-    let mut clock: Option<f64> = None;
-    let mut flagged: BTreeSet<String> = BTreeSet::new();
-    let mut stream = DrawingStream::new(project);
+    let mut mcap = RunMcap::create(writer, project)?;
     for r in &report.stations {
-        let scan = scan_at(r.index);
-        let t = match (clock, scan.as_ref().and_then(|s| s.stamp)) {
+        mcap.station(project, r, scan_at(r.index).as_ref());
+    }
+    mcap.finish(project, &report.as_built)
+}
+
+/// A run's MCAP written station by station as the run steps (what
+/// [`write_mcap`] writes, without fetching each scan again afterwards).
+pub struct RunMcap<W: Write + Seek + Send + 'static> {
+    /// The channels hold it weakly: it lives here. A context of its own:
+    /// nothing else logged in this process ends up in the file.
+    _ctx: Arc<Context>,
+    ch: Channels,
+    handle: foxglove::McapWriterHandle<W>,
+    n: McapCounts,
+    clock: Option<f64>,
+    flagged: BTreeSet<String>,
+    drawing: DrawingStream,
+    last: Option<usize>,
+}
+
+impl<W: Write + Seek + Send + 'static> RunMcap<W> {
+    /// Starts the MCAP of a run of `project` on `writer`.
+    pub fn create(writer: W, project: &Project) -> Result<RunMcap<W>, McapError> {
+        let ctx = Context::new();
+        let ch = Channels::new(&ctx);
+        let handle = McapWriter::new().context(&ctx).create(writer)?;
+        Ok(RunMcap {
+            _ctx: ctx,
+            ch,
+            handle,
+            n: McapCounts::default(),
+            clock: None,
+            flagged: BTreeSet::new(),
+            drawing: DrawingStream::new(project),
+            last: None,
+        })
+    }
+
+    /// Logs station `r` (the next in sequence order) with its scan, when
+    /// known.
+    pub fn station(&mut self, project: &Project, r: &StationRecord, scan: Option<&Scan>) {
+        let (ch, n) = (&self.ch, &mut self.n);
+        let t = match (self.clock, scan.and_then(|s| s.stamp)) {
             (prev, Some(s)) if s.is_finite() => prev.map_or(s, |p| s.max(p)),
             (Some(p), _) => p + STATION_PERIOD_S,
             (None, _) => 0.0,
         };
-        clock = Some(t);
+        self.clock = Some(t);
+        self.last = Some(r.index);
         let ts = Timestamp::saturating_from_epoch_secs_f64(t);
-        flagged.extend(r.walls_excluded.iter().map(|e| e.id.clone()));
+        (self.flagged).extend(r.walls_excluded.iter().map(|e| e.id.clone()));
 
         let excluded: BTreeSet<&str> = r.walls_excluded.iter().map(|e| e.id.as_str()).collect();
         let at = DrawingAt {
@@ -163,11 +198,11 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
             off_plan: &excluded,
             as_built: &[],
         };
-        ch.drawing
-            .log_with_time(&stream.update(project, &at, false, ts), ts);
+        let update = self.drawing.update(project, &at, false, ts);
+        ch.drawing.log_with_time(&update, ts);
         n.drawing += 1;
 
-        if let Some(s) = &scan {
+        if let Some(s) = scan {
             ch.scan.log_with_time(&laser_scan(s, ts), ts);
             n.scan += 1;
         }
@@ -188,24 +223,33 @@ pub fn write_mcap<W: Write + Seek + Send + 'static>(
         ch.plan.log_with_time(&pose_in_map(&r.planned, ts), ts);
         n.plan += 1;
     }
-    // The site after the last station's walls are built.
-    if let Some(last) = report.stations.last() {
-        let t = clock.unwrap_or(0.0) + STATION_PERIOD_S;
-        let ts = Timestamp::saturating_from_epoch_secs_f64(t);
-        let excluded: BTreeSet<&str> = flagged.iter().map(String::as_str).collect();
-        let at = DrawingAt {
-            k: last.index + 1,
-            record: None,
-            off_plan: &excluded,
-            as_built: &report.as_built,
-        };
-        // A snapshot: a viewer that seeks to the end sees the whole site.
-        ch.drawing
-            .log_with_time(&stream.update(project, &at, true, ts), ts);
-        n.drawing += 1;
+
+    /// Logs the site after the last station's walls are built (a snapshot,
+    /// with the walls `as_built`), closes the file and returns the writer
+    /// with the message counts.
+    pub fn finish(
+        mut self,
+        project: &Project,
+        as_built: &[crate::verify::AsBuiltWall],
+    ) -> Result<(W, McapCounts), McapError> {
+        if let Some(last) = self.last {
+            let t = self.clock.unwrap_or(0.0) + STATION_PERIOD_S;
+            let ts = Timestamp::saturating_from_epoch_secs_f64(t);
+            let excluded: BTreeSet<&str> = self.flagged.iter().map(String::as_str).collect();
+            let at = DrawingAt {
+                k: last + 1,
+                record: None,
+                off_plan: &excluded,
+                as_built,
+            };
+            // A snapshot: a viewer that seeks to the end sees the whole site.
+            let update = self.drawing.update(project, &at, true, ts);
+            self.ch.drawing.log_with_time(&update, ts);
+            self.n.drawing += 1;
+        }
+        let writer = self.handle.close()?;
+        Ok((writer, self.n))
     }
-    let writer = handle.close()?;
-    Ok((writer, n))
 }
 
 /// How many messages each channel of a track's MCAP got.
