@@ -6,17 +6,20 @@
 # `predict --json` (with its size) and `check`, each RUNS times pinned to core
 # CORE, and prints the machine, the load and the date with the table.
 #
-# usage: scripts/bench-commands.sh [--runs N] [--core C] [--run-10k] [--no-build]
-#   --run-10k  also times `plansight run` on 10,000 tasks over 2,000 walls
-#              (tests/limits.rs' sequence, generated here) with its peak RSS
+# usage: scripts/bench-commands.sh [--runs N] [--core C] [--run-10k] [--only-run-10k] [--no-build]
+#   --run-10k       also times `plansight run` on 10,000 tasks over 2,000 walls
+#                   (tests/limits.rs' sequence, generated here) with its CPU
+#                   time, peak RSS and the sizes of the reports it writes
+#   --only-run-10k  that alone (no predict, no check)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RUNS=5 CORE=1 RUN10K=0 BUILD=1
+RUNS=5 CORE=1 RUN10K=0 BUILD=1 OTHERS=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --runs) RUNS=$2; shift 2 ;;
     --core) CORE=$2; shift 2 ;;
     --run-10k) RUN10K=1; shift ;;
+    --only-run-10k) RUN10K=1 OTHERS=0; shift ;;
     --no-build) BUILD=0; shift ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
@@ -25,8 +28,10 @@ done
 BIN=$PWD/target/release/plansight
 DIR=$(mktemp -d)
 trap 'rm -rf "$DIR"' EXIT
-python3 scripts/bench_site.py "$DIR/w1"
-python3 scripts/bench_site.py "$DIR/w4" --pieces 4
+if [ "$OTHERS" = 1 ]; then
+  python3 scripts/bench_site.py "$DIR/w1"
+  python3 scripts/bench_site.py "$DIR/w4" --pieces 4
+fi
 
 echo "date: $(date -u '+%Y-%m-%d %H:%M UTC')"
 echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //'), $(nproc) cores, pinned to core $CORE"
@@ -55,15 +60,15 @@ time_cmd() {
     "$(echo "$w" | sed -n "${mid}p")" "$(echo "$c" | sed -n "${mid}p")"
 }
 
-printf '%-28s %s\n' "command (runs: $RUNS)" "wall time, one core; median CPU time"
-for site in w1 w4; do
+[ "$OTHERS" = 1 ] && printf '%-28s %s\n' "command (runs: $RUNS)" "wall time, one core; median CPU time"
+for site in $([ "$OTHERS" = 1 ] && echo w1 w4); do
   segs=$([ $site = w1 ] && echo 2000 || echo 8000)
   time_cmd "predict ($segs seg)" "$BIN" predict "$DIR/$site/tasks.toml"; echo
   time_cmd "predict --json ($segs seg)" "$BIN" predict --json "$DIR/$site/tasks.toml"
   printf '  %s bytes\n' "$(stat -c %s "$DIR/out")"
   time_cmd "check ($segs seg)" "$BIN" check "$DIR/$site/tasks.toml"; echo
 done
-echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
+[ "$OTHERS" = 1 ] && echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 
 if [ "$RUN10K" = 1 ]; then
   python3 - "$DIR/r10k" <<'PY'
@@ -89,7 +94,12 @@ for k in range(10000):
 open(f"{out}/tasks.toml", "w").write("".join(t))
 PY
   echo
-  /usr/bin/time -f 'run (10,000 tasks, 2,000 walls): %e s wall, peak RSS %M kB' \
+  echo "load before run: $(cut -d' ' -f1-3 /proc/loadavg)"
+  /usr/bin/time -f 'run (10,000 tasks, 2,000 walls): %e s wall, %U + %S s CPU, peak RSS %M kB' \
     taskset -c "$CORE" "$BIN" run "$DIR/r10k/tasks.toml" --out "$DIR/r10k/out" --quiet >/dev/null || true
   echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
+  for f in report.json report.html run.mcap run.jsonl; do
+    printf '  %-12s %s bytes\n' "$f" "$(stat -c %s "$DIR/r10k/out/$f")"
+  done
+  printf '  %-12s %s files, %s kB\n' "out/" "$(ls "$DIR/r10k/out" | wc -l)" "$(du -sk "$DIR/r10k/out" | cut -f1)"
 fi
