@@ -39,6 +39,7 @@ use crate::sequence::Scene;
 use crate::verify::{ScanCheck, check_scan_with};
 use crate::visibility::SceneCaster;
 use serde::Serialize;
+use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -225,7 +226,7 @@ pub struct PreparedScene {
 impl PreparedScene {
     /// Prepares `drawing` (the scene standing) less the walls `off_plan`.
     pub fn new(drawing: &Scene, off_plan: &[String], params: &StationParams) -> PreparedScene {
-        let scene = standing(drawing, off_plan);
+        let scene = standing(drawing, off_plan).into_owned();
         let model = WallModel::new(&scene, params.use_fixed, &[], GB_MODEL_GATE_M);
         PreparedScene {
             drawing: drawing.clone(),
@@ -310,11 +311,16 @@ fn off_plan_wall(id: &str, b: &crate::localize::walls::joint::OffsetBelief) -> E
     }
 }
 
-/// `drawing` without the walls `off_plan`.
-fn standing(drawing: &Scene, off_plan: &[String]) -> Scene {
+/// `drawing` without the walls `off_plan`: `drawing` itself when it has
+/// none of them (most stations; a copy of a large site's scene per station
+/// cost 5-10 % of a 10,000-task run).
+pub(super) fn standing<'d>(drawing: &'d Scene, off_plan: &[String]) -> Cow<'d, Scene> {
+    if !(drawing.walls.iter()).any(|w| off_plan.contains(&w.id)) {
+        return Cow::Borrowed(drawing);
+    }
     let mut scene = drawing.clone();
     scene.walls.retain(|w| !off_plan.contains(&w.id));
-    scene
+    Cow::Owned(scene)
 }
 
 /// What one estimate works against.

@@ -145,8 +145,7 @@ impl<'a> Runner<'a> {
         let lidar = &project.lidar;
         let drawing = project.scene_at(k);
         // The prediction at the plan, on the scene less the walls found off-plan.
-        let mut scene = drawing.clone();
-        scene.walls.retain(|w| !self.flagged_walls.contains(&w.id));
+        let scene = estimate::standing(&drawing, &self.flagged_walls);
         let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
         let prior = prior.unwrap_or(task.planned);
         self.params.beliefs = std::sync::Arc::clone(self.as_built.map());
