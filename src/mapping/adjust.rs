@@ -326,12 +326,7 @@ fn group_fits(
         }
         if let Some((p, c)) = &st.prior {
             let w = c.try_inverse()?;
-            let x = &poses[s];
-            let e = Vector3::new(
-                p.translation.x - x[0],
-                p.translation.y - x[1],
-                wrap_angle(p.rotation.angle() - x[2]),
-            );
+            let e = prior_residual(p, &poses[s]);
             spri.chi2 += (e.transpose() * w * e)[0];
             spri.redundancy += 3.0 - (w * pp).trace();
         }
@@ -342,6 +337,15 @@ fn group_fits(
         rpri.redundancy += 2.0 - w * rr(j, j).trace();
     }
     Some((sight, spri, rpri))
+}
+
+/// A station prior's residual, prior − state (x, y, θ; the angle wrapped).
+fn prior_residual(prior: &Pose, x: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(
+        prior.translation.x - x[0],
+        prior.translation.y - x[1],
+        wrap_angle(prior.rotation.angle() - x[2]),
+    )
 }
 
 /// e = z − Rᵀ(c − t) for pose (x, y, θ), with ∂h/∂(t, θ) and ∂h/∂c (h the
@@ -396,13 +400,8 @@ fn linearize(
         lin.hpr.push(couplings);
         if let Some((p, c)) = &st.prior {
             let w = c.try_inverse()?;
-            let x = &poses[s];
             // Residual prior − state; its Jacobian is −I, so H += W, g += W e.
-            let e = Vector3::new(
-                p.translation.x - x[0],
-                p.translation.y - x[1],
-                wrap_angle(p.rotation.angle() - x[2]),
-            );
+            let e = prior_residual(p, &poses[s]);
             lin.hpp[s] += w;
             let we = w * e;
             lin.gp[s] += we;
