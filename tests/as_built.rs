@@ -164,17 +164,10 @@ fn walls_off_the_drawing_never_fail_a_robot_on_its_mark() {
             "3σ misses the truth:\n{}",
             misses.join("\n")
         );
-        // Heading (open on the seed site): its 30 mm plates, 0.2 m from a
-        // 10 mm lidar, give their rotation with a bias its covariance does
-        // not cover, so one of its walls-only stations (i, k: DEGRADED) may
-        // miss by 3–5σ. The demo floor misses none.
-        let allowed = match site {
-            "seed-site" => 1,
-            _ => 0,
-        };
+        // Heading too, at the seed site's walls-only stations among plates
+        // that abut and step apart as built.
         assert!(
-            heading_misses.len() <= allowed
-                && heading_misses.iter().all(|m| m.contains("DEGRADED")),
+            heading_misses.is_empty(),
             "3σ misses the truth in heading: {heading_misses:?}"
         );
     }

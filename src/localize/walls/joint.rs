@@ -201,7 +201,23 @@ const REASSOCIATE_M: f64 = 0.002;
 struct Association {
     at: Pose,
     faces: Vec<Option<u32>>,
+    /// Per face of the grid, which of its ends meet another structure
+    /// (bit 0: `a`, bit 1: `b`; [`ENDS_KNOWN`] once looked up).
+    ends: Vec<u8>,
 }
+
+/// Points within this many range σ of a face's end where it meets another
+/// structure are left out of the fit: a bared end face's points scatter
+/// along the face by the range noise (2σ keeps 95 % of them out and costs a
+/// 0.4 m plate on a 10 mm lidar a tenth of its points).
+const JOINT_MARGIN_SIGMAS: f64 = 2.0;
+
+/// [`Association::ends`]: looked up.
+const ENDS_KNOWN: u8 = 0x80;
+
+/// How near two structures must come to meet (metres): the drawing's walls
+/// that abut share a vertex or a face.
+const MEET_M: f64 = 0.002;
 
 impl Association {
     /// How far `at` is from where the faces were found (metres, the
@@ -319,6 +335,9 @@ struct Problem<'a> {
     sigmas: &'a ReferenceSigmas,
     beliefs: &'a WallMap,
     free: &'a [String],
+    /// Points this near a face's end where it meets another structure are
+    /// left out (metres, [`JOINT_MARGIN_SIGMAS`] range σ).
+    joint_margin: f64,
 }
 
 impl Problem<'_> {
@@ -350,7 +369,7 @@ impl Problem<'_> {
         let grid = self.model.grid();
         let sensor = Point::from(at.translation.vector);
         let enclosing = grid.enclosing(&sensor);
-        let faces = (self.points.iter().zip(&self.tangents))
+        let faces: Vec<Option<u32>> = (self.points.iter().zip(&self.tangents))
             .map(|(p, (tangent, limit2))| {
                 let w = at * p;
                 let tangent = at.rotation * tangent;
@@ -366,7 +385,32 @@ impl Problem<'_> {
                     .map(|(k, _)| k as u32)
             })
             .collect();
-        Association { at: *at, faces }
+        let mut ends = vec![0u8; grid.segments().len()];
+        for k in faces.iter().flatten() {
+            let e = &mut ends[*k as usize];
+            if *e & ENDS_KNOWN == 0 {
+                *e = ENDS_KNOWN | self.meeting_ends(*k as usize);
+            }
+        }
+        Association {
+            at: *at,
+            faces,
+            ends,
+        }
+    }
+
+    /// Which ends of face `k` meet another structure (bit 0: `a`, bit 1:
+    /// `b`). Abutting walls hide each other's end faces in the drawing; built
+    /// off their lines, they step apart and bare an end face that the model
+    /// does not hold, and its points land on the neighbour's face at the
+    /// joint. Near such an end a point cannot tell which face it is on.
+    fn meeting_ends(&self, k: usize) -> u8 {
+        let grid = self.model.grid();
+        let s = &grid.segments()[k];
+        let meets = |p: &Point| {
+            (grid.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
+        };
+        u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
     }
 
     /// Accumulates the normal equations at `at` (Huber-weighted, residuals
@@ -386,8 +430,9 @@ impl Problem<'_> {
         {
             *assoc = Some(self.associate(at));
         }
-        let faces = &assoc.as_ref().expect("associated above").faces;
+        let Association { faces, ends, .. } = assoc.as_ref().expect("associated above");
         let grid = self.model.grid();
+        let joint_margin = self.joint_margin;
         let sensor = Point::from(at.translation.vector);
         let mut out = Normal {
             abs: Vec::with_capacity(self.points.len()),
@@ -410,6 +455,16 @@ impl Problem<'_> {
             let across = s.normal.dot(&(w - s.segment.a));
             if d * d - across * across > gate * gate {
                 continue;
+            }
+            // Near a joint with another structure the point may be on a bared
+            // end face (see `meeting_ends`).
+            let e = ends[*k as usize];
+            if e & 3 != 0 {
+                let len = s.segment.length();
+                let t = (w - s.segment.a).dot(&(s.segment.b - s.segment.a)) / len.max(1e-12);
+                if (e & 1 != 0 && t < joint_margin) || (e & 2 != 0 && t > len - joint_margin) {
+                    continue;
+                }
             }
             let i = match index[s.owner] {
                 u32::MAX => {
@@ -572,6 +627,7 @@ pub fn fit_jointly(
         sigmas,
         beliefs,
         free,
+        joint_margin: JOINT_MARGIN_SIGMAS * range_sigma_m.max(1e-4),
     };
     let mean_range =
         (points.iter().map(|p| p.coords.norm()).sum::<f64>() / points.len().max(1) as f64).max(0.5);
