@@ -178,8 +178,23 @@ fn the_walls_offsets_are_recovered() {
     for site in ["demo-floor", "seed-site"] {
         let p = project(site);
         let (mut en, mut er, mut nees) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut checks, mut misses) = (0, Vec::new());
         for seed in SEEDS {
             let run = run(&p, seed, 0.0);
+            // Every wall measured, from one station or more: its 3σ holds the
+            // truth, in shift and in rotation.
+            for w in &run.walls {
+                let Some(&(s, th)) = run.truth.get(&w.id) else {
+                    continue;
+                };
+                let (m, c) = (&w.estimate.mean, &w.estimate.covariance);
+                for (i, t) in [(0, s), (2, th)] {
+                    checks += 1;
+                    if (m[i] - t).abs() > 3.0 * c[i][i].sqrt() {
+                        misses.push(format!("{seed} {} [{i}] {:?}", w.id, w.stations));
+                    }
+                }
+            }
             for w in run
                 .walls
                 .iter()
@@ -218,6 +233,15 @@ fn the_walls_offsets_are_recovered() {
             _ => (0.001, 0.02),
         };
         assert!(mn <= max_n && mr.to_degrees() <= max_r, "{site}");
+        // Gaussian and honest, 0.27 % of them would miss: at most 1 %.
+        println!(
+            "{site}: as built, 3σ misses the truth in {} of {checks}",
+            misses.len()
+        );
+        assert!(
+            misses.len() <= checks / 100,
+            "{site}: as built, 3σ misses the truth: {misses:?} of {checks}"
+        );
         assert!((2.0..=4.0).contains(&mean_nees), "{site}: NEES {mean_nees}");
     }
 }

@@ -24,7 +24,7 @@
 //! nothing is converted.
 
 use super::station::{OFF_PLAN_SIGMAS, StationParams};
-use crate::geom::Pose;
+use crate::geom::{Pose, Segment};
 use crate::lidar::{LidarModel, Mount, Scan};
 use crate::localize::fusion::PoseEstimate;
 use crate::localize::icp::{Registration, WallModel, building_points};
@@ -370,6 +370,14 @@ impl SceneRef<'_> {
             Ok((reg, m)) => (Ok(reg), Some(m)),
             Err(e) => (Err(e), None),
         };
+        // The walls left out still stand: their joints with the walls in the
+        // fit bare end faces as any other.
+        let aside: Vec<Segment> = (self.drawing.walls.iter())
+            .filter(|w| {
+                self.off_plan.contains(&w.id) || walls_left_out.iter().any(|e| e.id == w.id)
+            })
+            .flat_map(|w| w.geometry.segments())
+            .collect();
         let joint_fit = |start: &Pose, free: &[String]| match (&params.references, &fit_model) {
             (Some(sigmas), Some(m)) => fit_jointly(
                 m,
@@ -380,6 +388,7 @@ impl SceneRef<'_> {
                 sigmas,
                 &params.beliefs,
                 free,
+                &aside,
             ),
             _ => None,
         };

@@ -27,7 +27,7 @@ use super::super::icp::{
     scan_tangents,
 };
 use super::map::{JointBelief, WallMap, block};
-use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
+use crate::geom::{Point, Pose, Segment, Vec2, pose, wrap_angle};
 use crate::plan::WallFrame;
 use crate::sequence::Scene;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3x4, Matrix4, Vector3, Vector4};
@@ -335,6 +335,9 @@ struct Problem<'a> {
     sigmas: &'a ReferenceSigmas,
     beliefs: &'a WallMap,
     free: &'a [String],
+    /// Faces of structures standing but not in the model (left out): their
+    /// joints count too.
+    aside: &'a [Segment],
     /// Points this near a face's end where it meets another structure are
     /// left out (metres, [`JOINT_MARGIN_SIGMAS`] range σ).
     joint_margin: f64,
@@ -409,6 +412,7 @@ impl Problem<'_> {
         let s = &grid.segments()[k];
         let meets = |p: &Point| {
             (grid.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
+                || self.aside.iter().any(|f| f.distance(p) <= MEET_M)
         };
         u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
     }
@@ -616,6 +620,7 @@ pub fn fit_jointly(
     sigmas: &ReferenceSigmas,
     beliefs: &WallMap,
     free: &[String],
+    aside: &[Segment],
 ) -> Option<JointFit> {
     let problem = Problem {
         model,
@@ -627,6 +632,7 @@ pub fn fit_jointly(
         sigmas,
         beliefs,
         free,
+        aside,
         joint_margin: JOINT_MARGIN_SIGMAS * range_sigma_m.max(1e-4),
     };
     let mean_range =
@@ -990,6 +996,7 @@ mod tests {
             &sig,
             &WallMap::new(),
             &[],
+            &[],
         )
         .unwrap();
         let e = fit.pose.inverse() * truth;
@@ -1016,6 +1023,7 @@ mod tests {
             0.003,
             &sig,
             &WallMap::new(),
+            &[],
             &[],
         )
         .unwrap();
