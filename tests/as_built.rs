@@ -250,7 +250,7 @@ fn the_walls_offsets_are_recovered() {
 fn stops_15_mm_off_fail_with_the_right_correction() {
     for site in ["demo-floor", "seed-site"] {
         let p = project(site);
-        let (mut fails, mut n) = (0, 0);
+        let (mut fails, mut n, mut worst) = (0, 0, 0.0f64);
         for seed in SEEDS {
             for r in run(&p, seed, 0.015).records {
                 n += 1;
@@ -264,6 +264,7 @@ fn stops_15_mm_off_fail_with_the_right_correction() {
                 let truth = pose(t.x, t.y, t.theta).inverse()
                     * pose(r.planned.x, r.planned.y, r.planned.theta);
                 let miss = (c.dx - truth.translation.x).hypot(c.dy - truth.translation.y);
+                worst = worst.max(miss);
                 // The seed site: a 10 mm lidar, fixes from two reflectors 2 m apart.
                 let bound = if site == "seed-site" { 0.005 } else { 0.003 };
                 assert!(
@@ -274,7 +275,10 @@ fn stops_15_mm_off_fail_with_the_right_correction() {
                 );
             }
         }
-        println!("{site}: {fails}/{n} stations 15 mm off FAIL, the rest DEGRADED");
+        println!(
+            "{site}: {fails}/{n} stations 15 mm off FAIL, the rest DEGRADED; corrections within {:.2} mm of the truth",
+            worst * 1e3
+        );
         assert!(fails * 2 >= n, "{site}: only {fails}/{n} FAIL");
     }
 }
