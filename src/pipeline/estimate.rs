@@ -194,7 +194,11 @@ pub fn estimate_scan(
         if let Some(e) = &fix {
             reach.merge(&lidar_reach(&e.pose, lidar));
         }
-        WallModel::within(&scene, params.use_fixed, &[], GB_MODEL_GATE_M, Some(&reach))
+        let (fixed, gate) = (params.use_fixed, GB_MODEL_GATE_M);
+        match &params.model_cells {
+            Some(c) => WallModel::within_cached(&scene, fixed, &[], gate, Some(&reach), c),
+            None => WallModel::within(&scene, fixed, &[], gate, Some(&reach)),
+        }
     });
     times.model_ms = t;
     let state = SceneRef {

@@ -22,7 +22,7 @@ pub use station::{ExtraMethods, StationFix, StationParams, localize_station};
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::{Scan, SourceError};
 use crate::localize::fusion::Malobal;
-use crate::localize::icp::building_points;
+use crate::localize::icp::{ModelCells, building_points};
 use crate::sequence::{Project, Scene};
 use crate::verify::{AsBuiltMap, verify_placement};
 use crate::visibility::{ReflectorState, SceneCaster, predict};
@@ -56,7 +56,11 @@ pub struct Runner<'a> {
 impl<'a> Runner<'a> {
     /// A runner at the start of the sequence.
     pub fn new(project: &'a Project, source: ScanSource, seed: u64) -> Runner<'a> {
-        let params = StationParams::new(&project.lidar, &project.tolerance);
+        let mut params = StationParams::new(&project.lidar, &project.tolerance);
+        // Every station's scene is part of the last task's.
+        let last = project.scene_at(project.tasks.len());
+        let cells = ModelCells::new(&last, crate::localize::walls::GB_MODEL_GATE_M);
+        params.model_cells = Some(std::sync::Arc::new(cells));
         Runner {
             project,
             source,

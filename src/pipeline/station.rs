@@ -14,7 +14,7 @@ use crate::geom::{Pose, PoseXYT};
 use crate::lidar::{LidarModel, Mount, Scan};
 use crate::localize::MethodStatus;
 use crate::localize::fusion::{Malobal, pose_difference};
-use crate::localize::icp::LabelTolerance;
+use crate::localize::icp::{LabelTolerance, ModelCells};
 use crate::localize::scan_to_scan::{
     GbPoints, PaperMatch, PreviousStation, fix_label_tolerance, flag_mismatch, malobal_at,
     match_family,
@@ -57,6 +57,10 @@ pub struct StationParams {
     pub beliefs: Arc<WallMap>,
     /// A wall turned by more than this is a gross error, radians.
     pub gross_wall_rad: f64,
+    /// The faces' lookup-grid cells of every structure the sequence builds,
+    /// computed once (`Runner` does): each station's model is assembled from
+    /// them. `None`: each station computes its own (the same model).
+    pub model_cells: Option<Arc<ModelCells>>,
 }
 
 /// A wall whose offset, measured against the control, lies beyond this many
@@ -88,6 +92,7 @@ impl StationParams {
             references,
             beliefs: Arc::new(WallMap::new()),
             gross_wall_rad: tolerance.gross_wall_deg.to_radians(),
+            model_cells: None,
         }
     }
 

@@ -209,9 +209,9 @@ impl SegmentGrid {
                 origin.y + (cy as f64 + 0.5) * cell,
             )
         };
-        // (cell, segment) pairs in one flat list, then a counting sort into CSR:
+        // (cell, segment, distance) in one flat list, then a counting sort into CSR:
         // a Vec per cell cost more in allocations than the distances themselves.
-        let mut pairs: Vec<(u32, u32)> = Vec::new();
+        let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
         for (i, s) in segments.iter().enumerate() {
             let mut b = Aabb::empty();
             b.extend(&s.segment.a);
@@ -224,13 +224,110 @@ impl SegmentGrid {
             for cy in y0..=y1.min(ny - 1) {
                 for cx in x0..=x1.min(nx - 1) {
                     let ci = cy * nx + cx;
-                    if s.segment.distance(&centre(cx, cy)) <= reach {
-                        pairs.push((ci as u32, i as u32));
+                    let d = s.segment.distance(&centre(cx, cy));
+                    if d <= reach {
+                        pairs.push((ci as u32, i as u32, d));
                     }
                 }
             }
         }
-        let (starts, items) = prune_cells(csr(pairs, nx * ny), &segments, nx, centre, half_diag);
+        Self::assemble(segments, origin, cell, (nx, ny), gate, pairs)
+    }
+
+    /// [`from_segments`](Self::from_segments) with each segment's cells given:
+    /// `cells[i]`, [`lattice_cells`] of `segments[i]` with this `gate` and
+    /// `cell`, computed once for a segment that is in many grids (a build
+    /// sequence's walls, one grid per station). The grid lies on the
+    /// lattice those cells are on, so its cells are not those of
+    /// `from_segments`, but its [`nearest`](Self::nearest) answers are: a
+    /// cell lists every segment that can be the nearest within the gate for
+    /// some point of it, in segment order, and the grid covers every point
+    /// within the gate of a segment. A filtered search
+    /// ([`nearest_where`](Self::nearest_where)) depends on the cells (a cell
+    /// drops the segments its nearest one always beats): grids on the same
+    /// lattice answer it alike.
+    /// The segments back where `from_segments` would take larger cells (a
+    /// region of more than 4e6 cells), or a list is not a segment's.
+    pub fn from_segments_on_lattice(
+        segments: Vec<ModelSegment>,
+        gate: f64,
+        cell: f64,
+        cells: &[&[LatticeCell]],
+    ) -> Result<SegmentGrid, Vec<ModelSegment>> {
+        match Self::lattice_pairs(&segments, gate, cell, cells) {
+            Some((origin, n, pairs)) => Ok(Self::assemble(segments, origin, cell, n, gate, pairs)),
+            None => Err(segments),
+        }
+    }
+
+    /// The lattice grid's origin, size and (cell, segment, distance) pairs.
+    #[allow(clippy::type_complexity)]
+    fn lattice_pairs(
+        segments: &[ModelSegment],
+        gate: f64,
+        cell: f64,
+        cells: &[&[LatticeCell]],
+    ) -> Option<(Point, (usize, usize), Vec<(u32, u32, f64)>)> {
+        if cells.len() != segments.len() || segments.is_empty() || cell.is_nan() || cell < 1e-3 {
+            return None;
+        }
+        let mut bounds = Aabb::empty();
+        for s in segments {
+            bounds.extend(&s.segment.a);
+            bounds.extend(&s.segment.b);
+        }
+        let size = bounds.size();
+        if cell < ((size.x + 2.0 * gate) * (size.y + 2.0 * gate) / 4.0e6).sqrt() {
+            return None;
+        }
+        // Lattice cells [ox, ox + nx) × [oy, oy + ny), covering the segments
+        // and a gate and a cell round them, as `from_segments`' grid does.
+        let first = |v: f64| ((v - gate - cell) / cell).floor();
+        let (fx, fy) = (first(bounds.min.x), first(bounds.min.y));
+        let count = |lo: f64, hi: f64| ((hi + gate + cell) / cell - lo).ceil() + 1.0;
+        let (nxf, nyf) = (count(fx, bounds.max.x), count(fy, bounds.max.y));
+        let limit = f64::from(i32::MAX);
+        if !(fx.abs() < limit && fy.abs() < limit && nxf * nyf <= 8.0e6) {
+            return None;
+        }
+        let (ox, oy, nx, ny) = (fx as i64, fy as i64, nxf as usize, nyf as usize);
+        let origin = Point::new(ox as f64 * cell, oy as f64 * cell);
+        let mut pairs: Vec<(u32, u32, f64)> = Vec::new();
+        for (i, list) in cells.iter().enumerate() {
+            // A face always reaches the cell of its middle: none is a list
+            // for another face (or too far out for the lattice).
+            if list.is_empty() {
+                return None;
+            }
+            for c in list.iter() {
+                let (cx, cy) = (i64::from(c.x) - ox, i64::from(c.y) - oy);
+                // Inside by construction; a list made for another cell size
+                // or gate is refused rather than trusted.
+                if !(0..nx as i64).contains(&cx) || !(0..ny as i64).contains(&cy) {
+                    return None;
+                }
+                pairs.push((
+                    (cy as usize * nx + cx as usize) as u32,
+                    i as u32,
+                    c.distance,
+                ));
+            }
+        }
+        Some((origin, (nx, ny), pairs))
+    }
+
+    /// The grid from its (cell, segment, distance to the cell's centre)
+    /// pairs, in segment order.
+    fn assemble(
+        segments: Vec<ModelSegment>,
+        origin: Point,
+        cell: f64,
+        (nx, ny): (usize, usize),
+        gate: f64,
+        pairs: Vec<(u32, u32, f64)>,
+    ) -> SegmentGrid {
+        let half_diag = cell * std::f64::consts::FRAC_1_SQRT_2;
+        let (starts, items) = prune_cells(csr(pairs, nx * ny), half_diag);
         let hot = segments
             .iter()
             .map(|s| {
@@ -372,21 +469,22 @@ impl SegmentGrid {
     }
 }
 
-/// Counting sort of (cell, segment) pairs into CSR: `starts` (one more than
-/// the cells) and the segments of each cell in pair order.
-fn csr(pairs: Vec<(u32, u32)>, cells: usize) -> (Vec<u32>, Vec<u32>) {
+/// Counting sort of (cell, segment, distance) pairs into CSR: `starts` (one
+/// more than the cells) and the segments of each cell, with their distance
+/// to its centre, in pair order.
+fn csr(pairs: Vec<(u32, u32, f64)>, cells: usize) -> (Vec<u32>, Vec<(u32, f64)>) {
     let mut starts = vec![0u32; cells + 1];
-    for &(ci, _) in &pairs {
+    for &(ci, _, _) in &pairs {
         starts[ci as usize + 1] += 1;
     }
     for ci in 0..cells {
         starts[ci + 1] += starts[ci];
     }
     let mut fill = starts.clone();
-    let mut sorted = vec![0u32; pairs.len()];
+    let mut sorted = vec![(0u32, 0.0); pairs.len()];
     // Pairs come segment by segment, so each cell's list stays in segment order.
-    for &(ci, i) in &pairs {
-        sorted[fill[ci as usize] as usize] = i;
+    for &(ci, i, d) in &pairs {
+        sorted[fill[ci as usize] as usize] = (i, d);
         fill[ci as usize] += 1;
     }
     (starts, sorted)
@@ -395,10 +493,7 @@ fn csr(pairs: Vec<(u32, u32)>, cells: usize) -> (Vec<u32>, Vec<u32>) {
 /// Prunes each cell to the segments that can be nearest for some point of it:
 /// a segment farther from the centre than (nearest + diagonal) never wins.
 fn prune_cells(
-    (starts, sorted): (Vec<u32>, Vec<u32>),
-    segments: &[ModelSegment],
-    nx: usize,
-    centre: impl Fn(usize, usize) -> Point,
+    (starts, sorted): (Vec<u32>, Vec<(u32, f64)>),
     half_diag: f64,
 ) -> (Vec<u32>, Vec<u32>) {
     let cells = starts.len() - 1;
@@ -408,20 +503,58 @@ fn prune_cells(
     for ci in 0..cells {
         let list = &sorted[starts[ci] as usize..starts[ci + 1] as usize];
         if list.len() > 1 {
-            let c = centre(ci % nx, ci / nx);
-            let best = list
-                .iter()
-                .map(|&i| segments[i as usize].segment.distance(&c))
-                .fold(f64::INFINITY, f64::min);
-            items.extend(list.iter().copied().filter(|&i| {
-                segments[i as usize].segment.distance(&c) <= best + 2.0 * half_diag + 1e-12
-            }));
+            let best = list.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            (items).extend(
+                (list.iter())
+                    .filter(|p| p.1 <= best + 2.0 * half_diag + 1e-12)
+                    .map(|p| p.0),
+            );
         } else {
-            items.extend_from_slice(list);
+            items.extend(list.iter().map(|p| p.0));
         }
         kept.push(items.len() as u32);
     }
     (kept, items)
+}
+
+/// A cell of the lattice of cells `cell` anchored at the drawing's origin
+/// (cell (x, y) spans `[x·cell, (x + 1)·cell)` × `[y·cell, (y + 1)·cell)`),
+/// and a segment's distance to its centre.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LatticeCell {
+    /// Column.
+    pub x: i32,
+    /// Row.
+    pub y: i32,
+    /// The segment's distance to the cell's centre, metres.
+    pub distance: f64,
+}
+
+/// The lattice cells (see [`LatticeCell`]) whose centre lies within `gate`
+/// plus half a cell diagonal of `s`: what a grid over `s` lists it in
+/// ([`SegmentGrid::from_segments_on_lattice`]). Empty for a segment too far
+/// from the origin for the lattice's `i32` indices.
+pub fn lattice_cells(s: &Segment, gate: f64, cell: f64) -> Vec<LatticeCell> {
+    let reach = gate + cell * std::f64::consts::FRAC_1_SQRT_2;
+    let lo = |v: f64| ((v - reach) / cell).floor();
+    let hi = |v: f64| ((v + reach) / cell).floor();
+    let (x0, x1) = (lo(s.a.x.min(s.b.x)), hi(s.a.x.max(s.b.x)));
+    let (y0, y1) = (lo(s.a.y.min(s.b.y)), hi(s.a.y.max(s.b.y)));
+    let limit = f64::from(i32::MAX) - 1.0;
+    if ![x0, x1, y0, y1].iter().all(|v| v.abs() < limit) {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    for y in y0 as i32..=y1 as i32 {
+        for x in x0 as i32..=x1 as i32 {
+            let c = Point::new((f64::from(x) + 0.5) * cell, (f64::from(y) + 0.5) * cell);
+            let distance = s.distance(&c);
+            if distance <= reach {
+                out.push(LatticeCell { x, y, distance });
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]

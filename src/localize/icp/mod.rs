@@ -14,7 +14,9 @@ pub use clouds::{
 };
 pub use crlb::{wall_crlb, wall_fisher_information};
 pub use grid::{ModelSegment, SegmentGrid};
-pub use model::{FaceKey, LabelTolerance, ModelOwner, WallModel, building_points, locate_on_walls};
+pub use model::{
+    FaceKey, LabelTolerance, ModelCells, ModelOwner, WallModel, building_points, locate_on_walls,
+};
 pub use point_to_line::{
     Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
 };

@@ -2,7 +2,7 @@
 //! a task (and optionally the fixed structures), in an O(1) lookup grid built
 //! once per scene state.
 
-use super::grid::{ModelSegment, SegmentGrid};
+use super::grid::{LatticeCell, ModelSegment, SegmentGrid, lattice_cells};
 use super::point_to_line::{IcpError, PointToLineParams, Registration, register_points_to_lines};
 use crate::geom::{Point, Pose, Segment};
 use crate::lidar::Scan;
@@ -65,49 +65,55 @@ impl WallModel {
         gate_m: f64,
         region: Option<&crate::geom::Aabb>,
     ) -> WallModel {
+        Self::build(scene, include_fixed, exclude, gate_m, region, None)
+    }
+
+    /// [`within`](Self::within), its lookup grid assembled from `cells` (each
+    /// face's grid cells, computed once for a whole build sequence) where
+    /// they hold this scene's faces: the same model, the same answers,
+    /// without each station computing every face's cells again (a third of
+    /// `within` on a site of thousands of walls).
+    pub fn within_cached(
+        scene: &Scene,
+        include_fixed: bool,
+        exclude: &[String],
+        gate_m: f64,
+        region: Option<&crate::geom::Aabb>,
+        cells: &ModelCells,
+    ) -> WallModel {
+        Self::build(scene, include_fixed, exclude, gate_m, region, Some(cells))
+    }
+
+    fn build(
+        scene: &Scene,
+        include_fixed: bool,
+        exclude: &[String],
+        gate_m: f64,
+        region: Option<&crate::geom::Aabb>,
+        cells: Option<&ModelCells>,
+    ) -> WallModel {
         let inside = |g: &crate::plan::Geometry| region.is_none_or(|r| r.intersects(&g.aabb()));
         let mut owners = Vec::new();
         let mut segs: Vec<ModelSegment> = Vec::new();
         let mut outlines: Vec<Vec<Point>> = Vec::new();
+        // Per face, its cells from `cells` (`None`: not there).
+        let mut lists: Vec<Option<&[LatticeCell]>> = Vec::new();
         let mut add = |owner: ModelOwner, g: &crate::plan::Geometry| {
             let k = owners.len();
+            let cached = cells.and_then(|c| c.of(&owner, g, gate_m));
             owners.push(owner);
-            match g {
-                crate::plan::Geometry::Circle { center, radius } => {
-                    let pts: Vec<Point> = (0..=CIRCLE_SIDES)
-                        .map(|i| {
-                            let a = i as f64 * std::f64::consts::TAU / CIRCLE_SIDES as f64;
-                            Point::new(center.x + radius * a.cos(), center.y + radius * a.sin())
-                        })
-                        .collect();
-                    // Counter-clockwise: the outside is on the right.
-                    let o = outlines.len();
-                    segs.extend(pts.windows(2).filter_map(|w| {
-                        ModelSegment::new(Segment::new(w[0], w[1]), k, Some(false))
-                            .map(|s| s.in_outline(o))
-                    }));
-                    outlines.push(pts);
-                }
-                crate::plan::Geometry::Polyline { points, closed } => {
-                    // A closed outline is a solid seen from outside, or a room
-                    // seen from inside: its faces' front side follows from the
-                    // winding and, per pose, from whether it encloses the lidar.
-                    // A thin open face is seen from both sides.
-                    let outward_left =
-                        (*closed && points.len() > 2).then(|| signed_area(points) < 0.0);
-                    let o = outward_left.map(|_| outlines.len());
-                    segs.extend(g.segments().into_iter().filter_map(|s| {
-                        let s = ModelSegment::new(s, k, outward_left)?;
-                        Some(match o {
-                            Some(o) => s.in_outline(o),
-                            None => s,
-                        })
-                    }));
-                    if o.is_some() {
-                        outlines.push(points.clone());
-                    }
-                }
+            let (faces, outline) = faces(g, k);
+            let o = outline.as_ref().map(|_| outlines.len());
+            let n = faces.len();
+            segs.extend(faces.into_iter().map(|s| match o {
+                Some(o) => s.in_outline(o),
+                None => s,
+            }));
+            match cached {
+                Some(c) if c.len() == n => lists.extend(c.iter().map(|l| Some(l.as_slice()))),
+                _ => lists.extend(std::iter::repeat_n(None, n)),
             }
+            outlines.extend(outline);
         };
         for (i, w) in scene.walls.iter().enumerate() {
             if !exclude.iter().any(|e| e == &w.id) && inside(&w.geometry) {
@@ -121,12 +127,42 @@ impl WallModel {
                 }
             }
         }
-        drop_shared_faces(&mut segs);
+        let hidden = shared_faces(&segs);
+        let mut k = 0;
+        segs.retain(|_| {
+            k += 1;
+            !hidden[k - 1]
+        });
+        let mut k = 0;
+        lists.retain(|_| {
+            k += 1;
+            !hidden[k - 1]
+        });
         let screens = thin_face_screens(&segs, gate_m);
+        // The grid on the lattice of its cells, from the cells held where
+        // every face's are, else computed here: the same grid either way
+        // (a grid's cells decide which faces a filtered search can still
+        // find, so both must be the same cells).
+        let held: Option<Vec<&[LatticeCell]>> = match cells {
+            Some(c) if c.gate == gate_m && c.cell == GRID_CELL_M => lists.into_iter().collect(),
+            _ => None,
+        };
+        let computed: Vec<Vec<LatticeCell>>;
+        let lists: Vec<&[LatticeCell]> = match held {
+            Some(l) => l,
+            None => {
+                computed = (segs.iter())
+                    .map(|s| lattice_cells(&s.segment, gate_m, GRID_CELL_M))
+                    .collect();
+                computed.iter().map(Vec::as_slice).collect()
+            }
+        };
+        let grid = match SegmentGrid::from_segments_on_lattice(segs, gate_m, GRID_CELL_M, &lists) {
+            Ok(grid) => grid,
+            Err(segs) => SegmentGrid::from_segments(segs, gate_m, GRID_CELL_M),
+        };
         WallModel {
-            grid: SegmentGrid::from_segments(segs, gate_m, 0.05)
-                .with_outlines(outlines)
-                .with_screens(screens),
+            grid: grid.with_outlines(outlines).with_screens(screens),
             owners,
         }
     }
@@ -408,10 +444,11 @@ pub fn locate_on_walls(
     register_points_to_lines(&pts, model.grid(), prior, params)
 }
 
-/// Removes the faces where two outlines touch (walls drawn as abutting
-/// rectangles): such a face is inside the masonry and can never be scanned, but
-/// would attract points near the joint and invent a constraint along the wall.
-fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
+/// The faces where two outlines touch (walls drawn as abutting rectangles),
+/// to be removed: such a face is inside the masonry and can never be
+/// scanned, but would attract points near the joint and invent a constraint
+/// along the wall.
+fn shared_faces(segs: &[ModelSegment]) -> Vec<bool> {
     const TOUCH_M: f64 = 0.002;
     let n = segs.len();
     let mut hidden = vec![false; n];
@@ -432,11 +469,97 @@ fn drop_shared_faces(segs: &mut Vec<ModelSegment>) {
             }
         }
     }
-    let mut k = 0;
-    segs.retain(|_| {
-        k += 1;
-        !hidden[k - 1]
-    });
+    hidden
+}
+
+/// The faces of outline `g` of owner `k` (degenerate ones left out), and
+/// the outline's points when it is closed (its faces' front side then
+/// follows from the winding and, per pose, from whether it encloses the
+/// lidar; the faces still need [`ModelSegment::in_outline`]).
+fn faces(g: &crate::plan::Geometry, k: usize) -> (Vec<ModelSegment>, Option<Vec<Point>>) {
+    match g {
+        crate::plan::Geometry::Circle { center, radius } => {
+            let pts: Vec<Point> = (0..=CIRCLE_SIDES)
+                .map(|i| {
+                    let a = i as f64 * std::f64::consts::TAU / CIRCLE_SIDES as f64;
+                    Point::new(center.x + radius * a.cos(), center.y + radius * a.sin())
+                })
+                .collect();
+            // Counter-clockwise: the outside is on the right.
+            let segs = (pts.windows(2))
+                .filter_map(|w| ModelSegment::new(Segment::new(w[0], w[1]), k, Some(false)))
+                .collect();
+            (segs, Some(pts))
+        }
+        crate::plan::Geometry::Polyline { points, closed } => {
+            // A closed outline is a solid seen from outside, or a room
+            // seen from inside. A thin open face is seen from both sides.
+            let outward_left = (*closed && points.len() > 2).then(|| signed_area(points) < 0.0);
+            let segs = (g.segments().into_iter())
+                .filter_map(|s| ModelSegment::new(s, k, outward_left))
+                .collect();
+            (segs, outward_left.map(|_| points.clone()))
+        }
+    }
+}
+
+/// Cell size of a model's lookup grid, metres.
+const GRID_CELL_M: f64 = 0.05;
+
+/// Each face's lookup-grid cells ([`lattice_cells`]) for every wall and
+/// fixed structure of a scene, computed once: a build sequence's stations
+/// build their models ([`WallModel::within_cached`]) from the scene of its
+/// last task, of which theirs are a part.
+#[derive(Clone, Debug, Default)]
+pub struct ModelCells {
+    gate: f64,
+    cell: f64,
+    /// By structure id: its outline and, per face, its cells.
+    walls: std::collections::HashMap<String, Structure>,
+    fixed: std::collections::HashMap<String, Structure>,
+}
+
+#[derive(Clone, Debug)]
+struct Structure {
+    geometry: crate::plan::Geometry,
+    faces: Vec<Vec<LatticeCell>>,
+}
+
+impl ModelCells {
+    /// The cells of every structure of `scene` for models of gate `gate_m`.
+    pub fn new(scene: &Scene, gate_m: f64) -> ModelCells {
+        let of = |g: &crate::plan::Geometry| Structure {
+            geometry: g.clone(),
+            faces: (faces(g, 0).0.iter())
+                .map(|s| lattice_cells(&s.segment, gate_m, GRID_CELL_M))
+                .collect(),
+        };
+        ModelCells {
+            gate: gate_m,
+            cell: GRID_CELL_M,
+            walls: (scene.walls.iter())
+                .map(|w| (w.id.clone(), of(&w.geometry)))
+                .collect(),
+            fixed: (scene.fixed.iter())
+                .map(|f| (f.id.clone(), of(&f.geometry)))
+                .collect(),
+        }
+    }
+
+    /// The faces' cells of `owner` drawn as `g`, when held (with the same
+    /// outline) for `gate_m`.
+    fn of(
+        &self,
+        owner: &ModelOwner,
+        g: &crate::plan::Geometry,
+        gate_m: f64,
+    ) -> Option<&Vec<Vec<LatticeCell>>> {
+        let held = match owner {
+            ModelOwner::Wall(_, id) => self.walls.get(id),
+            ModelOwner::Fixed(_, id) => self.fixed.get(id),
+        }?;
+        (self.gate == gate_m && held.geometry == *g).then_some(&held.faces)
+    }
 }
 
 /// Per face, the thin faces that screen it (see [`SegmentGrid::with_screens`]):
@@ -533,4 +656,302 @@ fn screens_face(
     let (u, v) = (along(&hidden.segment.a), along(&hidden.segment.b));
     let slack = g.abs() + touch;
     u.min(v) >= -slack && u.max(v) <= len + slack
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::localize::icp::{PointToLineParams, register_points_to_lines};
+    use crate::sequence::Project;
+    use rand::{Rng, SeedableRng};
+
+    fn same_segments(a: &WallModel, b: &WallModel) {
+        let (sa, sb) = (a.grid().segments(), b.grid().segments());
+        assert_eq!(sa.len(), sb.len());
+        for (x, y) in sa.iter().zip(sb) {
+            assert_eq!((x.segment.a, x.segment.b), (y.segment.a, y.segment.b));
+            assert_eq!(
+                (x.normal, x.owner, x.outward, x.outline),
+                (y.normal, y.owner, y.outward, y.outline)
+            );
+        }
+        assert_eq!(a.owners, b.owners);
+        assert_eq!(a.grid().outlines(), b.grid().outlines());
+        assert_eq!(a.grid().gate(), b.grid().gate());
+    }
+
+    fn structure(
+        id: &str,
+        geometry: crate::plan::Geometry,
+    ) -> (String, crate::plan::Source, crate::plan::Geometry) {
+        let source = crate::plan::Source {
+            layer: "W".into(),
+            handle: id.into(),
+        };
+        (id.into(), source, geometry)
+    }
+
+    fn polyline(pts: &[(f64, f64)], closed: bool) -> crate::plan::Geometry {
+        crate::plan::Geometry::Polyline {
+            points: pts.iter().map(|&(x, y)| Point::new(x, y)).collect(),
+            closed,
+        }
+    }
+
+    /// A drawn scene with every kind of face: a thin open wall, two solid
+    /// walls drawn as abutting rectangles (their shared face hidden), a
+    /// room seen from inside, a round wall, a wall crossing another, and a
+    /// fixed column and slab.
+    fn every_kind() -> Scene {
+        let circle = |x: f64, y: f64, r: f64| crate::plan::Geometry::Circle {
+            center: Point::new(x, y),
+            radius: r,
+        };
+        let walls = [
+            structure(
+                "thin",
+                polyline(&[(-3.0, -2.0), (2.0, -2.0), (2.5, -1.0)], false),
+            ),
+            structure(
+                "a",
+                polyline(&[(0.0, 0.0), (2.0, 0.0), (2.0, 0.2), (0.0, 0.2)], true),
+            ),
+            structure(
+                "b",
+                polyline(&[(2.0, 0.0), (4.0, 0.0), (4.0, 0.2), (2.0, 0.2)], true),
+            ),
+            structure(
+                "room",
+                polyline(&[(-6.0, -5.0), (6.0, -5.0), (6.0, 5.0), (-6.0, 5.0)], true),
+            ),
+            structure("round", circle(-2.0, 2.0, 0.6)),
+            structure(
+                "cross",
+                polyline(&[(1.0, -1.0), (1.0, 3.0), (1.1, 3.0), (1.1, -1.0)], true),
+            ),
+            structure("far", polyline(&[(-5.5, 4.0), (-4.0, 4.0)], false)),
+        ];
+        let fixed = [
+            structure("column", circle(3.0, 3.0, 0.25)),
+            structure(
+                "slab",
+                polyline(&[(-1.0, 3.5), (0.5, 3.5), (0.5, 3.8), (-1.0, 3.8)], true),
+            ),
+        ];
+        Scene {
+            task_index: walls.len(),
+            fixed: (fixed.into_iter())
+                .map(|(id, source, geometry)| crate::plan::Fixed {
+                    id,
+                    source,
+                    geometry,
+                })
+                .collect(),
+            reflectors: Vec::new(),
+            walls: (walls.into_iter())
+                .map(|(id, source, geometry)| crate::plan::Wall {
+                    id,
+                    source,
+                    geometry,
+                })
+                .collect(),
+        }
+    }
+
+    /// On a drawn scene of every kind of face, the model assembled from the
+    /// cells of the whole scene is the model `within` builds: for the whole
+    /// scene and for parts of it (a wall left out, a wall excluded, a wall
+    /// drawn elsewhere than the cells hold it, a region filter, with and
+    /// without the fixed structures), the same faces, the same nearest face
+    /// (index and distance to the bit) with and without the front-face
+    /// filter of a pose, the same screens, and the same registration.
+    #[test]
+    fn cached_cells_answer_as_within_on_every_kind_of_face() {
+        let full = every_kind();
+        let cells = ModelCells::new(&full, 0.3);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut region = crate::geom::Aabb::empty();
+        region.extend(&Point::new(-2.5, -2.5));
+        region.extend(&Point::new(1.5, 1.5));
+        let mut moved = full.clone();
+        if let crate::plan::Geometry::Polyline { points, .. } = &mut moved.walls[1].geometry {
+            points[1].x += 0.03;
+        }
+        // The cells are held for the drawn walls, not for one drawn elsewhere
+        // (that model computes its own).
+        for (w, m) in full.walls.iter().zip(&moved.walls) {
+            let owner = ModelOwner::Wall(0, w.id.clone());
+            assert!(cells.of(&owner, &w.geometry, 0.3).is_some());
+            assert!(cells.of(&owner, &w.geometry, 0.25).is_none());
+            assert_eq!(cells.of(&owner, &m.geometry, 0.3).is_some(), w.id != "a");
+        }
+        let mut partial = full.clone();
+        partial.walls.retain(|w| w.id != "b" && w.id != "far");
+        let cases: [(&Scene, bool, Vec<String>, Option<&crate::geom::Aabb>); 6] = [
+            (&full, true, vec![], None),
+            (&full, false, vec!["room".into()], None),
+            (&full, true, vec!["cross".into()], Some(&region)),
+            (&moved, true, vec![], None),
+            (&partial, false, vec![], Some(&region)),
+            (&partial, true, vec!["round".into(), "thin".into()], None),
+        ];
+        for (case, (scene, fixed, exclude, region)) in cases.iter().enumerate() {
+            let fresh = WallModel::within(scene, *fixed, exclude, 0.3, *region);
+            let cached = WallModel::within_cached(scene, *fixed, exclude, 0.3, *region, &cells);
+            same_segments(&fresh, &cached);
+            assert!(fresh.grid().segments().len() > 8, "case {case}");
+            let mut answered = 0;
+            for _ in 0..20 {
+                let sensor = Point::new(rng.random_range(-5.5..5.5), rng.random_range(-4.5..4.5));
+                let enclosing = fresh.grid().enclosing(&sensor);
+                assert_eq!(enclosing, cached.grid().enclosing(&sensor));
+                for _ in 0..300 {
+                    let p = Point::new(rng.random_range(-7.0..7.0), rng.random_range(-6.0..6.0));
+                    let bits = |x: Option<(usize, f64)>| x.map(|x| (x.0, x.1.to_bits()));
+                    let a = fresh.grid().nearest(&p);
+                    assert_eq!(
+                        bits(a),
+                        bits(cached.grid().nearest(&p)),
+                        "case {case} at {p}"
+                    );
+                    answered += usize::from(a.is_some());
+                    let facing = |s: &ModelSegment| {
+                        (s.front(&enclosing)).is_none_or(|n| n.dot(&(sensor - s.segment.a)) > 0.0)
+                    };
+                    let a = fresh.grid().nearest_where(&p, facing);
+                    let b = cached.grid().nearest_where(&p, facing);
+                    assert_eq!(bits(a), bits(b), "case {case} at {p}");
+                    if let Some((k, _)) = a {
+                        assert_eq!(
+                            fresh.grid().screened(k, &sensor, &p),
+                            cached.grid().screened(k, &sensor, &p)
+                        );
+                    }
+                }
+            }
+            // Not a test of empty space: many points fall within the gate.
+            assert!(answered > 300, "case {case}: {answered}");
+            let pts: Vec<Point> = (fresh.grid().segments().iter())
+                .flat_map(|s| {
+                    (0..5)
+                        .map(move |i| s.segment.a + (s.segment.b - s.segment.a) * (i as f64 / 5.0))
+                })
+                .collect();
+            let prior = crate::geom::pose(0.04, -0.02, 0.01);
+            let params = PointToLineParams::default();
+            let a = register_points_to_lines(&pts, fresh.grid(), &prior, &params);
+            let b = register_points_to_lines(&pts, cached.grid(), &prior, &params);
+            match (a, b) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a.pose, b.pose);
+                    assert_eq!(a.covariance, b.covariance);
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => panic!("case {case}: {a:?} against {b:?}"),
+            }
+        }
+    }
+
+    /// A model assembled from a sequence's cells is the model built afresh:
+    /// at random build steps, with random walls left out and random regions,
+    /// the same faces and owners, the same nearest face (index and distance,
+    /// to the bit) for random points, with and without a filter, the same
+    /// screens, and the same registration.
+    #[test]
+    fn cached_cells_give_the_model_built_afresh() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(61);
+        for name in ["demo-floor", "seed-site", "hidden-corner"] {
+            let path = format!("{}/tasks/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let project = Project::load(path).unwrap();
+            let n = project.tasks.len();
+            let cells = ModelCells::new(&project.scene_at(n), 0.3);
+            let ext = project.plan.extents;
+            let span = ext.size();
+            for round in 0..40 {
+                let mut scene = project.scene_at(rng.random_range(0..=n));
+                scene.walls.retain(|_| rng.random_bool(0.85));
+                if round % 10 == 9 && !scene.walls.is_empty() {
+                    // A wall not drawn as the sequence draws it: built afresh.
+                    if let crate::plan::Geometry::Polyline { points, .. } =
+                        &mut scene.walls[0].geometry
+                    {
+                        points[0].x += 0.01;
+                    }
+                }
+                let exclude: Vec<String> = (scene.walls.iter())
+                    .filter(|_| rng.random_bool(0.1))
+                    .map(|w| w.id.clone())
+                    .collect();
+                let region = (round % 3 != 0).then(|| {
+                    let c = Point::new(
+                        ext.min.x + rng.random_range(0.0..1.0) * span.x,
+                        ext.min.y + rng.random_range(0.0..1.0) * span.y,
+                    );
+                    let r = rng.random_range(0.5..1.0) * span.x.max(span.y);
+                    let mut b = crate::geom::Aabb::empty();
+                    b.extend(&Point::new(c.x - r, c.y - r));
+                    b.extend(&Point::new(c.x + r, c.y + r));
+                    b
+                });
+                let fixed = round % 2 == 0;
+                let fresh = WallModel::within(&scene, fixed, &exclude, 0.3, region.as_ref());
+                let cached =
+                    WallModel::within_cached(&scene, fixed, &exclude, 0.3, region.as_ref(), &cells);
+                same_segments(&fresh, &cached);
+                let sensor = Point::new(ext.min.x + 0.5 * span.x, ext.min.y + 0.5 * span.y);
+                // The grid on the lattice finds the nearest face a grid of
+                // the faces' own bounds finds.
+                let own =
+                    SegmentGrid::from_segments(fresh.grid().segments().to_vec(), 0.3, GRID_CELL_M);
+                for _ in 0..3000 {
+                    let p = Point::new(
+                        ext.min.x - 1.0 + rng.random_range(0.0..1.0) * (span.x + 2.0),
+                        ext.min.y - 1.0 + rng.random_range(0.0..1.0) * (span.y + 2.0),
+                    );
+                    let (a, b) = (fresh.grid().nearest(&p), cached.grid().nearest(&p));
+                    assert_eq!(
+                        a.map(|x| (x.0, x.1.to_bits())),
+                        b.map(|x| (x.0, x.1.to_bits()))
+                    );
+                    let c = own.nearest(&p);
+                    assert_eq!(
+                        a.map(|x| (x.0, x.1.to_bits())),
+                        c.map(|x| (x.0, x.1.to_bits()))
+                    );
+                    let walls = |s: &ModelSegment| s.owner.is_multiple_of(2);
+                    let (a, b) = (
+                        fresh.grid().nearest_where(&p, walls),
+                        cached.grid().nearest_where(&p, walls),
+                    );
+                    assert_eq!(
+                        a.map(|x| (x.0, x.1.to_bits())),
+                        b.map(|x| (x.0, x.1.to_bits()))
+                    );
+                    if let Some((k, _)) = a {
+                        assert_eq!(
+                            fresh.grid().screened(k, &sensor, &p),
+                            cached.grid().screened(k, &sensor, &p)
+                        );
+                    }
+                }
+                // A registration from 5 cm and 1° off, on points of the model's faces.
+                let pts: Vec<Point> = (fresh.grid().segments().iter())
+                    .take(200)
+                    .map(|s| nalgebra::center(&s.segment.a, &s.segment.b))
+                    .collect();
+                let prior = crate::geom::pose(0.05, -0.03, 0.017);
+                let params = PointToLineParams::default();
+                let a = register_points_to_lines(&pts, fresh.grid(), &prior, &params);
+                let b = register_points_to_lines(&pts, cached.grid(), &prior, &params);
+                match (a, b) {
+                    (Ok(a), Ok(b)) => {
+                        assert_eq!(a.pose, b.pose);
+                        assert_eq!(a.covariance, b.covariance);
+                    }
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    (a, b) => panic!("{a:?} against {b:?}"),
+                }
+            }
+        }
+    }
 }
