@@ -53,15 +53,27 @@ pub(crate) fn block(mean: &DVector<f64>, cov: &DMatrix<f64>, i: usize) -> Offset
 }
 
 /// The walls measured so far (see the module's text).
+///
+/// The dense mean and covariance are held at a capacity of
+/// [`MAX_CORRELATED_WALLS`] and some slack, the correlated walls in the
+/// first slots and zeros beyond them: a station's new walls take the next
+/// slots and a detached wall's slot takes the last one's, so an update
+/// neither reallocates nor moves the matrices.
 #[derive(Clone, Debug, Default)]
 pub struct WallMap {
     /// The walls whose correlations are carried, by slot.
     ids: Vec<String>,
     slot: BTreeMap<String, usize>,
+    /// The slots' stacked offsets, 4 · capacity rows (zero past the walls).
     mean: DVector<f64>,
+    /// Their covariance, 4 · capacity square (zero past the walls).
     cov: DMatrix<f64>,
     /// When each slot was last measured (update count).
     seen: Vec<u64>,
+    /// When each slot's wall became correlated (a count): of the walls
+    /// measured longest ago, the first correlated is detached first.
+    joined: Vec<u64>,
+    joins: u64,
     clock: u64,
     /// Walls measured but no longer correlated with the rest.
     detached: BTreeMap<String, OffsetBelief>,
@@ -69,6 +81,10 @@ pub struct WallMap {
     /// same walls scan after scan.
     cache: InformationCache,
 }
+
+/// Slots held beyond [`MAX_CORRELATED_WALLS`]: a station's new walls
+/// before the oldest are detached (more grow the matrices).
+const SLACK_WALLS: usize = 16;
 
 /// The joint information of one set of walls: their ids, mean and Σ⁻¹.
 type Information = (Vec<String>, DVector<f64>, Arc<DMatrix<f64>>);
@@ -145,18 +161,25 @@ impl WallMap {
 
     /// Takes in a station's posterior over the walls it measured. Walls
     /// correlated before entered the station with their joint belief
-    /// here; the others with a belief independent of every wall.
+    /// here; the others with a belief independent of every wall. A
+    /// posterior whose mean or covariance does not match its walls is
+    /// ignored.
     pub fn update(&mut self, post: &JointBelief) {
+        let np = 4 * post.ids.len();
+        if post.mean.len() != np || post.cov.shape() != (np, np) {
+            return;
+        }
         self.clock += 1;
         self.cache = InformationCache::default();
         // (index in `post`, slot) of the walls the map correlates already.
         let old: Vec<(usize, usize)> = (post.ids.iter().enumerate())
             .filter_map(|(i, id)| self.slot.get(id).map(|&s| (i, s)))
             .collect();
-        let in_post: Vec<usize> = old.iter().map(|&(_, s)| s).collect();
-        let rest: Vec<usize> = (0..self.ids.len())
-            .filter(|s| !in_post.contains(s))
-            .collect();
+        let mut in_post = vec![false; self.ids.len()];
+        for &(_, s) in &old {
+            in_post[s] = true;
+        }
+        let rest: Vec<usize> = (0..self.ids.len()).filter(|&s| !in_post[s]).collect();
         let conditioned = self.condition(post, &old, &rest);
         for id in &post.ids {
             if !self.slot.contains_key(id) {
@@ -165,20 +188,26 @@ impl WallMap {
             }
         }
         let rp = stacked(&(post.ids.iter().map(|id| self.slot[id]).collect::<Vec<_>>()));
-        for (a, &ra) in rp.iter().enumerate() {
-            self.mean[ra] = post.mean[a];
-            for (b, &rb) in rp.iter().enumerate() {
+        for (b, &rb) in rp.iter().enumerate() {
+            for (a, &ra) in rp.iter().enumerate() {
                 self.cov[(ra, rb)] = post.cov[(a, b)];
             }
+        }
+        for (a, &ra) in rp.iter().enumerate() {
+            self.mean[ra] = post.mean[a];
         }
         if let Some(c) = conditioned {
             let rw = stacked(&rest);
             for (i, &r) in rw.iter().enumerate() {
                 self.mean[r] += c.d_mean[i];
-                for (j, &k) in rw.iter().enumerate() {
+            }
+            for (j, &k) in rw.iter().enumerate() {
+                for (i, &r) in rw.iter().enumerate() {
                     self.cov[(r, k)] -= c.d_cov[(i, j)];
                 }
-                for (j, &k) in rp.iter().enumerate() {
+            }
+            for (j, &k) in rp.iter().enumerate() {
+                for (i, &r) in rw.iter().enumerate() {
                     self.cov[(r, k)] = c.cross[(i, j)];
                     self.cov[(k, r)] = c.cross[(i, j)];
                 }
@@ -188,7 +217,15 @@ impl WallMap {
             let s = self.slot[id];
             self.seen[s] = self.clock;
         }
-        self.cov = 0.5 * (&self.cov + self.cov.transpose());
+        // Symmetric again (rounding), in place over the walls' block.
+        let n = 4 * self.ids.len();
+        for j in 0..n {
+            for i in j + 1..n {
+                let v = 0.5 * (self.cov[(i, j)] + self.cov[(j, i)]);
+                self.cov[(i, j)] = v;
+                self.cov[(j, i)] = v;
+            }
+        }
         while self.ids.len() > MAX_CORRELATED_WALLS {
             self.detach_oldest();
         }
@@ -209,14 +246,23 @@ impl WallMap {
         let rv = stacked(&old.iter().map(|&(_, s)| s).collect::<Vec<_>>());
         let rp = stacked(&old.iter().map(|&(i, _)| i).collect::<Vec<_>>());
         let rw = stacked(rest);
-        let s_vv = self.cov.select_rows(rv.iter()).select_columns(rv.iter());
-        let s_wv = self.cov.select_rows(rw.iter()).select_columns(rv.iter());
-        let a = &s_wv * s_vv.clone().try_inverse()?;
-        let d_mean = &a * (post.mean.select_rows(rp.iter()) - self.mean.select_rows(rv.iter()));
-        let post_vv = post.cov.select_rows(rp.iter()).select_columns(rp.iter());
-        let d_cov = &a * (s_vv - post_vv) * a.transpose();
+        let s_vv = DMatrix::from_fn(rv.len(), rv.len(), |i, j| self.cov[(rv[i], rv[j])]);
+        let s_vw = DMatrix::from_fn(rv.len(), rw.len(), |i, j| self.cov[(rv[i], rw[j])]);
+        // Aᵀ = Σ_VV⁻¹ Σ_VW, by Cholesky (Σ_VV is a covariance), by LU when
+        // rounding left it not quite positive definite.
+        let at = match s_vv.clone().cholesky() {
+            Some(c) => c.solve(&s_vw),
+            None => s_vv.clone().lu().solve(&s_vw)?,
+        };
+        let diff = DVector::from_fn(rv.len(), |i, _| post.mean[rp[i]] - self.mean[rv[i]]);
+        let d_mean = at.tr_mul(&diff);
+        let m = DMatrix::from_fn(rv.len(), rv.len(), |i, j| {
+            s_vv[(i, j)] - post.cov[(rp[i], rp[j])]
+        });
+        let d_cov = at.tr_mul(&(m * &at));
         // The rest reach the posterior's new walls only through the old ones.
-        let cross = &a * post.cov.select_rows(rp.iter());
+        let post_v = DMatrix::from_fn(rp.len(), post.cov.ncols(), |i, j| post.cov[(rp[i], j)]);
+        let cross = at.tr_mul(&post_v);
         Some(Conditioned {
             d_mean,
             d_cov,
@@ -224,41 +270,56 @@ impl WallMap {
         })
     }
 
-    /// A new slot for `id`, uncorrelated with every other.
+    /// A new slot for `id`, uncorrelated with every other (its rows are
+    /// zero already).
     fn grow(&mut self, id: &str) {
-        let n = 4 * self.ids.len();
-        self.slot.insert(id.to_string(), self.ids.len());
+        let n = self.ids.len();
+        if 4 * (n + 1) > self.mean.len() {
+            let cap = 4 * (MAX_CORRELATED_WALLS + SLACK_WALLS).max(2 * n);
+            let mut cov = DMatrix::zeros(cap, cap);
+            cov.view_mut((0, 0), (4 * n, 4 * n))
+                .copy_from(&self.cov.view((0, 0), (4 * n, 4 * n)));
+            let mut mean = DVector::zeros(cap);
+            mean.rows_mut(0, 4 * n).copy_from(&self.mean.rows(0, 4 * n));
+            (self.cov, self.mean) = (cov, mean);
+        }
+        self.slot.insert(id.to_string(), n);
         self.ids.push(id.to_string());
         self.seen.push(self.clock);
-        self.mean = self.mean.clone().insert_rows(n, 4, 0.0);
-        self.cov = self
-            .cov
-            .clone()
-            .insert_rows(n, 4, 0.0)
-            .insert_columns(n, 4, 0.0);
+        self.joined.push(self.joins);
+        self.joins += 1;
     }
 
     /// The wall measured longest ago keeps its own belief and loses its
-    /// correlations.
+    /// correlations; the last slot's wall takes its slot.
     fn detach_oldest(&mut self) {
-        let Some(s) = (0..self.ids.len()).min_by_key(|&s| (self.seen[s], s)) else {
+        let Some(s) = (0..self.ids.len()).min_by_key(|&s| (self.seen[s], self.joined[s])) else {
             return;
         };
         let id = self.ids[s].clone();
-        if let Some(b) = self.belief(&id) {
-            self.detached.insert(id, b);
+        self.detached
+            .insert(id.clone(), block(&self.mean, &self.cov, s));
+        self.slot.remove(&id);
+        let last = self.ids.len() - 1;
+        if s != last {
+            for r in 0..4 {
+                self.cov.swap_rows(4 * s + r, 4 * last + r);
+                self.cov.swap_columns(4 * s + r, 4 * last + r);
+                self.mean.swap_rows(4 * s + r, 4 * last + r);
+            }
+            self.ids.swap(s, last);
+            self.seen.swap(s, last);
+            self.joined.swap(s, last);
+            self.slot.insert(self.ids[s].clone(), s);
         }
-        self.ids.remove(s);
-        self.seen.remove(s);
-        self.mean = self.mean.clone().remove_rows(4 * s, 4);
-        self.cov = self
-            .cov
-            .clone()
-            .remove_rows(4 * s, 4)
-            .remove_columns(4 * s, 4);
-        self.slot = (self.ids.iter().enumerate())
-            .map(|(i, id)| (id.clone(), i))
-            .collect();
+        // Zero past the walls, as a new slot expects.
+        let n = 4 * self.ids.len();
+        self.cov.view_mut((4 * last, 0), (4, n)).fill(0.0);
+        self.cov.view_mut((0, 4 * last), (n, 4)).fill(0.0);
+        self.mean.rows_mut(4 * last, 4).fill(0.0);
+        self.ids.pop();
+        self.seen.pop();
+        self.joined.pop();
     }
 }
 
@@ -279,6 +340,168 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The map as first written (dense matrices grown and shrunk per
+    /// station, Σ_VV inverted by LU): the reference the map must agree with.
+    mod reference {
+        use super::super::{JointBelief, MAX_CORRELATED_WALLS, OffsetBelief, block, stacked};
+        use nalgebra::{DMatrix, DVector};
+        use std::collections::BTreeMap;
+
+        #[derive(Default)]
+        pub struct Reference {
+            pub ids: Vec<String>,
+            slot: BTreeMap<String, usize>,
+            mean: DVector<f64>,
+            cov: DMatrix<f64>,
+            seen: Vec<u64>,
+            clock: u64,
+            detached: BTreeMap<String, OffsetBelief>,
+        }
+
+        impl Reference {
+            pub fn belief(&self, id: &str) -> Option<OffsetBelief> {
+                match self.slot.get(id) {
+                    Some(&s) => Some(block(&self.mean, &self.cov, s)),
+                    None => self.detached.get(id).cloned(),
+                }
+            }
+
+            pub fn is_correlated(&self, id: &str) -> bool {
+                self.slot.contains_key(id)
+            }
+
+            /// Mean and covariance over the correlated walls `ids`.
+            pub fn joint(&self, ids: &[&str]) -> (DVector<f64>, DMatrix<f64>) {
+                let slots: Vec<usize> = ids.iter().map(|id| self.slot[*id]).collect();
+                let rows = stacked(&slots);
+                (
+                    self.mean.select_rows(rows.iter()),
+                    self.cov
+                        .select_rows(rows.iter())
+                        .select_columns(rows.iter()),
+                )
+            }
+
+            /// Takes in a station's posterior over the walls it measured. Walls
+            /// correlated before entered the station with their joint belief
+            /// here; the others with a belief independent of every wall.
+            pub fn update(&mut self, post: &JointBelief) {
+                self.clock += 1;
+                // (index in `post`, slot) of the walls the map correlates already.
+                let old: Vec<(usize, usize)> = (post.ids.iter().enumerate())
+                    .filter_map(|(i, id)| self.slot.get(id).map(|&s| (i, s)))
+                    .collect();
+                let in_post: Vec<usize> = old.iter().map(|&(_, s)| s).collect();
+                let rest: Vec<usize> = (0..self.ids.len())
+                    .filter(|s| !in_post.contains(s))
+                    .collect();
+                let conditioned = self.condition(post, &old, &rest);
+                for id in &post.ids {
+                    if !self.slot.contains_key(id) {
+                        self.detached.remove(id);
+                        self.grow(id);
+                    }
+                }
+                let rp = stacked(&(post.ids.iter().map(|id| self.slot[id]).collect::<Vec<_>>()));
+                for (a, &ra) in rp.iter().enumerate() {
+                    self.mean[ra] = post.mean[a];
+                    for (b, &rb) in rp.iter().enumerate() {
+                        self.cov[(ra, rb)] = post.cov[(a, b)];
+                    }
+                }
+                if let Some(c) = conditioned {
+                    let rw = stacked(&rest);
+                    for (i, &r) in rw.iter().enumerate() {
+                        self.mean[r] += c.d_mean[i];
+                        for (j, &k) in rw.iter().enumerate() {
+                            self.cov[(r, k)] -= c.d_cov[(i, j)];
+                        }
+                        for (j, &k) in rp.iter().enumerate() {
+                            self.cov[(r, k)] = c.cross[(i, j)];
+                            self.cov[(k, r)] = c.cross[(i, j)];
+                        }
+                    }
+                }
+                for id in &post.ids {
+                    let s = self.slot[id];
+                    self.seen[s] = self.clock;
+                }
+                self.cov = 0.5 * (&self.cov + self.cov.transpose());
+                while self.ids.len() > MAX_CORRELATED_WALLS {
+                    self.detach_oldest();
+                }
+            }
+
+            /// What conditioning on `post` does to the correlated walls `rest` not
+            /// in it; `old` pairs each of `post`'s walls in the map (its index in
+            /// `post`, its slot). `None` when nothing changes.
+            fn condition(
+                &self,
+                post: &JointBelief,
+                old: &[(usize, usize)],
+                rest: &[usize],
+            ) -> Option<super::Conditioned> {
+                if old.is_empty() || rest.is_empty() {
+                    return None;
+                }
+                let rv = stacked(&old.iter().map(|&(_, s)| s).collect::<Vec<_>>());
+                let rp = stacked(&old.iter().map(|&(i, _)| i).collect::<Vec<_>>());
+                let rw = stacked(rest);
+                let s_vv = self.cov.select_rows(rv.iter()).select_columns(rv.iter());
+                let s_wv = self.cov.select_rows(rw.iter()).select_columns(rv.iter());
+                let a = &s_wv * s_vv.clone().try_inverse()?;
+                let d_mean =
+                    &a * (post.mean.select_rows(rp.iter()) - self.mean.select_rows(rv.iter()));
+                let post_vv = post.cov.select_rows(rp.iter()).select_columns(rp.iter());
+                let d_cov = &a * (s_vv - post_vv) * a.transpose();
+                // The rest reach the posterior's new walls only through the old ones.
+                let cross = &a * post.cov.select_rows(rp.iter());
+                Some(super::Conditioned {
+                    d_mean,
+                    d_cov,
+                    cross,
+                })
+            }
+
+            /// A new slot for `id`, uncorrelated with every other.
+            fn grow(&mut self, id: &str) {
+                let n = 4 * self.ids.len();
+                self.slot.insert(id.to_string(), self.ids.len());
+                self.ids.push(id.to_string());
+                self.seen.push(self.clock);
+                self.mean = self.mean.clone().insert_rows(n, 4, 0.0);
+                self.cov = self
+                    .cov
+                    .clone()
+                    .insert_rows(n, 4, 0.0)
+                    .insert_columns(n, 4, 0.0);
+            }
+
+            /// The wall measured longest ago keeps its own belief and loses its
+            /// correlations.
+            fn detach_oldest(&mut self) {
+                let Some(s) = (0..self.ids.len()).min_by_key(|&s| (self.seen[s], s)) else {
+                    return;
+                };
+                let id = self.ids[s].clone();
+                if let Some(b) = self.belief(&id) {
+                    self.detached.insert(id, b);
+                }
+                self.ids.remove(s);
+                self.seen.remove(s);
+                self.mean = self.mean.clone().remove_rows(4 * s, 4);
+                self.cov = self
+                    .cov
+                    .clone()
+                    .remove_rows(4 * s, 4)
+                    .remove_columns(4 * s, 4);
+                self.slot = (self.ids.iter().enumerate())
+                    .map(|(i, id)| (id.clone(), i))
+                    .collect();
+            }
+        }
+    }
 
     /// A linear station: measures `seen` walls' offsets through `h` (rows ×
     /// 4·|seen|) with noise σ. Its posterior over `seen` from the map's
@@ -399,5 +622,118 @@ mod tests {
             assert_eq!(map.belief(&id).unwrap().mean[0], i as f64 * 1e-4);
         }
         assert!(map.is_correlated(&format!("w{}", MAX_CORRELATED_WALLS + 2)));
+    }
+
+    /// `a` agrees with the reference's `b` to 1e-9 of the scale: of the
+    /// mean or its σ, of the σ's product for a covariance.
+    fn agree(what: &str, a: (&DVector<f64>, &DMatrix<f64>), b: (&DVector<f64>, &DMatrix<f64>)) {
+        let n = b.0.len();
+        assert_eq!((a.0.len(), a.1.shape()), (n, (n, n)), "{what}");
+        for r in 0..n {
+            let sd = b.1[(r, r)].sqrt();
+            let tol = 1e-9 * b.0[r].abs().max(sd);
+            assert!(
+                (a.0[r] - b.0[r]).abs() <= tol,
+                "{what}: mean {r}: {} vs {}",
+                a.0[r],
+                b.0[r]
+            );
+            for c in 0..n {
+                let tol = 1e-9 * (sd * b.1[(c, c)].sqrt());
+                let (x, y) = (a.1[(r, c)], b.1[(r, c)]);
+                assert!((x - y).abs() <= tol, "{what}: cov {r},{c}: {x} vs {y}");
+            }
+        }
+    }
+
+    /// A long drive (fixed seed) through the map and through the reference:
+    /// stations that see a few walls near the robot, old and new, the robot
+    /// going round a site of more walls than are correlated (so walls are
+    /// detached, and seen again later) and sometimes back. After every
+    /// station the two agree to 1e-9: which walls are correlated, every
+    /// wall's belief, and the joint belief over the correlated walls.
+    #[test]
+    fn the_map_updates_as_the_reference_does() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let prior = OffsetBelief::tolerance(0.01, 0.002);
+        let walls: Vec<String> = (0..160).map(|i| format!("w{i}")).collect();
+        let (mut map, mut reference) = (WallMap::new(), reference::Reference::default());
+        let (mut at, mut reseen, mut most) = (0usize, 0, 0);
+        for step in 0..600 {
+            at = if step % 97 == 60 {
+                (at + walls.len() - 70) % walls.len()
+            } else {
+                (at + rng.random_range(0..4)) % walls.len()
+            };
+            let mut seen: Vec<&str> = Vec::new();
+            for _ in 0..rng.random_range(1..=10) {
+                let w = walls[(at + rng.random_range(0..12)) % walls.len()].as_str();
+                if !seen.contains(&w) {
+                    seen.push(w);
+                }
+            }
+            reseen += (seen.iter())
+                .filter(|w| map.belief(w).is_some() && !map.is_correlated(w))
+                .count();
+            let m = 4 * seen.len() + 2;
+            let h = DMatrix::from_fn(m, 4 * seen.len(), |_, _| rng.random_range(-1.0..1.0));
+            let z = DVector::from_fn(m, |_, _| rng.random_range(-0.01..0.01));
+            let post = station(&map, &seen, &prior, &h, &z, 0.003);
+            map.update(&post);
+            reference.update(&post);
+            most = most.max(reference.ids.len());
+            for w in &walls {
+                assert_eq!(
+                    map.is_correlated(w),
+                    reference.is_correlated(w),
+                    "{step}: {w}"
+                );
+                match (map.belief(w), reference.belief(w)) {
+                    (Some(a), Some(b)) => {
+                        let dense = |o: &OffsetBelief| {
+                            (
+                                DVector::from_column_slice(o.mean().as_slice()),
+                                DMatrix::from_column_slice(4, 4, o.cov().as_slice()),
+                            )
+                        };
+                        let (a, b) = (dense(&a), dense(&b));
+                        agree(&format!("{step}: {w}"), (&a.0, &a.1), (&b.0, &b.1));
+                    }
+                    (None, None) => {}
+                    (a, b) => panic!("{step}: {w}: {a:?} against {b:?}"),
+                }
+            }
+            let ids: Vec<&str> = reference.ids.iter().map(String::as_str).collect();
+            let (b_mean, b_cov) = reference.joint(&ids);
+            let a = map.joint(&ids).unwrap();
+            agree(
+                &format!("{step}: joint"),
+                (&a.mean, &a.cov),
+                (&b_mean, &b_cov),
+            );
+        }
+        assert_eq!(most, MAX_CORRELATED_WALLS);
+        assert!(reseen > 20, "walls detached and seen again: {reseen}");
+    }
+
+    /// A posterior whose mean or covariance does not match its walls is
+    /// left out, not a panic.
+    #[test]
+    fn a_posterior_of_the_wrong_shape_is_ignored() {
+        let mut map = WallMap::new();
+        for (mean, cov) in [(3, 4), (4, 3), (8, 8)] {
+            map.update(&JointBelief {
+                ids: vec!["w".into()],
+                mean: DVector::zeros(mean),
+                cov: DMatrix::identity(cov, cov),
+            });
+        }
+        assert!(map.is_empty());
+        map.update(&JointBelief {
+            ids: vec!["w".into()],
+            mean: DVector::zeros(4),
+            cov: DMatrix::identity(4, 4),
+        });
+        assert!(map.is_correlated("w"));
     }
 }
