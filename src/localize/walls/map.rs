@@ -152,7 +152,13 @@ impl WallMap {
             return Some((c.1.clone(), Arc::clone(&c.2)));
         }
         let j = self.joint(ids)?;
-        let info = Arc::new(j.cov.try_inverse()?);
+        // By Cholesky (a covariance), by LU when rounding left it not quite
+        // positive definite.
+        let info = match j.cov.clone().cholesky() {
+            Some(c) => c.inverse(),
+            None => j.cov.clone().try_inverse()?,
+        };
+        let info = Arc::new(info);
         if let Ok(mut c) = self.cache.0.lock() {
             *c = Some((j.ids, j.mean.clone(), Arc::clone(&info)));
         }
@@ -206,9 +212,15 @@ impl WallMap {
                     self.cov[(r, k)] -= c.d_cov[(i, j)];
                 }
             }
+            // Each loop down the columns it writes (the matrix is larger
+            // than the cache).
             for (j, &k) in rp.iter().enumerate() {
                 for (i, &r) in rw.iter().enumerate() {
                     self.cov[(r, k)] = c.cross[(i, j)];
+                }
+            }
+            for (i, &r) in rw.iter().enumerate() {
+                for (j, &k) in rp.iter().enumerate() {
                     self.cov[(k, r)] = c.cross[(i, j)];
                 }
             }
@@ -217,15 +229,7 @@ impl WallMap {
             let s = self.slot[id];
             self.seen[s] = self.clock;
         }
-        // Symmetric again (rounding), in place over the walls' block.
-        let n = 4 * self.ids.len();
-        for j in 0..n {
-            for i in j + 1..n {
-                let v = 0.5 * (self.cov[(i, j)] + self.cov[(j, i)]);
-                self.cov[(i, j)] = v;
-                self.cov[(j, i)] = v;
-            }
-        }
+        symmetrize(&mut self.cov, 4 * self.ids.len());
         while self.ids.len() > MAX_CORRELATED_WALLS {
             self.detach_oldest();
         }
@@ -328,6 +332,24 @@ struct Conditioned {
     d_mean: DVector<f64>,
     d_cov: DMatrix<f64>,
     cross: DMatrix<f64>,
+}
+
+/// Makes the leading `n` × `n` block of `m` symmetric again (rounding):
+/// each pair of entries becomes their mean, as ½ (M + Mᵀ) does. Tile by
+/// tile, so that the transposed reads stay in the cache.
+fn symmetrize(m: &mut DMatrix<f64>, n: usize) {
+    const TILE: usize = 16;
+    for bj in (0..n).step_by(TILE) {
+        for bi in (bj..n).step_by(TILE) {
+            for j in bj..(bj + TILE).min(n) {
+                for i in bi.max(j + 1)..(bi + TILE).min(n) {
+                    let v = 0.5 * (m[(i, j)] + m[(j, i)]);
+                    m[(i, j)] = v;
+                    m[(j, i)] = v;
+                }
+            }
+        }
+    }
 }
 
 /// The rows of the stacked offsets of `slots`.
@@ -711,6 +733,21 @@ mod tests {
                 (&a.mean, &a.cov),
                 (&b_mean, &b_cov),
             );
+            // The information over the station's walls still correlated.
+            let ids: Vec<&str> = seen
+                .iter()
+                .copied()
+                .filter(|w| map.is_correlated(w))
+                .collect();
+            let j = map.joint(&ids).unwrap();
+            let (mean, info) = map.joint_information(&ids).unwrap();
+            assert_eq!(mean, j.mean);
+            let eye = &*info * &j.cov;
+            let n = eye.nrows();
+            assert!(
+                (eye - DMatrix::identity(n, n)).amax() < 1e-9,
+                "{step}: information"
+            );
         }
         assert_eq!(most, MAX_CORRELATED_WALLS);
         assert!(reseen > 20, "walls detached and seen again: {reseen}");
@@ -735,5 +772,29 @@ mod tests {
             cov: DMatrix::identity(4, 4),
         });
         assert!(map.is_correlated("w"));
+    }
+
+    /// The tiled symmetrization is ½ (M + Mᵀ) on the leading block, to the
+    /// bit, and leaves the rest alone.
+    #[test]
+    fn symmetrize_is_the_mean_with_the_transpose() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for n in [0, 1, 15, 16, 17, 37, 48] {
+            let m = DMatrix::from_fn(50, 50, |_, _| rng.random_range(-1.0..1.0));
+            let mut t = m.clone();
+            symmetrize(&mut t, n);
+            let b = m.view((0, 0), (n, n));
+            let want = 0.5 * (b + b.transpose());
+            for c in 0..50 {
+                for r in 0..50 {
+                    let w = if r < n && c < n {
+                        want[(r, c)]
+                    } else {
+                        m[(r, c)]
+                    };
+                    assert_eq!(t[(r, c)].to_bits(), w.to_bits(), "{n}: {r},{c}");
+                }
+            }
+        }
     }
 }
