@@ -306,10 +306,26 @@ impl WallMap {
         self.slot.remove(&id);
         let last = self.ids.len() - 1;
         if s != last {
-            for r in 0..4 {
-                self.cov.swap_rows(4 * s + r, 4 * last + r);
-                self.cov.swap_columns(4 * s + r, 4 * last + r);
-                self.mean.swap_rows(4 * s + r, 4 * last + r);
+            // The last slot's rows and columns into slot s: its columns
+            // down the walls left, its diagonal block, then its rows from
+            // those columns (the matrix is symmetric, exactly); a swap of
+            // whole rows would stride through the matrix's capacity.
+            let (a, b) = (4 * s, 4 * last);
+            for k in 0..4 {
+                for r in 0..b {
+                    self.cov[(r, a + k)] = self.cov[(r, b + k)];
+                }
+            }
+            for k in 0..4 {
+                for l in 0..4 {
+                    self.cov[(a + l, a + k)] = self.cov[(b + l, b + k)];
+                }
+                self.mean[a + k] = self.mean[b + k];
+            }
+            for c in 0..b {
+                for k in 0..4 {
+                    self.cov[(a + k, c)] = self.cov[(c, a + k)];
+                }
             }
             self.ids.swap(s, last);
             self.seen.swap(s, last);
