@@ -838,17 +838,23 @@ mod tests {
                 })
                 .collect();
             let prior = crate::geom::pose(0.04, -0.02, 0.01);
-            let params = PointToLineParams::default();
-            let a = register_points_to_lines(&pts, fresh.grid(), &prior, &params);
-            let b = register_points_to_lines(&pts, cached.grid(), &prior, &params);
-            match (a, b) {
-                (Ok(a), Ok(b)) => {
-                    assert_eq!(a.pose, b.pose);
-                    assert_eq!(a.covariance, b.covariance);
-                }
-                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
-                (a, b) => panic!("case {case}: {a:?} against {b:?}"),
+            registers_alike(&fresh, &cached, &pts, &prior);
+        }
+    }
+
+    /// Registering `pts` from `prior` on both models gives the same answer,
+    /// to the bit.
+    fn registers_alike(fresh: &WallModel, cached: &WallModel, pts: &[Point], prior: &Pose) {
+        let params = PointToLineParams::default();
+        let a = register_points_to_lines(pts, fresh.grid(), prior, &params);
+        let b = register_points_to_lines(pts, cached.grid(), prior, &params);
+        match (a, b) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a.pose, b.pose);
+                assert_eq!(a.covariance, b.covariance);
             }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("{a:?} against {b:?}"),
         }
     }
 
@@ -940,17 +946,7 @@ mod tests {
                     .map(|s| nalgebra::center(&s.segment.a, &s.segment.b))
                     .collect();
                 let prior = crate::geom::pose(0.05, -0.03, 0.017);
-                let params = PointToLineParams::default();
-                let a = register_points_to_lines(&pts, fresh.grid(), &prior, &params);
-                let b = register_points_to_lines(&pts, cached.grid(), &prior, &params);
-                match (a, b) {
-                    (Ok(a), Ok(b)) => {
-                        assert_eq!(a.pose, b.pose);
-                        assert_eq!(a.covariance, b.covariance);
-                    }
-                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
-                    (a, b) => panic!("{a:?} against {b:?}"),
-                }
+                registers_alike(&fresh, &cached, &pts, &prior);
             }
         }
     }
