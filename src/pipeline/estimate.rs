@@ -376,12 +376,15 @@ impl SceneRef<'_> {
         };
         // The walls left out still stand: their joints with the walls in the
         // fit bare end faces as any other.
-        let aside: Vec<Segment> = (self.drawing.walls.iter())
-            .filter(|w| {
-                self.off_plan.contains(&w.id) || walls_left_out.iter().any(|e| e.id == w.id)
-            })
-            .flat_map(|w| w.geometry.segments())
-            .collect();
+        let left_out =
+            |id: &String| self.off_plan.contains(id) || walls_left_out.iter().any(|e| &e.id == id);
+        let aside: Vec<Segment> = match params.references {
+            Some(_) => (self.drawing.walls.iter())
+                .filter(|w| left_out(&w.id))
+                .flat_map(|w| w.geometry.segments())
+                .collect(),
+            None => Vec::new(),
+        };
         let joint_fit = |start: &Pose, free: &[String]| match (&params.references, &fit_model) {
             (Some(sigmas), Some(m)) => fit_jointly(
                 m,
