@@ -609,7 +609,9 @@ fn fixed3(m: &DMatrix<f64>) -> Matrix3<f64> {
 /// measured; other walls enter with the tolerance prior `sigmas`. `None` when
 /// fewer than 6 points match. The walls `free` are left out of the pose:
 /// their layout prior is dropped, so they measure nothing of it (their
-/// offsets are still measured).
+/// offsets are still measured). `aside` are the faces of structures that
+/// stand but are not in `model` (walls left out): points near their joints
+/// with the model's faces are left out as near any joint.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_jointly(
     model: &WallModel,
