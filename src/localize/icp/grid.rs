@@ -235,7 +235,7 @@ impl SegmentGrid {
     }
 
     /// [`from_segments`](Self::from_segments) with each segment's cells given:
-    /// `cells[i]`, [`lattice_cells`] of `segments[i]` with this `gate` and
+    /// `cells[i]`, `lattice_cells` of `segments[i]` with this `gate` and
     /// `cell`, computed once for a segment that is in many grids (a build
     /// sequence's walls, one grid per station). The grid lies on the
     /// lattice those cells are on, so its cells are not those of

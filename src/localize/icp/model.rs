@@ -506,7 +506,7 @@ fn faces(g: &crate::plan::Geometry, k: usize) -> (Vec<ModelSegment>, Option<Vec<
 /// Cell size of a model's lookup grid, metres.
 const GRID_CELL_M: f64 = 0.05;
 
-/// Each face's lookup-grid cells ([`lattice_cells`]) for every wall and
+/// Each face's lookup-grid cells (`lattice_cells`) for every wall and
 /// fixed structure of a scene, computed once: a build sequence's stations
 /// build their models ([`WallModel::within_cached`]) from the scene of its
 /// last task, of which theirs are a part.
