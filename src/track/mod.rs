@@ -245,27 +245,35 @@ impl<'p> Tracker<'p> {
 
     /// The latest OK scan's wall measurement, made at the station of build
     /// step `step`, into the map; the next scans localize with it.
-    fn take_in_measured(&mut self, step: usize) {
-        if let Some(w) = self.station_walls(step) {
-            self.measured = None;
-            self.restore_station(&w);
-        }
+    fn take_in_measured(&mut self, step: usize) -> Option<StationWalls> {
+        let (measured, joint) = self.measured.take()?;
+        let w = StationWalls {
+            station: self.station_name(step),
+            measured,
+            joint,
+        };
+        self.restore_station(&w);
+        Some(w)
     }
 
     /// The measurement the tracker will take into its map when the build
     /// moves on from the current step (the last OK scan's), without taking
     /// it in.
     pub fn pending_station(&self) -> Option<StationWalls> {
-        self.station_walls(self.prepared.as_ref()?.0)
+        let step = self.prepared.as_ref()?.0;
+        let (measured, joint) = self.measured.as_ref()?;
+        Some(StationWalls {
+            station: self.station_name(step),
+            measured: measured.clone(),
+            joint: joint.clone(),
+        })
     }
 
     /// Takes the pending measurement into the map now (a node's `built`);
     /// returns it.
     pub fn take_in_station(&mut self) -> Option<StationWalls> {
-        let w = self.pending_station()?;
-        self.measured = None;
-        self.restore_station(&w);
-        Some(w)
+        let step = self.prepared.as_ref()?.0;
+        self.take_in_measured(step)
     }
 
     /// Takes a station's measurement (a logged one, on a restart) into the map.
@@ -276,16 +284,11 @@ impl<'p> Tracker<'p> {
         self.station.beliefs = std::sync::Arc::clone(self.as_built.map());
     }
 
-    fn station_walls(&self, step: usize) -> Option<StationWalls> {
-        let (measured, joint) = self.measured.as_ref()?;
-        let station = (self.project.tasks.get(step))
+    /// The name the map records a measurement at build step `step` under.
+    fn station_name(&self, step: usize) -> String {
+        (self.project.tasks.get(step))
             .map(|t| t.station.clone().unwrap_or_else(|| t.id.clone()))
-            .unwrap_or_else(|| "end".into());
-        Some(StationWalls {
-            station,
-            measured: measured.clone(),
-            joint: joint.clone(),
-        })
+            .unwrap_or_else(|| "end".into())
     }
 
     /// The filter: the pose (the last one kept while LOST) and the
