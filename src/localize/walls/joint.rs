@@ -241,11 +241,17 @@ struct OwnerState {
 }
 
 /// The joint prior of the walls in view whose correlations the map carries:
-/// their owners in order, the information of their joint belief and its mean.
+/// their owners in order, the mean and the covariance P of their joint belief.
+///
+/// The fit never inverts P: with the data's blocks D = U Uᵀ (block diagonal,
+/// a wall's points touch that wall only), H_CC⁻¹ = (P⁻¹ + D)⁻¹ follows by
+/// the Woodbury identity from the r × r matrix I + Uᵀ P U, r the rank of D
+/// ([`GroupSolve`]): one small Cholesky per step where the information form
+/// took two inverses and a Cholesky of P's size.
 #[derive(Clone, Debug)]
 struct GroupPrior {
     owners: Vec<usize>,
-    info: std::sync::Arc<DMatrix<f64>>,
+    cov: DMatrix<f64>,
     mean: DVector<f64>,
 }
 
@@ -257,8 +263,12 @@ impl GroupPrior {
             return None;
         }
         let ids: Vec<&str> = owners.iter().map(|o| state[o].id.as_str()).collect();
-        let (mean, info) = map.joint_information(&ids)?;
-        Some(GroupPrior { owners, info, mean })
+        let j = map.joint(&ids)?;
+        Some(GroupPrior {
+            owners,
+            cov: j.cov,
+            mean: j.mean,
+        })
     }
 
     /// The group's offsets stacked, from `x`.
@@ -270,23 +280,101 @@ impl GroupPrior {
         v
     }
 
-    /// The group's normal equations: H_CC = blockdiag(H_oo / scale) + Λ and
-    /// H_pC = [H_po / scale].
-    fn system(
+    /// The group's data, scaled by 1 / `scale`: its H_oo blocks in order
+    /// and H_pC = [H_po].
+    fn data(
         &self,
         blocks: impl Fn(usize) -> (Matrix4<f64>, Matrix3x4<f64>),
         scale: f64,
-    ) -> (DMatrix<f64>, DMatrix<f64>) {
-        let m = self.owners.len();
-        let mut h_cc = (*self.info).clone();
-        let mut h_pc = DMatrix::zeros(3, 4 * m);
+    ) -> (Vec<Matrix4<f64>>, DMatrix<f64>) {
+        let mut h_pc = DMatrix::zeros(3, 4 * self.owners.len());
+        let mut h_oo = Vec::with_capacity(self.owners.len());
         for (i, &o) in self.owners.iter().enumerate() {
-            let (h_oo, h_po) = blocks(o);
-            let mut d = h_cc.view_mut((4 * i, 4 * i), (4, 4));
-            d += h_oo / scale;
+            let (h, h_po) = blocks(o);
+            h_oo.push(h / scale);
             h_pc.view_mut((0, 4 * i), (3, 4)).copy_from(&(h_po / scale));
         }
-        (h_cc, h_pc)
+        (h_oo, h_pc)
+    }
+}
+
+/// H_CC⁻¹ = (P⁻¹ + D)⁻¹ of a group, D = blockdiag(H_oo) = U Uᵀ, by Woodbury:
+/// H_CC⁻¹ = P − P U M⁻¹ Uᵀ P with M = I + Uᵀ P U (symmetric, ≥ I), and
+/// H_CC⁻¹ P⁻¹ = I − P U M⁻¹ Uᵀ.
+struct GroupSolve<'a> {
+    p: &'a DMatrix<f64>,
+    /// Per wall, its factor U_o (4 × r_o) and its first column in U.
+    u: Vec<(nalgebra::OMatrix<f64, nalgebra::U4, nalgebra::Dyn>, usize)>,
+    /// P U (n × r).
+    pu: DMatrix<f64>,
+    m: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+}
+
+impl<'a> GroupSolve<'a> {
+    /// The solver for prior covariance `p` and data blocks `h_oo` (in the
+    /// group's order); `None` when M is not positive definite (P not a
+    /// covariance).
+    fn new(p: &'a DMatrix<f64>, h_oo: &[Matrix4<f64>]) -> Option<Self> {
+        let n = p.nrows();
+        let mut u = Vec::with_capacity(h_oo.len());
+        let mut r = 0;
+        for h in h_oo {
+            // H_oo = V Λ Vᵀ: U_o = V Λ^½, its null directions left out.
+            let eig = (0.5 * (h + h.transpose())).symmetric_eigen();
+            let floor = eig.eigenvalues.amax() * 1e-12;
+            let keep: Vec<usize> = (0..4).filter(|&k| eig.eigenvalues[k] > floor).collect();
+            let f = nalgebra::OMatrix::<f64, nalgebra::U4, nalgebra::Dyn>::from_fn(
+                keep.len(),
+                |i, j| eig.eigenvectors[(i, keep[j])] * eig.eigenvalues[keep[j]].sqrt(),
+            );
+            u.push((f, r));
+            r += keep.len();
+        }
+        let mut pu = DMatrix::zeros(n, r);
+        for (i, (f, c)) in u.iter().enumerate() {
+            pu.columns_mut(*c, f.ncols())
+                .gemm(1.0, &p.columns(4 * i, 4), f, 0.0);
+        }
+        let mut m = DMatrix::identity(r, r);
+        for (i, (f, c)) in u.iter().enumerate() {
+            m.rows_mut(*c, f.ncols())
+                .gemm_tr(1.0, f, &pu.rows(4 * i, 4), 1.0);
+        }
+        let m = (0.5 * (&m + m.transpose())).cholesky()?;
+        Some(GroupSolve { p, u, pu, m })
+    }
+
+    /// Uᵀ v for `v` with n rows.
+    fn ut(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut out = DMatrix::zeros(self.pu.ncols(), v.ncols());
+        for (i, (f, c)) in self.u.iter().enumerate() {
+            out.rows_mut(*c, f.ncols())
+                .gemm_tr(1.0, f, &v.rows(4 * i, 4), 0.0);
+        }
+        out
+    }
+
+    /// H_CC⁻¹ v.
+    fn apply(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
+        let pv = self.p * v;
+        let z = self.m.solve(&self.ut(&pv));
+        &pv - &self.pu * z
+    }
+
+    /// H_CC⁻¹ P⁻¹ δ (the prior's pull toward its mean, solved).
+    fn apply_prior_inverse(&self, delta: &DMatrix<f64>) -> DMatrix<f64> {
+        let z = self.m.solve(&self.ut(delta));
+        delta - &self.pu * z
+    }
+
+    /// H_CC⁻¹ itself: P − Wᵀ W with W = L⁻¹ (P U)ᵀ, M = L Lᵀ.
+    fn covariance(&self) -> DMatrix<f64> {
+        let mut w = self.pu.transpose();
+        self.m
+            .l_dirty()
+            .solve_lower_triangular_unchecked_mut(&mut w);
+        let c = self.p - w.transpose() * &w;
+        0.5 * (&c + c.transpose())
     }
 }
 
@@ -569,16 +657,21 @@ fn schur_step(
     }
     let mut dense = None;
     if let Some(gp) = &group {
-        let (h_cc, h_pc) = gp.system(|o| (normal.blocks[&o].h_oo, normal.blocks[&o].h_po), 1.0);
-        let g_c = gp.stack(|o| normal.blocks[&o].g_o)
-            + &*gp.info * (gp.stack(|o| state[&o].x) - &gp.mean);
-        // Cholesky solves, not an inverse: H_CC⁻¹ H_Cp and H_CC⁻¹ g_C.
-        if let Some(ch) = h_cc.cholesky() {
-            let x = ch.solve(&h_pc.transpose());
-            let y = ch.solve(&g_c);
+        let (h_oo, h_pc) = gp.data(|o| (normal.blocks[&o].h_oo, normal.blocks[&o].h_po), 1.0);
+        if let Some(solve) = GroupSolve::new(&gp.cov, &h_oo) {
+            // H_CC⁻¹ H_Cp and H_CC⁻¹ g_C, g_C = g_o + P⁻¹ (x − μ).
+            let x = solve.apply(&h_pc.transpose());
+            let g_o = gp.stack(|o| normal.blocks[&o].g_o);
+            let delta = gp.stack(|o| state[&o].x) - &gp.mean;
+            let y = solve.apply(&DMatrix::from_column_slice(g_o.len(), 1, g_o.as_slice()))
+                + solve.apply_prior_inverse(&DMatrix::from_column_slice(
+                    delta.len(),
+                    1,
+                    delta.as_slice(),
+                ));
             s_pp -= fixed3(&(&h_pc * &x));
             s_g -= Vector3::from_iterator((&h_pc * &y).iter().copied());
-            dense = Some((x, y));
+            dense = Some((x, DVector::from_column_slice(y.as_slice())));
         }
     }
     let dp = solve3(&s_pp, &s_g, length);
@@ -746,15 +839,16 @@ impl JointWall {
 }
 
 impl JointFit {
-    /// The correlated walls' normal equations (data scaled by χ²), when there
+    /// The correlated walls' H_CC⁻¹ and H_pC (data scaled by χ²), when there
     /// is such a group.
-    fn group_system(&self) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    fn group_solution(&self) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         let g = self.group.as_ref()?;
         let wall = |o: usize| self.walls.iter().find(|w| w.owner == o);
-        Some(g.system(
+        let (h_oo, h_pc) = g.data(
             |o| wall(o).map_or((Matrix4::zeros(), Matrix3x4::zeros()), |w| (w.h_oo, w.h_po)),
             self.scale,
-        ))
+        );
+        Some((GroupSolve::new(&g.cov, &h_oo)?.covariance(), h_pc))
     }
 
     /// The pose's marginal covariance from the data and the walls' priors
@@ -768,9 +862,7 @@ impl JointFit {
                 s -= hpo * hi * hpo.transpose();
             }
         }
-        self.group_solved = self
-            .group_system()
-            .and_then(|(h_cc, h_pc)| Some((h_cc.cholesky()?.inverse(), h_pc)));
+        self.group_solved = self.group_solution();
         if let Some((hi, h_pc)) = &self.group_solved {
             s -= fixed3(&(h_pc * hi * h_pc.transpose()));
         }
@@ -1044,6 +1136,50 @@ mod tests {
             }
             // One face seen: the centreline is known to the thickness's σ.
             assert!(b.sigma()[0] < 0.0015, "{} {:?}", w.id, b.sigma());
+        }
+    }
+
+    /// The Woodbury solve is the information form's: H_CC⁻¹ = (P⁻¹ + D)⁻¹,
+    /// its products and H_CC⁻¹ P⁻¹ δ, on random covariances and data blocks
+    /// of rank 1 to 4 (a wall seen on one face has no along-shift data).
+    #[test]
+    fn the_group_solve_is_the_inverse_of_the_information() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for walls in [2, 5, 17] {
+            let n = 4 * walls;
+            // P: a correlated covariance at the scale of the tolerances.
+            let a = DMatrix::from_fn(n, n, |_, _| rng.random_range(-0.01..0.01));
+            let p = &a * a.transpose() + DMatrix::identity(n, n) * 1e-6;
+            let h_oo: Vec<Matrix4<f64>> = (0..walls)
+                .map(|i| {
+                    let rank = 1 + i % 4;
+                    let j = nalgebra::OMatrix::<f64, nalgebra::Dyn, nalgebra::U4>::from_fn(
+                        rank,
+                        |_, _| rng.random_range(-300.0..300.0),
+                    );
+                    j.transpose() * j
+                })
+                .collect();
+            let mut h_cc = p.clone().try_inverse().unwrap();
+            for (i, h) in h_oo.iter().enumerate() {
+                let mut d = h_cc.view_mut((4 * i, 4 * i), (4, 4));
+                d += h;
+            }
+            let want = h_cc.clone().try_inverse().unwrap();
+            let solve = GroupSolve::new(&p, &h_oo).unwrap();
+            let got = solve.covariance();
+            let rel = |a: &DMatrix<f64>, b: &DMatrix<f64>| (a - b).amax() / b.amax();
+            assert!(rel(&got, &want) < 1e-8, "{walls}: {}", rel(&got, &want));
+            let v = DMatrix::from_fn(n, 3, |_, _| rng.random_range(-1.0..1.0));
+            assert!(
+                rel(&solve.apply(&v), &(&want * &v)) < 1e-8,
+                "{walls}: apply"
+            );
+            let delta = DMatrix::from_fn(n, 1, |_, _| rng.random_range(-0.01..0.01));
+            let pull = &want * p.clone().try_inverse().unwrap() * &delta;
+            let rel_pull = rel(&solve.apply_prior_inverse(&delta), &pull);
+            assert!(rel_pull < 1e-8, "{walls}: prior pull {rel_pull}");
         }
     }
 }

@@ -19,7 +19,6 @@
 use super::joint::OffsetBelief;
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex};
 
 /// Walls whose correlations are carried, at most: a station's update costs
 /// O(n² · walls in view), n four times this. A robot that comes back to a
@@ -77,27 +76,11 @@ pub struct WallMap {
     clock: u64,
     /// Walls measured but no longer correlated with the rest.
     detached: BTreeMap<String, OffsetBelief>,
-    /// The last joint information asked for: a drive's scans ask for the
-    /// same walls scan after scan.
-    cache: InformationCache,
 }
 
 /// Slots held beyond [`MAX_CORRELATED_WALLS`]: a station's new walls
 /// before the oldest are detached (more grow the matrices).
 const SLACK_WALLS: usize = 16;
-
-/// The joint information of one set of walls: their ids, mean and Σ⁻¹.
-type Information = (Vec<String>, DVector<f64>, Arc<DMatrix<f64>>);
-
-/// A cache that a clone of the map starts empty.
-#[derive(Debug, Default)]
-struct InformationCache(Mutex<Option<Information>>);
-
-impl Clone for InformationCache {
-    fn clone(&self) -> Self {
-        InformationCache::default()
-    }
-}
 
 impl WallMap {
     /// An empty map: every wall at its tolerance prior.
@@ -141,30 +124,6 @@ impl WallMap {
         })
     }
 
-    /// The mean and the information (Σ⁻¹) of the joint belief over the
-    /// correlated walls `ids`.
-    pub fn joint_information(&self, ids: &[&str]) -> Option<(DVector<f64>, Arc<DMatrix<f64>>)> {
-        let same =
-            |c: &Information| c.0.len() == ids.len() && c.0.iter().zip(ids).all(|(a, b)| a == b);
-        if let Ok(c) = self.cache.0.lock()
-            && let Some(c) = c.as_ref().filter(|c| same(c))
-        {
-            return Some((c.1.clone(), Arc::clone(&c.2)));
-        }
-        let j = self.joint(ids)?;
-        // By Cholesky (a covariance), by LU when rounding left it not quite
-        // positive definite.
-        let info = match j.cov.clone().cholesky() {
-            Some(c) => c.inverse(),
-            None => j.cov.clone().try_inverse()?,
-        };
-        let info = Arc::new(info);
-        if let Ok(mut c) = self.cache.0.lock() {
-            *c = Some((j.ids, j.mean.clone(), Arc::clone(&info)));
-        }
-        Some((j.mean, info))
-    }
-
     /// Takes in a station's posterior over the walls it measured. Walls
     /// correlated before entered the station with their joint belief
     /// here; the others with a belief independent of every wall. A
@@ -176,7 +135,6 @@ impl WallMap {
             return;
         }
         self.clock += 1;
-        self.cache = InformationCache::default();
         // (index in `post`, slot) of the walls the map correlates already.
         let old: Vec<(usize, usize)> = (post.ids.iter().enumerate())
             .filter_map(|(i, id)| self.slot.get(id).map(|&s| (i, s)))
@@ -748,21 +706,6 @@ mod tests {
                 &format!("{step}: joint"),
                 (&a.mean, &a.cov),
                 (&b_mean, &b_cov),
-            );
-            // The information over the station's walls still correlated.
-            let ids: Vec<&str> = seen
-                .iter()
-                .copied()
-                .filter(|w| map.is_correlated(w))
-                .collect();
-            let j = map.joint(&ids).unwrap();
-            let (mean, info) = map.joint_information(&ids).unwrap();
-            assert_eq!(mean, j.mean);
-            let eye = &*info * &j.cov;
-            let n = eye.nrows();
-            assert!(
-                (eye - DMatrix::identity(n, n)).amax() < 1e-9,
-                "{step}: information"
             );
         }
         assert_eq!(most, MAX_CORRELATED_WALLS);
