@@ -30,7 +30,7 @@ pub use csv::{ScanFileError, parse_scan_csv, parse_scan_csv_bytes, read_scan_csv
 pub use mount::{MAX_MOUNT_OFFSET_M, Mount};
 pub use scan::{Scan, ScanError};
 pub use simulate::{SimParams, SimulatedScan, draw_true_pose, simulate_scan};
-pub use source::{ScanSource, SimFaults, SourceError, task_seed};
+pub use source::{ScanSource, SimFaults, SimSceneCache, SourceError, task_seed};
 pub use stations::{StationTiming, StopParams, scans_for_tasks};
 
 use serde::{Deserialize, Serialize};

@@ -8,6 +8,16 @@ use crate::sequence::{Project, Scene};
 use crate::visibility::SceneCaster;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
+
+/// The simulator's as-built scene of one build state, cast from scan after
+/// scan while no wall goes up ([`ScanSource::scan_for_cached`]): the walls
+/// standing at task k are the first `Project::standing_count(k)` of the last
+/// task's, so that count names the state.
+#[derive(Clone, Debug, Default)]
+pub struct SimSceneCache {
+    state: Option<(usize, Arc<SceneCaster>)>,
+}
 
 /// Differences between the drawing and what was really built, for simulated
 /// runs: the simulator sees the as-built site, the localizer the drawing.
@@ -90,6 +100,18 @@ impl ScanSource {
         seed: u64,
         k: usize,
     ) -> Result<(Scan, String, Option<Pose>), SourceError> {
+        self.scan_for_cached(project, seed, k, &mut SimSceneCache::default())
+    }
+
+    /// [`scan_for`](Self::scan_for), the simulator's scene and its ray
+    /// caster kept in `cache` for the next task of the same build state.
+    pub fn scan_for_cached(
+        &self,
+        project: &Project,
+        seed: u64,
+        k: usize,
+        cache: &mut SimSceneCache,
+    ) -> Result<(Scan, String, Option<Pose>), SourceError> {
         let task = &project.tasks[k];
         match self {
             ScanSource::Simulate {
@@ -103,8 +125,15 @@ impl ScanSource {
                 let truth = true_poses.get(&task.id).copied().unwrap_or_else(|| {
                     draw_true_pose(&task.planned, *max_offset_m, *max_heading_rad, s)
                 });
-                let scene = faults.apply(project.scene_at(k));
-                let caster = SceneCaster::new(&scene);
+                let standing = project.standing_count(k);
+                let caster = match &cache.state {
+                    Some((n, c)) if *n == standing => Arc::clone(c),
+                    _ => {
+                        let c = Arc::new(SceneCaster::new(&faults.apply(project.scene_at(k))));
+                        cache.state = Some((standing, Arc::clone(&c)));
+                        c
+                    }
+                };
                 // The truth is the robot's; the scan is cast from its lidar.
                 let at = project.lidar.lidar_pose(&truth);
                 let sim = simulate_scan(&caster, &at, &project.lidar, params, s);

@@ -178,6 +178,21 @@ pub fn estimate_scan(
     lidar: &LidarModel,
     params: &StationParams,
 ) -> ScanEstimate {
+    let caster = SceneCaster::new(drawing);
+    estimate_scan_with(drawing, &caster, off_plan, scan, prior, lidar, params)
+}
+
+/// [`estimate_scan`] with the drawing's ray caster given (`caster` must be
+/// `drawing`'s: the stations of one build state share it).
+pub(super) fn estimate_scan_with(
+    drawing: &Scene,
+    caster: &SceneCaster,
+    off_plan: &[String],
+    scan: &Scan,
+    prior: &Pose,
+    lidar: &LidarModel,
+    params: &StationParams,
+) -> ScanEstimate {
     // The boundary: from here on, the lidar's pose.
     let prior = &lidar.lidar_pose(prior);
     let scene = standing(drawing, off_plan);
@@ -207,7 +222,7 @@ pub fn estimate_scan(
         unjudged: &[],
         scene: &scene,
         model: Arc::new(model),
-        caster: &SceneCaster::new(drawing),
+        caster,
     };
     state.estimate(scan, prior, lidar, params, reflectors, times)
 }

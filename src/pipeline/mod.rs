@@ -20,12 +20,13 @@ pub use record::{Excluded, Method, MethodResult, StationRecord, Truth, WallDevia
 pub use station::{ExtraMethods, StationFix, StationParams, localize_station};
 
 use crate::geom::{Pose, PoseXYT};
-use crate::lidar::{Scan, SourceError};
+use crate::lidar::{Scan, SimSceneCache, SourceError};
 use crate::localize::fusion::Malobal;
 use crate::localize::icp::{ModelCells, building_points};
 use crate::sequence::{Project, Scene};
 use crate::verify::{AsBuiltMap, verify_placement};
 use crate::visibility::{ReflectorState, SceneCaster, predict};
+use std::sync::Arc;
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +52,20 @@ pub struct Runner<'a> {
     priors: Vec<Option<Pose>>,
     /// What the stations so far measured of the walls.
     as_built: AsBuiltMap,
+    /// The scenes of the build state stepped last, and the simulator's.
+    scenes: Option<StateScenes>,
+    sim_scenes: SimSceneCache,
+}
+
+/// The scenes of one build state (walls standing, walls flagged off-plan):
+/// the stations between two walls going up share them and their casters.
+struct StateScenes {
+    /// `Project::standing_count` and how many walls were flagged.
+    key: (usize, usize),
+    drawing: Arc<Scene>,
+    caster: Arc<SceneCaster>,
+    /// The caster of the drawing less the flagged walls (the prediction's).
+    standing: Arc<SceneCaster>,
 }
 
 impl<'a> Runner<'a> {
@@ -71,7 +86,30 @@ impl<'a> Runner<'a> {
             previous: None,
             priors: Vec::new(),
             as_built: AsBuiltMap::default(),
+            scenes: None,
+            sim_scenes: SimSceneCache::default(),
         }
+    }
+
+    /// The scenes at task k, built again only when a wall went up or was
+    /// flagged since the last station.
+    fn scenes_at(&mut self, k: usize) -> &StateScenes {
+        let key = (self.project.standing_count(k), self.flagged_walls.len());
+        if self.scenes.as_ref().is_none_or(|s| s.key != key) {
+            let drawing = self.project.scene_at(k);
+            let caster = Arc::new(SceneCaster::new(&drawing));
+            let standing = match estimate::standing(&drawing, &self.flagged_walls) {
+                std::borrow::Cow::Borrowed(_) => Arc::clone(&caster),
+                std::borrow::Cow::Owned(s) => Arc::new(SceneCaster::new(&s)),
+            };
+            self.scenes = Some(StateScenes {
+                key,
+                drawing: Arc::new(drawing),
+                caster,
+                standing,
+            });
+        }
+        self.scenes.as_ref().expect("set above")
     }
 
     /// Localize task k from `priors[k]` where given (e.g. the tracked pose of a
@@ -115,7 +153,8 @@ impl<'a> Runner<'a> {
     /// report written as the run steps: fetching it again costs a second
     /// simulation).
     pub fn step_with_scan(&mut self, k: usize) -> Result<(StationRecord, Scan), PipelineError> {
-        let (scan, scan_source, truth) = self.source.scan_for(self.project, self.seed, k)?;
+        let (scan, scan_source, truth) =
+            (self.source).scan_for_cached(self.project, self.seed, k, &mut self.sim_scenes)?;
         let prior = self.priors.get(k).copied().flatten();
         let record = self.step_on(k, &scan, scan_source, truth, prior);
         Ok((record, scan))
@@ -147,14 +186,21 @@ impl<'a> Runner<'a> {
         let project = self.project;
         let task = &project.tasks[k];
         let lidar = &project.lidar;
-        let drawing = project.scene_at(k);
+        let states = self.scenes_at(k);
+        let (drawing, caster, standing) = (
+            Arc::clone(&states.drawing),
+            Arc::clone(&states.caster),
+            Arc::clone(&states.standing),
+        );
+        let drawing = &*drawing;
         // The prediction at the plan, on the scene less the walls found off-plan.
-        let scene = estimate::standing(&drawing, &self.flagged_walls);
-        let prediction = predict(&scene, &SceneCaster::new(&scene), &task.planned, lidar);
+        let scene = estimate::standing(drawing, &self.flagged_walls);
+        let prediction = predict(&scene, &standing, &task.planned, lidar);
         let prior = prior.unwrap_or(task.planned);
         self.params.beliefs = std::sync::Arc::clone(self.as_built.map());
-        let fix = localize_station(
-            &drawing,
+        let fix = station::localize_station_with(
+            drawing,
+            &caster,
             &self.flagged_walls,
             &prior,
             lidar,
@@ -181,7 +227,7 @@ impl<'a> Runner<'a> {
             }
             None => Vec::new(),
         };
-        let walls_excluded = self.walls_excluded(&drawing, est);
+        let walls_excluded = self.walls_excluded(drawing, est);
         self.flag_off_plan(&as_built, est);
         // The map is updated in place once the station's parameters let it go.
         self.params.beliefs = Default::default();

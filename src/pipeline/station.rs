@@ -8,7 +8,7 @@
 //! The records are the robot's: [`localize_station`] converts each method's
 //! pose and covariance once, after all have run.
 
-use super::estimate::{ScanEstimate, estimate_scan};
+use super::estimate::{ScanEstimate, estimate_scan_with};
 use super::record::{MethodResult, rows};
 use crate::geom::{Pose, PoseXYT};
 use crate::lidar::{LidarModel, Mount, Scan};
@@ -23,6 +23,7 @@ use crate::localize::walls::WallFitParams;
 use crate::localize::walls::joint::ReferenceSigmas;
 use crate::localize::walls::map::WallMap;
 use crate::sequence::Scene;
+use crate::visibility::SceneCaster;
 use nalgebra::Matrix3;
 use std::sync::Arc;
 use std::time::Instant;
@@ -141,7 +142,27 @@ pub fn localize_station(
     malobal: &mut Malobal,
     params: &StationParams,
 ) -> StationFix {
-    let est = estimate_scan(drawing, off_plan, scan, prior, lidar, params);
+    let caster = SceneCaster::new(drawing);
+    localize_station_with(
+        drawing, &caster, off_plan, prior, lidar, scan, previous, malobal, params,
+    )
+}
+
+/// [`localize_station`] with the drawing's ray caster given (`caster` must be
+/// `drawing`'s: the stations of one build state share it).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn localize_station_with(
+    drawing: &Scene,
+    caster: &SceneCaster,
+    off_plan: &[String],
+    prior: &Pose,
+    lidar: &LidarModel,
+    scan: &Scan,
+    previous: Option<&PreviousStation>,
+    malobal: &mut Malobal,
+    params: &StationParams,
+) -> StationFix {
+    let est = estimate_scan_with(drawing, caster, off_plan, scan, prior, lidar, params);
     let mount = &lidar.mount;
     // A mismatch is judged between robot poses, as the tolerance is.
     let fused_pose = est
