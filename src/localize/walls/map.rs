@@ -129,6 +129,13 @@ impl WallMap {
     /// here; the others with a belief independent of every wall. A
     /// posterior whose mean or covariance does not match its walls is
     /// ignored.
+    ///
+    /// Beyond [`MAX_CORRELATED_WALLS`] the walls measured longest ago are
+    /// detached (of those measured as long ago, the first correlated). Which
+    /// they are is known before anything moves, so a detached wall's belief
+    /// is its block of the conditioned map (or of the posterior), and only
+    /// the walls kept are written: a station that sees more walls than are
+    /// correlated costs no more than one that sees as many.
     pub fn update(&mut self, post: &JointBelief) {
         let np = 4 * post.ids.len();
         if post.mean.len() != np || post.cov.shape() != (np, np) {
@@ -143,25 +150,51 @@ impl WallMap {
         for &(_, s) in &old {
             in_post[s] = true;
         }
+        // Each wall's detach order after the update (seen, joined): the
+        // posterior's are seen now, its new walls join in its order.
+        let mut joins = self.joins;
+        let post_keys: Vec<(u64, u64)> = (post.ids.iter())
+            .map(|id| match self.slot.get(id) {
+                Some(&s) => (self.clock, self.joined[s]),
+                None => {
+                    joins += 1;
+                    (self.clock, joins - 1)
+                }
+            })
+            .collect();
         let rest: Vec<usize> = (0..self.ids.len()).filter(|&s| !in_post[s]).collect();
-        let conditioned = self.condition(post, &old, &rest);
-        for id in &post.ids {
-            if !self.slot.contains_key(id) {
-                self.detached.remove(id);
-                self.grow(id);
+        let mut keys: Vec<(u64, u64)> = (rest.iter())
+            .map(|&s| (self.seen[s], self.joined[s]))
+            .chain(post_keys.iter().copied())
+            .collect();
+        let excess = keys.len().saturating_sub(MAX_CORRELATED_WALLS);
+        let cut = (excess > 0).then(|| *keys.select_nth_unstable(excess - 1).1);
+        let gone = |k: (u64, u64)| cut.is_some_and(|c| k <= c);
+        let (rest_gone, rest_kept): (Vec<usize>, Vec<usize>) =
+            (rest.iter()).partition(|&&s| gone((self.seen[s], self.joined[s])));
+        let post_kept: Vec<usize> = (0..post.ids.len())
+            .filter(|&i| !gone(post_keys[i]))
+            .collect();
+
+        let conditioned = self.condition(post, &old, &rest_kept, &rest_gone, &post_kept);
+        // The detached: their blocks of the conditioned map, of the posterior.
+        for (j, &s) in rest_gone.iter().enumerate() {
+            let mut b = block(&self.mean, &self.cov, s);
+            if let Some(c) = &conditioned {
+                let m = b.mean()
+                    + Vector4::from_iterator(
+                        c.d_mean.rows(4 * (rest_kept.len() + j), 4).iter().copied(),
+                    );
+                b = OffsetBelief::from_parts(&m, &(b.cov() - c.gone_cov[j]));
             }
+            self.detached.insert(self.ids[s].clone(), b);
         }
-        let rp = stacked(&(post.ids.iter().map(|id| self.slot[id]).collect::<Vec<_>>()));
-        for (b, &rb) in rp.iter().enumerate() {
-            for (a, &ra) in rp.iter().enumerate() {
-                self.cov[(ra, rb)] = post.cov[(a, b)];
-            }
+        for i in (0..post.ids.len()).filter(|&i| gone(post_keys[i])) {
+            (self.detached).insert(post.ids[i].clone(), block(&post.mean, &post.cov, i));
         }
-        for (a, &ra) in rp.iter().enumerate() {
-            self.mean[ra] = post.mean[a];
-        }
-        if let Some(c) = conditioned {
-            let rw = stacked(&rest);
+        // The rest kept: conditioned in place.
+        if let Some(c) = &conditioned {
+            let rw = stacked(&rest_kept);
             for (i, &r) in rw.iter().enumerate() {
                 self.mean[r] += c.d_mean[i];
             }
@@ -170,6 +203,45 @@ impl WallMap {
                     self.cov[(r, k)] -= c.d_cov[(i, j)];
                 }
             }
+        }
+        // Only the kept walls keep their slots; the posterior's new walls
+        // take the next.
+        let mut keep = vec![false; self.ids.len()];
+        for &s in &rest_kept {
+            keep[s] = true;
+        }
+        for &i in &post_kept {
+            if let Some(&s) = self.slot.get(&post.ids[i]) {
+                keep[s] = true;
+            }
+        }
+        let rest_ids: Vec<String> = rest_kept.iter().map(|&s| self.ids[s].clone()).collect();
+        self.retain_slots(&keep);
+        for &i in &post_kept {
+            let id = &post.ids[i];
+            if !self.slot.contains_key(id) {
+                self.detached.remove(id);
+                self.grow(id, post_keys[i].1);
+            }
+        }
+        self.joins = joins;
+        let rp = stacked(
+            &(post_kept
+                .iter()
+                .map(|&i| self.slot[&post.ids[i]])
+                .collect::<Vec<_>>()),
+        );
+        let pk = stacked(&post_kept);
+        for (b, &rb) in rp.iter().enumerate() {
+            for (a, &ra) in rp.iter().enumerate() {
+                self.cov[(ra, rb)] = post.cov[(pk[a], pk[b])];
+            }
+        }
+        for (a, &ra) in rp.iter().enumerate() {
+            self.mean[ra] = post.mean[pk[a]];
+        }
+        if let Some(c) = &conditioned {
+            let rw = stacked(&(rest_ids.iter().map(|id| self.slot[id]).collect::<Vec<_>>()));
             // Each loop down the columns it writes (the matrix is larger
             // than the cache).
             for (j, &k) in rp.iter().enumerate() {
@@ -183,31 +255,34 @@ impl WallMap {
                 }
             }
         }
-        for id in &post.ids {
-            let s = self.slot[id];
+        for &i in &post_kept {
+            let s = self.slot[&post.ids[i]];
             self.seen[s] = self.clock;
         }
         symmetrize(&mut self.cov, 4 * self.ids.len());
-        while self.ids.len() > MAX_CORRELATED_WALLS {
-            self.detach_oldest();
-        }
     }
 
-    /// What conditioning on `post` does to the correlated walls `rest` not
-    /// in it; `old` pairs each of `post`'s walls in the map (its index in
-    /// `post`, its slot). `None` when nothing changes.
+    /// What conditioning on `post` does to the correlated walls not in it
+    /// (`kept` then `gone`, by slot); `old` pairs each of `post`'s walls in
+    /// the map (its index in `post`, its slot). The covariance's change in
+    /// full for the kept, as blocks for the gone (they are detached), and
+    /// the kept's covariance with `post_kept` (indices in `post`). `None`
+    /// when nothing changes.
     fn condition(
         &self,
         post: &JointBelief,
         old: &[(usize, usize)],
-        rest: &[usize],
+        kept: &[usize],
+        gone: &[usize],
+        post_kept: &[usize],
     ) -> Option<Conditioned> {
-        if old.is_empty() || rest.is_empty() {
+        if old.is_empty() || kept.len() + gone.len() == 0 {
             return None;
         }
         let rv = stacked(&old.iter().map(|&(_, s)| s).collect::<Vec<_>>());
         let rp = stacked(&old.iter().map(|&(i, _)| i).collect::<Vec<_>>());
-        let rw = stacked(rest);
+        let rw = stacked(&kept.iter().chain(gone).copied().collect::<Vec<_>>());
+        let nk = 4 * kept.len();
         let s_vv = DMatrix::from_fn(rv.len(), rv.len(), |i, j| self.cov[(rv[i], rv[j])]);
         let s_vw = DMatrix::from_fn(rv.len(), rw.len(), |i, j| self.cov[(rv[i], rw[j])]);
         // Aᵀ = Σ_VV⁻¹ Σ_VW, by Cholesky (Σ_VV is a covariance), by LU when
@@ -216,25 +291,75 @@ impl WallMap {
             Some(c) => c.solve(&s_vw),
             None => s_vv.clone().lu().solve(&s_vw)?,
         };
+        let a = at.transpose();
         let diff = DVector::from_fn(rv.len(), |i, _| post.mean[rp[i]] - self.mean[rv[i]]);
-        let d_mean = at.tr_mul(&diff);
+        let d_mean = &a * diff;
         let m = DMatrix::from_fn(rv.len(), rv.len(), |i, j| {
             s_vv[(i, j)] - post.cov[(rp[i], rp[j])]
         });
-        let d_cov = at.tr_mul(&(m * &at));
-        // The rest reach the posterior's new walls only through the old ones.
-        let post_v = DMatrix::from_fn(rp.len(), post.cov.ncols(), |i, j| post.cov[(rp[i], j)]);
-        let cross = at.tr_mul(&post_v);
+        let m_at = m * &at;
+        let d_cov = a.rows(0, nk) * m_at.columns(0, nk);
+        let gone_cov = (0..gone.len())
+            .map(|j| {
+                let c = nk + 4 * j;
+                Matrix4::from_fn(|r, k| a.row(c + r).dot(&m_at.column(c + k).transpose()))
+            })
+            .collect();
+        // The kept reach the posterior's walls only through the old ones.
+        let pk = stacked(post_kept);
+        let post_v = DMatrix::from_fn(rp.len(), pk.len(), |i, j| post.cov[(rp[i], pk[j])]);
+        let cross = a.rows(0, nk) * post_v;
         Some(Conditioned {
             d_mean,
             d_cov,
+            gone_cov,
             cross,
         })
     }
 
+    /// Drops the slots not in `keep`, the others moved down in order (their
+    /// beliefs and correlations unchanged), zeros past them.
+    fn retain_slots(&mut self, keep: &[bool]) {
+        let n = self.ids.len();
+        let to: Vec<usize> = (0..n).filter(|&s| keep[s]).collect();
+        if to.len() == n {
+            return;
+        }
+        // Column by column, each moved to an index no higher: a source is
+        // read before anything is written over it.
+        for (cn, &co) in to.iter().enumerate() {
+            for k in 0..4 {
+                for (rn, &ro) in to.iter().enumerate() {
+                    for l in 0..4 {
+                        self.cov[(4 * rn + l, 4 * cn + k)] = self.cov[(4 * ro + l, 4 * co + k)];
+                    }
+                }
+            }
+            for k in 0..4 {
+                self.mean[4 * cn + k] = self.mean[4 * co + k];
+            }
+        }
+        let (m, old) = (4 * to.len(), 4 * n);
+        self.cov.view_mut((m, 0), (old - m, old)).fill(0.0);
+        self.cov.view_mut((0, m), (m, old - m)).fill(0.0);
+        self.mean.rows_mut(m, old - m).fill(0.0);
+        for s in (0..n).filter(|&s| !keep[s]) {
+            self.slot.remove(&self.ids[s]);
+        }
+        self.ids = to
+            .iter()
+            .map(|&s| std::mem::take(&mut self.ids[s]))
+            .collect();
+        self.seen = to.iter().map(|&s| self.seen[s]).collect();
+        self.joined = to.iter().map(|&s| self.joined[s]).collect();
+        for (s, id) in self.ids.iter().enumerate() {
+            self.slot.insert(id.clone(), s);
+        }
+    }
+
     /// A new slot for `id`, uncorrelated with every other (its rows are
-    /// zero already).
-    fn grow(&mut self, id: &str) {
+    /// zero already), joined at `joined`.
+    fn grow(&mut self, id: &str, joined: u64) {
         let n = self.ids.len();
         if 4 * (n + 1) > self.mean.len() {
             let cap = 4 * (MAX_CORRELATED_WALLS + SLACK_WALLS).max(2 * n);
@@ -248,63 +373,19 @@ impl WallMap {
         self.slot.insert(id.to_string(), n);
         self.ids.push(id.to_string());
         self.seen.push(self.clock);
-        self.joined.push(self.joins);
-        self.joins += 1;
-    }
-
-    /// The wall measured longest ago keeps its own belief and loses its
-    /// correlations; the last slot's wall takes its slot.
-    fn detach_oldest(&mut self) {
-        let Some(s) = (0..self.ids.len()).min_by_key(|&s| (self.seen[s], self.joined[s])) else {
-            return;
-        };
-        let id = self.ids[s].clone();
-        self.detached
-            .insert(id.clone(), block(&self.mean, &self.cov, s));
-        self.slot.remove(&id);
-        let last = self.ids.len() - 1;
-        if s != last {
-            // The last slot's rows and columns into slot s: its columns
-            // down the walls left, its diagonal block, then its rows from
-            // those columns (the matrix is symmetric, exactly); a swap of
-            // whole rows would stride through the matrix's capacity.
-            let (a, b) = (4 * s, 4 * last);
-            for k in 0..4 {
-                for r in 0..b {
-                    self.cov[(r, a + k)] = self.cov[(r, b + k)];
-                }
-            }
-            for k in 0..4 {
-                for l in 0..4 {
-                    self.cov[(a + l, a + k)] = self.cov[(b + l, b + k)];
-                }
-                self.mean[a + k] = self.mean[b + k];
-            }
-            for c in 0..b {
-                for k in 0..4 {
-                    self.cov[(a + k, c)] = self.cov[(c, a + k)];
-                }
-            }
-            self.ids.swap(s, last);
-            self.seen.swap(s, last);
-            self.joined.swap(s, last);
-            self.slot.insert(self.ids[s].clone(), s);
-        }
-        // Zero past the walls, as a new slot expects.
-        let n = 4 * self.ids.len();
-        self.cov.view_mut((4 * last, 0), (4, n)).fill(0.0);
-        self.cov.view_mut((0, 4 * last), (n, 4)).fill(0.0);
-        self.mean.rows_mut(4 * last, 4).fill(0.0);
-        self.ids.pop();
-        self.seen.pop();
-        self.joined.pop();
+        self.joined.push(joined);
     }
 }
 
 /// Conditioning the rest of the map on a station's posterior.
 struct Conditioned {
+    /// The means' change, the kept walls' then the gone's.
     d_mean: DVector<f64>,
+    /// The kept walls' covariance change.
     d_cov: DMatrix<f64>,
+    /// Each gone wall's covariance change.
+    gone_cov: Vec<Matrix4<f64>>,
+    /// The kept walls' covariance with the posterior's kept walls.
     cross: DMatrix<f64>,
 }
 
@@ -343,6 +424,13 @@ mod tests {
         use super::super::{JointBelief, MAX_CORRELATED_WALLS, OffsetBelief, block, stacked};
         use nalgebra::{DMatrix, DVector};
         use std::collections::BTreeMap;
+
+        /// Conditioning the rest of the map on a station's posterior.
+        struct Conditioned {
+            d_mean: DVector<f64>,
+            d_cov: DMatrix<f64>,
+            cross: DMatrix<f64>,
+        }
 
         #[derive(Default)]
         pub struct Reference {
@@ -437,7 +525,7 @@ mod tests {
                 post: &JointBelief,
                 old: &[(usize, usize)],
                 rest: &[usize],
-            ) -> Option<super::Conditioned> {
+            ) -> Option<Conditioned> {
                 if old.is_empty() || rest.is_empty() {
                     return None;
                 }
@@ -453,7 +541,7 @@ mod tests {
                 let d_cov = &a * (s_vv - post_vv) * a.transpose();
                 // The rest reach the posterior's new walls only through the old ones.
                 let cross = &a * post.cov.select_rows(rp.iter());
-                Some(super::Conditioned {
+                Some(Conditioned {
                     d_mean,
                     d_cov,
                     cross,
@@ -645,7 +733,8 @@ mod tests {
     /// A long drive (fixed seed) through the map and through the reference:
     /// stations that see a few walls near the robot, old and new, the robot
     /// going round a site of more walls than are correlated (so walls are
-    /// detached, and seen again later) and sometimes back. After every
+    /// detached, and seen again later) and sometimes back, now and then
+    /// seeing more walls than are correlated. After every
     /// station the two agree to 1e-9: which walls are correlated, every
     /// wall's belief, and the joint belief over the correlated walls.
     #[test]
@@ -654,7 +743,7 @@ mod tests {
         let prior = OffsetBelief::tolerance(0.01, 0.002);
         let walls: Vec<String> = (0..160).map(|i| format!("w{i}")).collect();
         let (mut map, mut reference) = (WallMap::new(), reference::Reference::default());
-        let (mut at, mut reseen, mut most) = (0usize, 0, 0);
+        let (mut at, mut reseen, mut most, mut wide) = (0usize, 0, 0, 0);
         for step in 0..600 {
             at = if step % 97 == 60 {
                 (at + walls.len() - 70) % walls.len()
@@ -662,8 +751,14 @@ mod tests {
                 (at + rng.random_range(0..4)) % walls.len()
             };
             let mut seen: Vec<&str> = Vec::new();
-            for _ in 0..rng.random_range(1..=10) {
-                let w = walls[(at + rng.random_range(0..12)) % walls.len()].as_str();
+            // Now and then a station that sees more walls than are correlated.
+            let (draws, spread) = if step % 53 == 20 {
+                (200, 150)
+            } else {
+                (10, 12)
+            };
+            for _ in 0..rng.random_range(1..=draws) {
+                let w = walls[(at + rng.random_range(0..spread)) % walls.len()].as_str();
                 if !seen.contains(&w) {
                     seen.push(w);
                 }
@@ -671,6 +766,7 @@ mod tests {
             reseen += (seen.iter())
                 .filter(|w| map.belief(w).is_some() && !map.is_correlated(w))
                 .count();
+            wide += usize::from(seen.len() > MAX_CORRELATED_WALLS);
             let m = 4 * seen.len() + 2;
             let h = DMatrix::from_fn(m, 4 * seen.len(), |_, _| rng.random_range(-1.0..1.0));
             let z = DVector::from_fn(m, |_, _| rng.random_range(-0.01..0.01));
@@ -710,6 +806,10 @@ mod tests {
         }
         assert_eq!(most, MAX_CORRELATED_WALLS);
         assert!(reseen > 20, "walls detached and seen again: {reseen}");
+        assert!(
+            wide >= 3,
+            "stations that saw more walls than are correlated: {wide}"
+        );
     }
 
     /// A posterior whose mean or covariance does not match its walls is
