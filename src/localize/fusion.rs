@@ -109,9 +109,13 @@ pub fn fuse_information(a: &PoseEstimate, b: &PoseEstimate, gate: f64) -> Fusion
 ///   [`fuse_information`].
 #[derive(Clone, Debug)]
 pub struct Malobal {
-    /// Forgetting factor b of eq. 24.
+    /// Forgetting factor b of eq. 24 (applied at each station as it comes).
     pub forgetting: f64,
-    history: Vec<(f64, f64)>,
+    /// Eq. 24's sums over the stations so far, for V_s,l and V_s,m:
+    /// Σ b^{i−1} V_i and Σ b^{i−1} over the stations where V was measured.
+    /// Carried (each station multiplies them by b), not summed again: a
+    /// run of n stations costs O(n), not O(n²).
+    memory: [(f64, f64); 2],
 }
 
 /// The weights MALOBAL used at one station.
@@ -141,7 +145,7 @@ impl Default for Malobal {
     fn default() -> Self {
         Malobal {
             forgetting: 0.98,
-            history: Vec::new(),
+            memory: [(0.0, 0.0); 2],
         }
     }
 }
@@ -172,25 +176,17 @@ impl Malobal {
         p_l: Option<(&Pose, f64)>,
         p_m: Option<(&Pose, f64)>,
     ) -> Option<(Pose, MalobalWeights)> {
-        let (vl, vm) = (p_l.map(|x| x.1), p_m.map(|x| x.1));
-        self.history
-            .push((vl.unwrap_or(f64::NAN), vm.unwrap_or(f64::NAN)));
         // Eq. 24: d_k b^{i−1}, i = 1 the current station, normalised over the available values.
-        let fading = |pick: fn(&(f64, f64)) -> f64| {
-            let mut num = 0.0;
-            let mut den = 0.0;
-            for (i, h) in self.history.iter().rev().enumerate() {
-                let v = pick(h);
-                if v.is_finite() {
-                    let w = self.forgetting.powi(i as i32);
-                    num += w * v;
-                    den += w;
-                }
+        let b = self.forgetting;
+        let fade = |(num, den): &mut (f64, f64), v: Option<f64>| {
+            (*num, *den) = (b * *num, b * *den);
+            if let Some(v) = v.filter(|v| v.is_finite()) {
+                (*num, *den) = (*num + v, *den + 1.0);
             }
-            (den > 0.0).then(|| num / den)
+            (*den > 0.0).then(|| *num / *den)
         };
-        let v_l = fading(|h| h.0);
-        let v_m = fading(|h| h.1);
+        let v_l = fade(&mut self.memory[0], p_l.map(|x| x.1));
+        let v_m = fade(&mut self.memory[1], p_m.map(|x| x.1));
         match (p_l, p_m) {
             (Some((pl, _)), Some((pm, _))) => {
                 let (v_l, v_m) = (v_l.unwrap_or(0.0), v_m.unwrap_or(0.0));
@@ -324,6 +320,41 @@ mod tests {
         let (_, w) = m.fuse(Some((&p, 4.0)), Some((&p, 1.0))).unwrap();
         // V_sl = (4·1 + 1·0.5)/1.5 = 3.
         assert_relative_eq!(w.v_reflectors, 3.0, epsilon = 1e-12);
+    }
+
+    /// The carried sums are eq. 24's sum over every station so far, with
+    /// stations where a source was missing or not finite skipped.
+    #[test]
+    fn malobal_memory_is_the_fading_sum_over_every_station() {
+        let mut m = Malobal::default();
+        let p = pose(0.0, 0.0, 0.0);
+        let mut seen: Vec<f64> = Vec::new();
+        for i in 0..400 {
+            let v = match i % 7 {
+                3 => f64::NAN,
+                5 => f64::INFINITY,
+                _ => 1.0 + (i as f64 * 0.37).sin().abs(),
+            };
+            seen.push(v);
+            let l = (i % 11 != 4).then_some((&p, v));
+            if l.is_none() {
+                *seen.last_mut().unwrap() = f64::NAN;
+            }
+            let (_, w) = m.fuse(l, Some((&p, 2.0))).unwrap();
+            if l.is_none() {
+                // Condition 3 reports no V_s,l; the memory still fades.
+                assert!(w.v_reflectors.is_nan());
+                continue;
+            }
+            let (mut num, mut den) = (0.0, 0.0);
+            for (k, v) in seen.iter().rev().enumerate() {
+                if v.is_finite() {
+                    num += 0.98f64.powi(k as i32) * v;
+                    den += 0.98f64.powi(k as i32);
+                }
+            }
+            assert_relative_eq!(w.v_reflectors, num / den, max_relative = 1e-12);
+        }
     }
 
     #[test]
