@@ -26,7 +26,7 @@ use super::super::icp::{
     Degeneracy, ModelOwner, ModelSegment, PointToLineParams, WallModel, covariance_and_degeneracy,
     scan_tangents,
 };
-use super::map::{JointBelief, WallMap, block};
+use super::map::{JointBelief, WallMap};
 use crate::geom::{Point, Pose, Segment, Vec2, pose, wrap_angle};
 use crate::plan::WallFrame;
 use crate::sequence::Scene;
@@ -878,12 +878,7 @@ impl JointFit {
     /// `self.walls` order.
     fn posterior(&self, p: &Pose, cov: &Matrix3<f64>) -> (DVector<f64>, DMatrix<f64>) {
         let n = self.walls.len();
-        let at = &self.pose;
-        let dp = Vector3::new(
-            p.translation.x - at.translation.x,
-            p.translation.y - at.translation.y,
-            wrap_angle(p.rotation.angle() - at.rotation.angle()),
-        );
+        let dp = self.step_to(p);
         let mut inv = DMatrix::zeros(4 * n, 4 * n);
         let mut k = DMatrix::zeros(4 * n, 3);
         let mut mean = DVector::zeros(4 * n);
@@ -924,12 +919,48 @@ impl JointFit {
     }
 
     /// The walls' offsets given the lidar pose `p` (covariance `cov`): what
-    /// this station measured of each, its prior included.
+    /// this station measured of each, its prior included. Each wall's block
+    /// of [`posterior`](Self::posterior), without the rest of it.
     pub fn offsets_at(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<(&JointWall, OffsetBelief)> {
-        let (mean, c) = self.posterior(p, cov);
-        (self.walls.iter().enumerate())
-            .map(|(i, w)| (w, block(&mean, &c, i)))
+        let dp = self.step_to(p);
+        let group = match (&self.group, &self.group_solved) {
+            (Some(g), Some((hi, h_pc))) => Some((g, hi, hi * h_pc.transpose())),
+            _ => None,
+        };
+        (self.walls.iter())
+            .map(|w| {
+                let in_group = (group.as_ref())
+                    .filter(|_| w.correlated)
+                    .and_then(|(g, hi, kg)| {
+                        let a = g.owners.iter().position(|&o| o == w.owner)?;
+                        let hi: Matrix4<f64> = hi.fixed_view::<4, 4>(4 * a, 4 * a).into_owned();
+                        let k: nalgebra::Matrix4x3<f64> = kg.fixed_view::<4, 3>(4 * a, 0).into();
+                        Some((hi, k))
+                    });
+                let gain = in_group.or_else(|| {
+                    let h = w.h_oo / self.scale + w.prior_information();
+                    let hi = h.try_inverse()?;
+                    Some((hi, hi * (w.h_po.transpose() / self.scale)))
+                });
+                let b = match gain {
+                    Some((hi, k)) => {
+                        OffsetBelief::from_parts(&(w.x - k * dp), &(hi + k * cov * k.transpose()))
+                    }
+                    None => w.prior.clone(),
+                };
+                (w, b)
+            })
             .collect()
+    }
+
+    /// p − p̂ (the heading wrapped).
+    fn step_to(&self, p: &Pose) -> Vector3<f64> {
+        let at = &self.pose;
+        Vector3::new(
+            p.translation.x - at.translation.x,
+            p.translation.y - at.translation.y,
+            wrap_angle(p.rotation.angle() - at.rotation.angle()),
+        )
     }
 
     /// The joint posterior over the walls kept in the pose (the freed ones
@@ -1136,6 +1167,46 @@ mod tests {
             }
             // One face seen: the centreline is known to the thickness's σ.
             assert!(b.sigma()[0] < 0.0015, "{} {:?}", w.id, b.sigma());
+        }
+    }
+
+    /// Each wall's offset is its block of the joint posterior, with the
+    /// walls' priors correlated (a second station on the map of a first)
+    /// and at a pose and covariance other than the fit's.
+    #[test]
+    fn offsets_are_the_blocks_of_the_joint_posterior() {
+        let (scene, model) = three_walls();
+        let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
+        pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
+        pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
+        let sig = tolerance();
+        let fit = |map: &WallMap| {
+            fit_jointly(
+                &model,
+                &scene,
+                &pts,
+                &pose(0.0, 0.0, 0.0),
+                0.003,
+                &sig,
+                map,
+                &[],
+                &[],
+            )
+            .unwrap()
+        };
+        let mut map = WallMap::new();
+        let first = fit(&map);
+        map.update(&first.joint_at(&first.pose, &first.covariance));
+        let second = fit(&map);
+        assert!(second.group.is_some() && second.group_solved.is_some());
+        let p = pose(0.001, -0.002, 0.0005);
+        let c = Matrix3::from_diagonal(&Vector3::new(4e-6, 9e-6, 1e-7));
+        let (mean, cov) = second.posterior(&p, &c);
+        for (i, (w, b)) in second.offsets_at(&p, &c).into_iter().enumerate() {
+            let want = super::super::map::block(&mean, &cov, i);
+            let m = (b.mean() - want.mean()).amax();
+            let v = (b.cov() - want.cov()).amax() / want.cov().amax();
+            assert!(m < 1e-12 && v < 1e-9, "{}: mean {m}, cov {v}", w.id);
         }
     }
 
