@@ -874,30 +874,50 @@ impl JointFit {
 
     /// The walls' offsets given the lidar pose `p` (covariance `cov`), jointly:
     /// x | p = x̂ − K (p − p̂), K = H_xx⁻¹ H_xp, covariance H_xx⁻¹ + K P Kᵀ (the
-    /// pose's error is common to every wall measured here). The walls in
-    /// `self.walls` order.
-    fn posterior(&self, p: &Pose, cov: &Matrix3<f64>) -> (DVector<f64>, DMatrix<f64>) {
-        let n = self.walls.len();
+    /// pose's error is common to every wall measured here). The walls `keep`
+    /// allows, in `self.walls` order.
+    fn posterior(
+        &self,
+        p: &Pose,
+        cov: &Matrix3<f64>,
+        keep: impl Fn(&JointWall) -> bool,
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        // Each kept wall's place in the posterior.
+        let mut n = 0;
+        let place: Vec<Option<usize>> = (self.walls.iter())
+            .map(|w| {
+                keep(w).then(|| {
+                    n += 1;
+                    n - 1
+                })
+            })
+            .collect();
         let dp = self.step_to(p);
         let mut inv = DMatrix::zeros(4 * n, 4 * n);
         let mut k = DMatrix::zeros(4 * n, 3);
         let mut mean = DVector::zeros(4 * n);
-        let slot = |o: usize| self.walls.iter().position(|w| w.owner == o);
+        let place_of = |o: usize| {
+            let i = self.walls.iter().position(|w| w.owner == o)?;
+            place[i]
+        };
         let mut grouped = false;
         if let (Some(g), Some((hi, h_pc))) = (&self.group, &self.group_solved) {
             let kg = hi * h_pc.transpose();
-            let slots: Vec<usize> = g.owners.iter().filter_map(|&o| slot(o)).collect();
-            for (a, &sa) in slots.iter().enumerate() {
-                for (b, &sb) in slots.iter().enumerate() {
+            let at: Vec<(usize, usize)> = (g.owners.iter().enumerate())
+                .filter_map(|(a, &o)| Some((a, place_of(o)?)))
+                .collect();
+            for &(b, sb) in &at {
+                for &(a, sa) in &at {
                     inv.view_mut((4 * sa, 4 * sb), (4, 4))
                         .copy_from(&hi.view((4 * a, 4 * b), (4, 4)));
                 }
-                k.view_mut((4 * sa, 0), (4, 3))
-                    .copy_from(&kg.view((4 * a, 0), (4, 3)));
+                k.view_mut((4 * sb, 0), (4, 3))
+                    .copy_from(&kg.view((4 * b, 0), (4, 3)));
             }
             grouped = true;
         }
-        for (i, w) in self.walls.iter().enumerate() {
+        for (w, i) in self.walls.iter().zip(&place) {
+            let Some(i) = *i else { continue };
             if !(grouped && w.correlated) {
                 let h = w.h_oo / self.scale + w.prior_information();
                 let Some(hi) = h.try_inverse() else {
@@ -914,8 +934,14 @@ impl JointFit {
             mean.rows_mut(4 * i, 4).copy_from(&(w.x - ki * dp));
         }
         let c = DMatrix::from_column_slice(3, 3, cov.as_slice());
-        let cov = &inv + &k * c * k.transpose();
-        (mean, 0.5 * (&cov + cov.transpose()))
+        inv.gemm(1.0, &(&k * c), &k.transpose(), 1.0);
+        for j in 0..inv.ncols() {
+            for i in j + 1..inv.nrows() {
+                let v = 0.5 * (inv[(i, j)] + inv[(j, i)]);
+                (inv[(i, j)], inv[(j, i)]) = (v, v);
+            }
+        }
+        (mean, inv)
     }
 
     /// The walls' offsets given the lidar pose `p` (covariance `cov`): what
@@ -967,17 +993,13 @@ impl JointFit {
     /// left out), given the lidar pose `p` (covariance `cov`): what the map
     /// takes in.
     pub fn joint_at(&self, p: &Pose, cov: &Matrix3<f64>) -> JointBelief {
-        let (mean, c) = self.posterior(p, cov);
-        let keep: Vec<usize> = (self.walls.iter().enumerate())
-            .filter(|(_, w)| !w.free)
-            .flat_map(|(i, _)| 4 * i..4 * i + 4)
-            .collect();
+        let (mean, cov) = self.posterior(p, cov, |w| !w.free);
         JointBelief {
             ids: (self.walls.iter().filter(|w| !w.free))
                 .map(|w| w.id.clone())
                 .collect(),
-            mean: mean.select_rows(keep.iter()),
-            cov: c.select_rows(keep.iter()).select_columns(keep.iter()),
+            mean,
+            cov,
         }
     }
 }
@@ -1201,13 +1223,38 @@ mod tests {
         assert!(second.group.is_some() && second.group_solved.is_some());
         let p = pose(0.001, -0.002, 0.0005);
         let c = Matrix3::from_diagonal(&Vector3::new(4e-6, 9e-6, 1e-7));
-        let (mean, cov) = second.posterior(&p, &c);
+        let (mean, cov) = second.posterior(&p, &c, |_| true);
         for (i, (w, b)) in second.offsets_at(&p, &c).into_iter().enumerate() {
             let want = super::super::map::block(&mean, &cov, i);
             let m = (b.mean() - want.mean()).amax();
             let v = (b.cov() - want.cov()).amax() / want.cov().amax();
             assert!(m < 1e-12 && v < 1e-9, "{}: mean {m}, cov {v}", w.id);
         }
+        // A wall left out is left out of the map's posterior, the others'
+        // rows as the whole posterior has them.
+        let freed = second.walls[0].id.clone();
+        let third = fit_jointly(
+            &model,
+            &scene,
+            &pts,
+            &pose(0.0, 0.0, 0.0),
+            0.003,
+            &sig,
+            &map,
+            std::slice::from_ref(&freed),
+            &[],
+        )
+        .unwrap();
+        let (mean, cov) = third.posterior(&p, &c, |_| true);
+        let j = third.joint_at(&p, &c);
+        assert!(!j.ids.contains(&freed) && j.ids.len() + 1 == third.walls.len());
+        let rows: Vec<usize> = (third.walls.iter().enumerate())
+            .filter(|(_, w)| !w.free)
+            .flat_map(|(i, _)| 4 * i..4 * i + 4)
+            .collect();
+        let want = cov.select_rows(rows.iter()).select_columns(rows.iter());
+        assert!((j.cov - &want).amax() <= 1e-12 * want.amax());
+        assert!((j.mean - mean.select_rows(rows.iter())).amax() < 1e-12);
     }
 
     /// The Woodbury solve is the information form's: H_CC⁻¹ = (P⁻¹ + D)⁻¹,
