@@ -20,7 +20,7 @@ pub use model::{
 pub use point_to_line::{
     Degeneracy, IcpError, OwnerResidual, PointToLineParams, Registration, register_points_to_lines,
 };
-pub(crate) use point_to_line::{covariance_and_degeneracy, scan_tangents};
+pub(crate) use point_to_line::{covariance_and_degeneracy, pseudo_inverse, scan_tangents};
 pub use point_to_point::{
     NeighbourSearch, PointIcpError, PointRegistration, PointToPointParams,
     register_points_to_points,

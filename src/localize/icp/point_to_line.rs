@@ -512,10 +512,10 @@ fn face_bias_covariance(
     let c = FACE_END_POINTS;
     let (s, co) = th.sin_cos();
     // (face, Σ w J, Σ 1/ml (the residual variances), points).
+    // The matches come in scan order, a face's in a few runs: summed run by
+    // run, then the runs of one face merged (sorting the runs, not the points).
     let mut per: Vec<(usize, Vector3<f64>, f64, usize)> = Vec::new();
-    let mut inl: Vec<&Match> = matches.iter().filter(|m| m.weight > 0.0).collect();
-    inl.sort_unstable_by_key(|m| m.face);
-    for m in inl {
+    for m in matches.iter().filter(|m| m.weight > 0.0) {
         let j = Vector3::new(m.u[2], m.u[3], -s * m.u[0] + co * m.u[1]);
         match per.last_mut() {
             Some(f) if f.0 == m.face => {
@@ -526,6 +526,16 @@ fn face_bias_covariance(
             _ => per.push((m.face, j * m.weight, 1.0 / m.ml, 1)),
         }
     }
+    per.sort_by_key(|f| f.0);
+    per.dedup_by(|run, kept| {
+        let same = run.0 == kept.0;
+        if same {
+            kept.1 += run.1;
+            kept.2 += run.2;
+            kept.3 += run.3;
+        }
+        same
+    });
     let mut b = Matrix3::zeros();
     for (_, g, var_sum, n) in per {
         let n = n as f64;
@@ -537,9 +547,15 @@ fn face_bias_covariance(
 }
 
 /// H⁻¹ in the constrained subspace (zero along directions H leaves free).
-fn pseudo_inverse(h: &Matrix3<f64>, length: f64) -> Matrix3<f64> {
+pub(crate) fn pseudo_inverse(h: &Matrix3<f64>, length: f64) -> Matrix3<f64> {
     let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / length));
-    let eig = (d * h * d).symmetric_eigen();
+    let hs = d * h * d;
+    d * well_conditioned_inverse(&hs).unwrap_or_else(|| truncated_inverse(&hs)) * d
+}
+
+/// Σ v vᵀ / λ over the eigen-directions of `h` with λ above 1e-9 of the largest.
+fn truncated_inverse(h: &Matrix3<f64>) -> Matrix3<f64> {
+    let eig = h.symmetric_eigen();
     let max = eig.eigenvalues.max().max(f64::MIN_POSITIVE);
     let mut p = Matrix3::zeros();
     for i in 0..3 {
@@ -549,7 +565,21 @@ fn pseudo_inverse(h: &Matrix3<f64>, length: f64) -> Matrix3<f64> {
             p += v * v.transpose() / l;
         }
     }
-    d * p * d
+    p
+}
+
+/// `h⁻¹` for a symmetric positive semi-definite `h` when no eigenvalue of it
+/// is below 1e-9 of the largest (the truncation's threshold), so that the
+/// truncated inverse is the plain one; `None` when that is not proven (then
+/// the eigen decomposition decides). λ_min = det / (λ_a λ_b) ≥ det / tr²
+/// and λ_max ≤ tr, so det > 1e-9 tr³ proves it, and that far above zero the
+/// determinant's rounding (~1e-15 tr³) cannot fake it. The closed-form
+/// 3 × 3 inverse then costs a tenth of the eigen decomposition.
+fn well_conditioned_inverse(h: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let t = h.trace();
+    (t > 0.0 && t.is_finite() && h.determinant() > 1e-9 * t * t * t)
+        .then(|| h.try_inverse())
+        .flatten()
 }
 
 /// Gauss–Newton on fixed weights from the moments, to the step tolerances (true)
@@ -922,20 +952,7 @@ fn collect_matches(
 /// Solves H δ = g in the well-constrained subspace only: eigen-directions whose
 /// information is negligible keep the prior (δ = 0 there).
 fn solve_truncated(h: &Matrix3<f64>, g: &Vector3<f64>, length: f64) -> Vector3<f64> {
-    let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / length));
-    let hs = d * h * d;
-    let eig = hs.symmetric_eigen();
-    let max = eig.eigenvalues.max().max(f64::MIN_POSITIVE);
-    let gs = d * g;
-    let mut sol = Vector3::zeros();
-    for i in 0..3 {
-        let l = eig.eigenvalues[i];
-        if l > max * 1e-9 {
-            let v = eig.eigenvectors.column(i);
-            sol += v * (v.dot(&gs) / l);
-        }
-    }
-    d * sol
+    pseudo_inverse(h, length) * g
 }
 
 /// Covariance (pseudo-inverse in the constrained subspace, a large variance
@@ -1045,6 +1062,42 @@ mod tests {
                 Segment::new(Point::new(a.0, a.1), Point::new(b.0, b.1))
             })
             .collect()
+    }
+
+    /// The closed-form inverse is taken only where the truncation keeps
+    /// every direction, and there it is the eigen decomposition's.
+    #[test]
+    fn the_fast_inverse_is_the_truncated_one_where_it_is_taken() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut taken, mut refused) = (0, 0);
+        for case in 0..3000 {
+            let q = nalgebra::Rotation3::from_scaled_axis(Vector3::new(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            ));
+            // Eigenvalues from 1e4 down to 1e-14 of it, some exactly zero.
+            let l = Vector3::from_fn(|_, _| match rng.random_range(0..10) {
+                0 => 0.0,
+                _ => 1e4 * 10f64.powf(-rng.random_range(0.0..18.0)),
+            });
+            let h = q.matrix() * Matrix3::from_diagonal(&l) * q.matrix().transpose();
+            let want = truncated_inverse(&h);
+            match well_conditioned_inverse(&h) {
+                Some(inv) => {
+                    taken += 1;
+                    let rel = (inv - want).norm() / want.norm();
+                    assert!(rel < 1e-6, "{case}: {l:?}: {rel}");
+                    assert!(l.min() > 1e-9 * l.max(), "{case}: {l:?} taken");
+                }
+                None => refused += 1,
+            }
+        }
+        assert!(
+            taken > 300 && refused > 300,
+            "{taken} taken, {refused} refused"
+        );
     }
 
     #[test]

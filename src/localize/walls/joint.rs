@@ -24,7 +24,7 @@
 
 use super::super::icp::{
     Degeneracy, ModelOwner, ModelSegment, PointToLineParams, WallModel, covariance_and_degeneracy,
-    scan_tangents,
+    pseudo_inverse, scan_tangents,
 };
 use super::map::{JointBelief, WallMap};
 use crate::geom::{Point, Pose, Segment, Vec2, pose, wrap_angle};
@@ -803,19 +803,7 @@ fn information(cov: &Matrix4<f64>) -> Matrix4<f64> {
 
 /// Solves S δ = −g in the constrained subspace (directions S leaves free do not move).
 fn solve3(s: &Matrix3<f64>, g: &Vector3<f64>, length: f64) -> Vector3<f64> {
-    let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / length));
-    let eig = (d * s * d).symmetric_eigen();
-    let max = eig.eigenvalues.max().max(f64::MIN_POSITIVE);
-    let mut step = Vector3::zeros();
-    let gs = d * g;
-    for i in 0..3 {
-        let l = eig.eigenvalues[i];
-        if l > max * 1e-9 {
-            let v: Vector3<f64> = eig.eigenvectors.column(i).into();
-            step -= v * (v.dot(&gs) / l);
-        }
-    }
-    d * step
+    -(pseudo_inverse(s, length) * g)
 }
 
 /// A prior's information; `free`: its layout part dropped (a weak prior keeps
