@@ -156,7 +156,7 @@ const MAX_REWEIGHTS: usize = 1;
 /// Coarse passes look up about this many points, evenly spread over the scan (none
 /// when the scan has fewer than twice as many). 150–400 gave the same RMSE vs
 /// truth (seed g, k, demo final; 100 runs each); fewer points, fewer instructions.
-const COARSE_POINTS: usize = 200;
+const COARSE_POINTS: usize = 150;
 
 /// One matched point. The residual at pose (x, y, θ) is linear in
 /// v = (cos θ, sin θ, x, y, −1): r = u·v with u = (n·p, n·p⊥, nₓ, n_y, n·a),
