@@ -934,7 +934,7 @@ impl JointFit {
 
     /// The walls' offsets given the lidar pose `p` (covariance `cov`): what
     /// this station measured of each, its prior included. Each wall's block
-    /// of [`posterior`](Self::posterior), without the rest of it.
+    /// of the joint posterior ([`joint_at`](Self::joint_at)), without the rest of it.
     pub fn offsets_at(&self, p: &Pose, cov: &Matrix3<f64>) -> Vec<(&JointWall, OffsetBelief)> {
         let dp = self.step_to(p);
         let group = match (&self.group, &self.group_solved) {
