@@ -1103,6 +1103,35 @@ mod tests {
     }
 
     /// The default wall tolerance: 10 mm, 0.1°.
+    /// A noise-free scan from the origin of [`three_walls`] with the north
+    /// wall standing 20 mm north of its drawn line.
+    fn north_wall_off_scan() -> Vec<Point> {
+        let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
+        pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
+        pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
+        pts
+    }
+
+    /// The joint fit of [`north_wall_off_scan`] from the true pose, with
+    /// `map`'s beliefs and the walls `free` left out.
+    fn fit_north_wall_off(map: &WallMap, free: &[String]) -> JointFit {
+        let (scene, model) = three_walls();
+        let pts = north_wall_off_scan();
+        let at = pose(0.0, 0.0, 0.0);
+        fit_jointly(
+            &model,
+            &scene,
+            &pts,
+            &at,
+            0.003,
+            &tolerance(),
+            map,
+            free,
+            &[],
+        )
+        .unwrap()
+    }
+
     fn tolerance() -> ReferenceSigmas {
         ReferenceSigmas {
             wall_m: 0.01,
@@ -1145,23 +1174,7 @@ mod tests {
     fn a_wall_off_its_line_is_measured_and_widens_the_pose() {
         // Three solid walls around the origin; the north wall stands 20 mm
         // north of its drawn line. Scan noise-free from the true pose (0, 0, 0).
-        let (scene, model) = three_walls();
-        let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
-        pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
-        pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
-        let sig = tolerance();
-        let fit = fit_jointly(
-            &model,
-            &scene,
-            &pts,
-            &pose(0.0, 0.0, 0.0),
-            0.003,
-            &sig,
-            &WallMap::new(),
-            &[],
-            &[],
-        )
-        .unwrap();
+        let fit = fit_north_wall_off(&WallMap::new(), &[]);
         // Walls only: the pose is as uncertain as the walls (σ ≈ 10 mm / √k),
         // never the sub-millimetre of a drawing taken as exact.
         let sy = fit.covariance[(1, 1)].sqrt();
@@ -1185,25 +1198,7 @@ mod tests {
     /// and at a pose and covariance other than the fit's.
     #[test]
     fn offsets_are_the_blocks_of_the_joint_posterior() {
-        let (scene, model) = three_walls();
-        let mut pts = sample((-3.9, 3.02), (3.9, 3.02), 0.02);
-        pts.extend(sample((4.0, -2.9), (4.0, 2.9), 0.02));
-        pts.extend(sample((-3.9, -3.0), (3.9, -3.0), 0.02));
-        let sig = tolerance();
-        let fit = |map: &WallMap| {
-            fit_jointly(
-                &model,
-                &scene,
-                &pts,
-                &pose(0.0, 0.0, 0.0),
-                0.003,
-                &sig,
-                map,
-                &[],
-                &[],
-            )
-            .unwrap()
-        };
+        let fit = |map: &WallMap| fit_north_wall_off(map, &[]);
         let mut map = WallMap::new();
         let first = fit(&map);
         map.update(&first.joint_at(&first.pose, &first.covariance));
@@ -1221,18 +1216,7 @@ mod tests {
         // A wall left out is left out of the map's posterior, the others'
         // rows as the whole posterior has them.
         let freed = second.walls[0].id.clone();
-        let third = fit_jointly(
-            &model,
-            &scene,
-            &pts,
-            &pose(0.0, 0.0, 0.0),
-            0.003,
-            &sig,
-            &map,
-            std::slice::from_ref(&freed),
-            &[],
-        )
-        .unwrap();
+        let third = fit_north_wall_off(&map, std::slice::from_ref(&freed));
         let (mean, cov) = third.posterior(&p, &c, |_| true);
         let j = third.joint_at(&p, &c);
         assert!(!j.ids.contains(&freed) && j.ids.len() + 1 == third.walls.len());
