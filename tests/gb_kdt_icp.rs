@@ -97,7 +97,10 @@ fn gb_kdt_icp_ends_near_the_truth_at_every_station_it_runs() {
     // previous station paired with old walls and dragged gb-kdt-icp 180 mm
     // off at e and 1.9° off at g, i and k.
     let p = project("seed-site");
-    let runs = 12;
+    // gb-kdt-icp's per-run errors spread widely (at k 0.01–0.9°): over 12
+    // runs its medians moved by 2× when the previous station's pose moved by
+    // micrometres; over 36 they hold.
+    let runs = 36;
     let n = p.tasks.len();
     let mut pos: Vec<Vec<f64>> = vec![Vec::new(); n];
     let mut head: Vec<Vec<f64>> = vec![Vec::new(); n];
@@ -128,13 +131,14 @@ fn gb_kdt_icp_ends_near_the_truth_at_every_station_it_runs() {
         assert_eq!(pos[k].len(), runs as usize, "{id}: runs without a pose");
         let (mp, mh) = (median(pos[k].clone()), median(head[k].clone()));
         eprintln!("{id}: gb-kdt-icp median {mp:.2} mm, {mh:.3}°");
-        // About 2× the medians measured (e 6.27 mm / 0.423°, g 2.07 / 0.143,
-        // i 2.32 / 0.269, k 3.15 / 0.143), at most the 8 mm / 0.5° this held before.
+        // About 2× the medians measured over the 36 runs (e 5.88 mm / 0.421°,
+        // g 3.96 / 0.143, i 2.60 / 0.245, k 3.07 / 0.239), at most the 8 mm /
+        // 0.5° this held before.
         let (bound_mm, bound_deg) = match id.as_str() {
             "e" => (8.0, 0.5),
-            "g" => (4.2, 0.29),
-            "i" => (4.7, 0.5),
-            _ => (6.3, 0.29),
+            "g" => (8.0, 0.29),
+            "i" => (5.2, 0.5),
+            _ => (6.2, 0.48),
         };
         assert!(
             mp < bound_mm && mh < bound_deg,
