@@ -35,8 +35,15 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Runs the `inner` test of this binary inside a private network namespace.
+/// The node tests stream scans in real time: two at once on a 2-core machine
+/// starve each other's node (scans dropped behind a 0.2–1.1 s stall), so
+/// they take turns.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs the `inner` test of this binary inside a private network namespace,
+/// one node test at a time.
 fn in_namespace(inner: &str) {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let py = Command::new("python3")
         .args(["-c", "import cyclonedds, rosbags"])
         .output();
