@@ -378,3 +378,35 @@ fn plansight_skip(reason: &str) {
     );
     eprintln!("skipped: {reason}");
 }
+
+/// A wall left out as off-plan stands off in truth: beyond 1.5× its
+/// tolerance in shift or in rotation. (The test is for 2.5σ on what the scans
+/// could move a wall within it: a false flag needs an error of a whole σ.)
+#[test]
+fn walls_flagged_off_plan_are_off() {
+    for site in ["demo-floor", "seed-site"] {
+        let p = project(site);
+        let (mut flagged, mut wrong) = (0, Vec::new());
+        for seed in SEEDS {
+            let run = run(&p, seed, 0.0);
+            for w in run.walls.iter().filter(|w| w.left_out) {
+                flagged += 1;
+                let (s, th) = run.truth[&w.id];
+                if s.abs() < 0.015 && th.abs().to_degrees() < 0.15 {
+                    wrong.push(format!(
+                        "{seed} {}: {:.1} mm {:.3}° in truth",
+                        w.id,
+                        s * 1e3,
+                        th.to_degrees()
+                    ));
+                }
+            }
+        }
+        println!("{site}: {flagged} walls flagged off-plan, {wrong:?} of them within tolerance");
+        assert!(
+            flagged >= 2,
+            "{site}: the walls 20–30 mm off are never found"
+        );
+        assert!(wrong.is_empty(), "{site}: {wrong:?}");
+    }
+}

@@ -220,6 +220,36 @@ fn a_wall_built_30_mm_off_does_not_pull_the_pose_and_is_flagged() {
     }
 }
 
+/// At S10 no reflector is in view and wall 29 has the most points of the walls
+/// there. Moved 30 mm, it pulls the pose toward itself, and the shift the other
+/// walls leave it is well short of 30 mm. Judged against what the data could
+/// move a wall within its tolerance, not against the whole tolerance, it is
+/// still found, left out, and the pose is the truth's again.
+#[test]
+fn a_wall_30_mm_off_among_walls_only_is_found_by_the_joint_fit() {
+    let p = demo();
+    let k = task(&p, "S10");
+    for seed in 1..=3 {
+        let mut f = SimFaults::default();
+        f.wall_offsets.insert("29".into(), (0.0, 0.03, 0.0));
+        // S10 alone: the wall is not known off-plan from an earlier station.
+        let r = Runner::new(&p, faulty(f), seed).step(k).unwrap();
+        assert!(r.reflectors_used.is_empty(), "{}", said(&r));
+        let e = r.walls_excluded.iter().find(|e| e.id == "29");
+        assert!(
+            e.is_some_and(|e| e.reason.contains("σ of the wall tolerance")),
+            "seed {seed}: {}",
+            said(&r)
+        );
+        assert_ne!(r.verdict, Verdict::Pass, "{}", said(&r));
+        assert!(
+            truth_error(&r) < 0.003,
+            "seed {seed}: pulled {:.1} mm off the truth",
+            truth_error(&r) * 1e3
+        );
+    }
+}
+
 #[test]
 fn a_wall_not_built_yet_is_named_and_left_out_from_then_on() {
     let p = demo();

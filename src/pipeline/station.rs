@@ -65,9 +65,9 @@ pub struct StationParams {
 }
 
 /// A wall whose offset, measured against the control, lies beyond this many
-/// of its tolerance σ is taken as built off-plan and left out of the pose
-/// (its offset is still measured): 2.5σ leaves out about 1 % of walls built
-/// within tolerance.
+/// σ of what the data could move a wall built within its tolerance is taken
+/// as built off-plan and left out of the pose (its offset is still measured):
+/// 2.5σ leaves out about 1 % of walls built within tolerance.
 pub const OFF_PLAN_SIGMAS: f64 = 2.5;
 
 impl StationParams {

@@ -1043,19 +1043,33 @@ impl JointFit {
             .into_iter()
             .filter(|(w, _)| !w.free && !w.fixed && w.points >= MIN_POINTS)
             .map(|(w, b)| {
-                let (n, phi) = (b.mean[0].abs(), b.mean[2].abs());
-                // Against the tolerance, widened by how well this scan
-                // measured it: a rotation the scan barely resolves is no
-                // evidence of a wall off-plan.
-                let s = b.sigma();
-                let z = (n / sigmas.wall_m.hypot(s[0])).max(phi / sigmas.wall_rad.hypot(s[2]));
-                let gross = n > gross.0 || phi > gross.1;
+                let z = off_plan_z(&b, &sigmas.prior(false, w.frame.length));
+                let gross = b.mean[0].abs() > gross.0 || b.mean[2].abs() > gross.1;
                 (w, b, if gross { f64::INFINITY } else { z })
             })
             .filter(|(_, _, z)| *z > limit_sigmas)
             .max_by(|a, b| a.2.total_cmp(&b.2))
             .map(|(w, b, _)| (w.id.clone(), b))
     }
+}
+
+/// How far a wall's offset `b` (all the scans of it, the control's pose
+/// included) stands from the drawing, in σ of a wall within its tolerance
+/// prior `t`: the larger of the normal shift's and the rotation's.
+///
+/// A leave-one-out (innovation) test: had the wall stood within `t`, the
+/// data would have moved its offset from the drawn 0 by N(0, T − Σ) — the
+/// variance the data took off the prior. So a wall the scans measure poorly
+/// is judged by the little they moved it, and not against the whole
+/// tolerance; a well-measured one, against the tolerance. T − Σ is floored
+/// at T/4: where the data barely moved the prior, the linearisation's own
+/// error would otherwise pass for evidence.
+fn off_plan_z(b: &OffsetBelief, t: &OffsetBelief) -> f64 {
+    let (p, s) = (t.cov(), b.cov());
+    [0, 2]
+        .iter()
+        .map(|&i| b.mean[i].abs() / (p[(i, i)] - s[(i, i)]).max(0.25 * p[(i, i)]).sqrt())
+        .fold(0.0, f64::max)
 }
 
 #[cfg(test)]
