@@ -178,6 +178,7 @@ fn the_walls_offsets_are_recovered() {
     for site in ["demo-floor", "seed-site"] {
         let p = project(site);
         let (mut en, mut er, mut nees) = (Vec::new(), Vec::new(), Vec::new());
+        let mut sr = Vec::new();
         let (mut checks, mut misses) = (0, Vec::new());
         for seed in SEEDS {
             let run = run(&p, seed, 0.0);
@@ -208,6 +209,7 @@ fn the_walls_offsets_are_recovered() {
                 ];
                 en.push(e[0].abs());
                 er.push(e[2].abs());
+                sr.push(w.estimate.covariance[2][2].sqrt());
                 let c = nalgebra::Matrix3::from_fn(|i, j| {
                     let k = [0, 1, 2];
                     w.estimate.covariance[k[i]][k[j]]
@@ -220,11 +222,14 @@ fn the_walls_offsets_are_recovered() {
         }
         let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
         let (mn, mr) = (quantile(&mut en, 0.5), quantile(&mut er, 0.5));
+        // What the walls' own σ expect of that median: 0.674σ for one wall.
+        let expected_r = 0.674 * quantile(&mut sr, 0.5);
         println!(
-            "{site}: {} walls seen from ≥ 2 stations; offset error median {:.2} mm, rotation {:.4}°; NEES {mean_nees:.2} (3 dof)",
+            "{site}: {} walls seen from ≥ 2 stations; offset error median {:.2} mm, rotation {:.4}° (their σ expect {:.4}°); NEES {mean_nees:.2} (3 dof)",
             en.len(),
             mn * 1e3,
-            mr.to_degrees()
+            mr.to_degrees(),
+            expected_r.to_degrees()
         );
         // The seed site's plates are 0.4–0.5 m long: the scans give their
         // rotation to about 0.3°, so it stays at its 0.1° prior.
@@ -251,6 +256,9 @@ fn stops_15_mm_off_fail_with_the_right_correction() {
     for site in ["demo-floor", "seed-site"] {
         let p = project(site);
         let (mut fails, mut n, mut worst) = (0, 0, 0.0f64);
+        // Corrections beyond 3 mm of the truth: seen, and what the reported
+        // covariances expect (the sum of each station's chance).
+        let (mut beyond, mut expected) = (0, 0.0);
         for seed in SEEDS {
             for r in run(&p, seed, 0.015).records {
                 n += 1;
@@ -265,6 +273,8 @@ fn stops_15_mm_off_fail_with_the_right_correction() {
                     * pose(r.planned.x, r.planned.y, r.planned.theta);
                 let miss = (c.dx - truth.translation.x).hypot(c.dy - truth.translation.y);
                 worst = worst.max(miss);
+                beyond += usize::from(miss > 0.003);
+                expected += chance_beyond(r.covariance.as_ref().unwrap(), 0.003);
                 // The seed site: a 10 mm lidar, fixes from two reflectors 2 m apart.
                 let bound = if site == "seed-site" { 0.005 } else { 0.003 };
                 assert!(
@@ -276,11 +286,40 @@ fn stops_15_mm_off_fail_with_the_right_correction() {
             }
         }
         println!(
-            "{site}: {fails}/{n} stations 15 mm off FAIL, the rest DEGRADED; corrections within {:.2} mm of the truth",
+            "{site}: {fails}/{n} stations 15 mm off FAIL, the rest DEGRADED; corrections within {:.2} mm of the truth; beyond 3 mm: {beyond}, the covariances expect {expected:.1}",
             worst * 1e3
         );
         assert!(fails * 2 >= n, "{site}: only {fails}/{n} FAIL");
+        // Honest in the tail too: no more misses than a Poisson count of that
+        // mean would give at 3σ.
+        assert!(
+            beyond as f64 <= expected + 3.0 * expected.sqrt() + 1.0,
+            "{site}: {beyond} corrections beyond 3 mm, {expected:.1} expected"
+        );
     }
+}
+
+/// The chance that a position error of covariance `c` (the x, y block) lies
+/// beyond `r` metres: seeded samples along its principal axes.
+fn chance_beyond(c: &[[f64; 3]; 3], r: f64) -> f64 {
+    let m = nalgebra::Matrix2::new(c[0][0], c[0][1], c[1][0], c[1][1]);
+    let e = m.symmetric_eigen();
+    let (a, b) = (
+        e.eigenvalues[0].max(0.0).sqrt(),
+        e.eigenvalues[1].max(0.0).sqrt(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = 20_000;
+    let out = (0..n)
+        .filter(|_| {
+            let (u, v): (f64, f64) = (
+                rand_distr::StandardNormal.sample(&mut rng),
+                rand_distr::StandardNormal.sample(&mut rng),
+            );
+            (a * u).hypot(b * v) > r
+        })
+        .count();
+    out as f64 / n as f64
 }
 
 /// `plansight run --walls-off-mm` writes as-built.json and as-built.dxf; the
