@@ -449,3 +449,28 @@ fn walls_flagged_off_plan_are_off() {
         assert!(wrong.is_empty(), "{site}: {wrong:?}");
     }
 }
+
+/// Walls built exactly where drawn are never flagged off-plan, at any
+/// station of either site taken on its own (the map empty: every wall at its
+/// tolerance prior, the rotations of short plates barely resolved).
+#[test]
+fn walls_where_drawn_are_never_flagged() {
+    for site in ["demo-floor", "seed-site"] {
+        let p = project(site);
+        let mut flagged = Vec::new();
+        for k in 0..p.tasks.len() {
+            for seed in 0..20 {
+                let src = ScanSource::simulated(0.005, 0.25f64.to_radians());
+                let r = Runner::new(&p, src, seed).step(k).unwrap();
+                for e in r
+                    .walls_excluded
+                    .iter()
+                    .filter(|e| e.reason.contains("tolerance"))
+                {
+                    flagged.push(format!("{seed} {} {}: {}", r.task, e.id, e.reason));
+                }
+            }
+        }
+        assert!(flagged.is_empty(), "{site}: {flagged:#?}");
+    }
+}

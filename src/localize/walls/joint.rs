@@ -1061,14 +1061,17 @@ impl JointFit {
 /// data would have moved its offset from the drawn 0 by N(0, T − Σ) — the
 /// variance the data took off the prior. So a wall the scans measure poorly
 /// is judged by the little they moved it, and not against the whole
-/// tolerance; a well-measured one, against the tolerance. T − Σ is floored
-/// at T/4: where the data barely moved the prior, the linearisation's own
-/// error would otherwise pass for evidence.
+/// tolerance; a well-measured one, against the tolerance. A component is
+/// judged only where the scans resolved it, Σ ≤ T/2: where they barely move
+/// the prior, a small model error (a 0.4 m plate's rotation on a 10 mm
+/// lidar moves by a few hundredths of a degree it should not) would pass
+/// for evidence. The gross limits still judge it.
 fn off_plan_z(b: &OffsetBelief, t: &OffsetBelief) -> f64 {
     let (p, s) = (t.cov(), b.cov());
     [0, 2]
         .iter()
-        .map(|&i| b.mean[i].abs() / (p[(i, i)] - s[(i, i)]).max(0.25 * p[(i, i)]).sqrt())
+        .filter(|&&i| s[(i, i)] <= 0.5 * p[(i, i)])
+        .map(|&i| b.mean[i].abs() / (p[(i, i)] - s[(i, i)]).sqrt())
         .fold(0.0, f64::max)
 }
 
