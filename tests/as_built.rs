@@ -231,10 +231,10 @@ fn the_walls_offsets_are_recovered() {
             mr.to_degrees(),
             expected_r.to_degrees()
         );
-        // The seed site's plates are 0.4–0.5 m long: the scans give their
-        // rotation to about 0.3°, so it stays at its 0.1° prior.
+        // The seed site's plates are 0.4–0.5 m long: one station gives their
+        // rotation to about 0.2°, so it stays near its 0.1° prior.
         let (max_n, max_r) = match site {
-            "seed-site" => (0.0015, 0.1),
+            "seed-site" => (0.0015, 0.08),
             _ => (0.001, 0.02),
         };
         assert!(mn <= max_n && mr.to_degrees() <= max_r, "{site}");
@@ -247,7 +247,16 @@ fn the_walls_offsets_are_recovered() {
             misses.len() <= checks / 100,
             "{site}: as built, 3σ misses the truth: {misses:?} of {checks}"
         );
-        assert!((2.0..=4.0).contains(&mean_nees), "{site}: NEES {mean_nees}");
+        // The seed site's plates never show an end (their along shift keeps
+        // its prior, and is 0 in truth), and their normal shifts are measured
+        // from fixes whose covariance is on the safe side (position NEES
+        // 1.2–2.2 of 2 at its stations): its NEES is low, not high.
+        let nees_range = if site == "seed-site" {
+            1.0..=4.0
+        } else {
+            2.0..=4.0
+        };
+        assert!(nees_range.contains(&mean_nees), "{site}: NEES {mean_nees}");
     }
 }
 

@@ -541,22 +541,28 @@ impl Problem<'_> {
             let s = &grid.segments()[*k as usize];
             let w = at * p;
             let beam = (w - sensor).try_normalize(1e-12).unwrap_or_default();
-            let d = s.segment.distance(&w);
+            let across = s.normal.dot(&(w - s.segment.a));
+            // The range noise moves a point along its beam: across the face
+            // (the residual) and along it at once. So the point's own place
+            // along the face is correlated with its residual: levers taken
+            // from it bias the rotations (of the wall, and of the pose), and
+            // choosing points by it near an end biases that end. Where the
+            // beam crosses the face's line carries no range noise.
+            let q = beam_crossing(s, &sensor, &w);
+            let len = s.segment.length();
+            let t = (q - s.segment.a).dot(&(s.segment.b - s.segment.a)) / len.max(1e-12);
             // A point past the end of its face (a neighbour's corner) is near
             // the face's line, not the face: it must not tilt it.
-            let across = s.normal.dot(&(w - s.segment.a));
-            if d * d - across * across > gate * gate {
+            if t < -gate || t > len + gate {
                 continue;
             }
             // Near a joint with another structure the point may be on a bared
             // end face (see `meeting_ends`).
             let e = ends[*k as usize];
-            if e & 3 != 0 {
-                let len = s.segment.length();
-                let t = (w - s.segment.a).dot(&(s.segment.b - s.segment.a)) / len.max(1e-12);
-                if (e & 1 != 0 && t < joint_margin) || (e & 2 != 0 && t > len - joint_margin) {
-                    continue;
-                }
+            if e & 3 != 0
+                && ((e & 1 != 0 && t < joint_margin) || (e & 2 != 0 && t > len - joint_margin))
+            {
+                continue;
             }
             let i = match index[s.owner] {
                 u32::MAX => {
@@ -570,7 +576,7 @@ impl Problem<'_> {
                 i => i as usize,
             };
             let (_, frame, x, b) = &mut met[i];
-            let jo = face_jacobian(frame, s, &w);
+            let jo = face_jacobian(frame, s, &q);
             let r = across - jo.dot(x);
             if r.abs() > gate || !r.is_finite() {
                 continue;
@@ -580,7 +586,7 @@ impl Problem<'_> {
             let k = self.p2l.huber_k;
             let z = r.abs() * ml.sqrt();
             let wt = if z <= k { ml } else { ml * k / z };
-            let rel = w - sensor;
+            let rel = q - sensor;
             let jp = Vector3::new(
                 s.normal.x,
                 s.normal.y,
@@ -603,6 +609,17 @@ impl Problem<'_> {
             .collect();
         out
     }
+}
+
+/// Where the beam from `sensor` through `w` crosses the line of face `s`;
+/// `w` itself where the beam runs (nearly) along the line.
+fn beam_crossing(s: &ModelSegment, sensor: &Point, w: &Point) -> Point {
+    let ray = w - sensor;
+    let den = s.normal.dot(&ray);
+    if den.abs() <= 1e-9 * ray.norm() {
+        return *w;
+    }
+    sensor + ray * (s.normal.dot(&(s.segment.a - sensor)) / den)
 }
 
 /// One Gauss–Newton step with the walls eliminated (Schur complement):
