@@ -1080,9 +1080,8 @@ impl JointFit {
 /// is judged by the little they moved it, and not against the whole
 /// tolerance; a well-measured one, against the tolerance. A component is
 /// judged only where the scans resolved it, Σ ≤ T/2: where they barely move
-/// the prior, a small model error (a 0.4 m plate's rotation on a 10 mm
-/// lidar moves by a few hundredths of a degree it should not) would pass
-/// for evidence. The gross limits still judge it.
+/// the prior, T − Σ vanishes and any small model error would pass for
+/// evidence. The gross limits still judge it.
 fn off_plan_z(b: &OffsetBelief, t: &OffsetBelief) -> f64 {
     let (p, s) = (t.cov(), b.cov());
     [0, 2]
@@ -1172,6 +1171,63 @@ mod tests {
             wall_rad: 0.1f64.to_radians(),
             fixed_m: 0.002,
         }
+    }
+
+    /// A 0.4 m plate seen at a slant (34–43° of incidence) beside
+    /// [`three_walls`], on a 10 mm lidar: its rotation comes out unbiased.
+    /// The range noise moves each point along its beam, so along the plate
+    /// as well as across it; levers taken at the points turn the plate by
+    /// 0.016° here, seven times this test's standard error.
+    #[test]
+    fn a_plate_seen_at_a_slant_is_not_turned_by_the_range_noise() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (mut scene, _) = three_walls();
+        scene.walls.push(wall(
+            "P",
+            &[(1.0, 1.5), (1.4, 1.5), (1.4, 1.53), (1.0, 1.53)],
+        ));
+        let model = WallModel::new(&scene, false, &[], 0.3);
+        // What the beams from the origin hit: N where P does not hide it.
+        let mut truth = sample((-3.9, 3.0), (1.9, 3.0), 0.01);
+        truth.extend(sample((1.0, 1.5), (1.4, 1.5), 0.002));
+        truth.extend(sample((2.9, 3.0), (3.9, 3.0), 0.01));
+        truth.extend(sample((4.0, 2.9), (4.0, -2.9), 0.01));
+        truth.extend(sample((3.9, -3.0), (-3.9, -3.0), 0.01));
+        let sigma = 0.01;
+        let noise = Normal::new(0.0, sigma).unwrap();
+        let turns: Vec<f64> = (0..100)
+            .map(|seed| {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let pts: Vec<Point> = (truth.iter())
+                    .map(|p| p + p.coords.normalize() * noise.sample(&mut rng))
+                    .collect();
+                let fit = fit_jointly(
+                    &model,
+                    &scene,
+                    &pts,
+                    &pose(0.0, 0.0, 0.0),
+                    sigma,
+                    &tolerance(),
+                    &WallMap::default(),
+                    &[],
+                    &[],
+                )
+                .unwrap();
+                let offsets = fit.offsets_at(&fit.pose, &fit.covariance);
+                let (_, b) = offsets.iter().find(|(w, _)| w.id == "P").unwrap();
+                b.mean[2] + fit.pose.rotation.angle()
+            })
+            .collect();
+        let n = turns.len() as f64;
+        let mean = turns.iter().sum::<f64>() / n;
+        let sd = (turns.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        assert!(
+            mean.abs() <= 3.0 * sd / n.sqrt(),
+            "turned {:.4}° (standard error {:.4}°)",
+            mean.to_degrees(),
+            (sd / n.sqrt()).to_degrees()
+        );
     }
 
     #[test]
