@@ -112,6 +112,8 @@ fn said(r: &StationRecord) -> String {
 }
 
 const SEEDS: std::ops::Range<u64> = 1..5;
+/// Seeds for the statistics of the walls' offsets.
+const NEES_SEEDS: std::ops::Range<u64> = 1..33;
 
 #[test]
 fn walls_off_the_drawing_never_fail_a_robot_on_its_mark() {
@@ -180,7 +182,9 @@ fn the_walls_offsets_are_recovered() {
         let (mut en, mut er, mut nees) = (Vec::new(), Vec::new(), Vec::new());
         let mut sr = Vec::new();
         let (mut checks, mut misses) = (0, Vec::new());
-        for seed in SEEDS {
+        // The walls' errors at one station share its pose's error: many
+        // seeds, so that their NEES is an average over many poses.
+        for seed in NEES_SEEDS {
             let run = run(&p, seed, 0.0);
             // Every wall measured, from one station or more: its 3σ holds the
             // truth, in shift and in rotation.
@@ -210,22 +214,33 @@ fn the_walls_offsets_are_recovered() {
                 en.push(e[0].abs());
                 er.push(e[2].abs());
                 sr.push(w.estimate.covariance[2][2].sqrt());
-                let c = nalgebra::Matrix3::from_fn(|i, j| {
-                    let k = [0, 1, 2];
+                // The offset as handed over: normal shift and rotation, and
+                // the along shift where an end was seen. Where none was, the
+                // along shift is its prior's, and its error is the
+                // simulator's choice (0), not the estimator's.
+                let k: Vec<usize> = if w.along_mm.is_some() {
+                    vec![0, 1, 2]
+                } else {
+                    vec![0, 2]
+                };
+                let c = nalgebra::DMatrix::from_fn(k.len(), k.len(), |i, j| {
                     w.estimate.covariance[k[i]][k[j]]
                 });
-                let v = nalgebra::Vector3::from(e);
+                let v = nalgebra::DVector::from_iterator(k.len(), k.iter().map(|&i| e[i]));
                 if let Some(ci) = c.try_inverse() {
-                    nees.push((v.transpose() * ci * v)[0]);
+                    nees.push(((&v.transpose() * ci * &v)[0], k.len() as f64));
                 }
             }
         }
-        let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
+        // Per degree of freedom, scaled to 3: consistent is 3, the issue's
+        // 2–4 is ±⅓ of it.
+        let mean_nees =
+            3.0 * nees.iter().map(|n| n.0).sum::<f64>() / nees.iter().map(|n| n.1).sum::<f64>();
         let (mn, mr) = (quantile(&mut en, 0.5), quantile(&mut er, 0.5));
         // What the walls' own σ expect of that median: 0.674σ for one wall.
         let expected_r = 0.674 * quantile(&mut sr, 0.5);
         println!(
-            "{site}: {} walls seen from ≥ 2 stations; offset error median {:.2} mm, rotation {:.4}° (their σ expect {:.4}°); NEES {mean_nees:.2} (3 dof)",
+            "{site}: {} walls seen from ≥ 2 stations; offset error median {:.2} mm, rotation {:.4}° (their σ expect {:.4}°); NEES {mean_nees:.2} (per 3 dof, over the components handed over)",
             en.len(),
             mn * 1e3,
             mr.to_degrees(),
@@ -234,7 +249,7 @@ fn the_walls_offsets_are_recovered() {
         // The seed site's plates are 0.4–0.5 m long: one station gives their
         // rotation to about 0.2°, so it stays near its 0.1° prior.
         let (max_n, max_r) = match site {
-            "seed-site" => (0.0015, 0.08),
+            "seed-site" => (0.001, 0.08),
             _ => (0.001, 0.02),
         };
         assert!(mn <= max_n && mr.to_degrees() <= max_r, "{site}");
@@ -247,15 +262,7 @@ fn the_walls_offsets_are_recovered() {
             misses.len() <= checks / 100,
             "{site}: as built, 3σ misses the truth: {misses:?} of {checks}"
         );
-        // The seed site's plates never show an end (their along shift keeps
-        // its prior, and is 0 in truth), and their normal shifts are measured
-        // from fixes whose covariance is on the safe side (position NEES
-        // 1.2–2.2 of 2 at its stations): its NEES is low, not high.
-        let nees_range = if site == "seed-site" {
-            1.0..=4.0
-        } else {
-            2.0..=4.0
-        };
+        let nees_range = 2.0..=4.0;
         assert!(nees_range.contains(&mean_nees), "{site}: NEES {mean_nees}");
     }
 }
