@@ -237,7 +237,7 @@ fn a_wall_30_mm_off_among_walls_only_is_found_by_the_joint_fit() {
         assert!(r.reflectors_used.is_empty(), "{}", said(&r));
         let e = r.walls_excluded.iter().find(|e| e.id == "29");
         assert!(
-            e.is_some_and(|e| e.reason.contains("σ of the wall tolerance")),
+            e.is_some_and(|e| e.reason.contains("σ off for a wall within its tolerance")),
             "seed {seed}: {}",
             said(&r)
         );
@@ -567,4 +567,27 @@ fn a_drawing_read_in_the_wrong_units_is_refused_with_the_reason() {
     )
     .unwrap();
     assert!(plan.warnings.iter().any(|w| w.contains("units look wrong")));
+}
+
+/// Beyond the gross limits (50 mm, 2°) a wall is left out whatever the
+/// tolerance would say, and the reason names the limit.
+#[test]
+fn a_wall_beyond_the_gross_limits_is_left_out_as_gross() {
+    let p = demo();
+    let k = task(&p, "S3");
+    for off in [(0.0, 0.06, 0.0), (0.0, 0.0, 2.5f64.to_radians())] {
+        for seed in 1..=2 {
+            let mut f = SimFaults::default();
+            f.wall_offsets.insert("2A".into(), off);
+            let r = &run_to(&p, faulty(f), seed, k + 1)[k];
+            let e = r.walls_excluded.iter().find(|e| e.id == "2A");
+            assert!(
+                e.is_some_and(|e| e.reason.contains("beyond the gross limit (50 mm, 2.0°)")),
+                "{off:?}/{seed}: {}",
+                said(r)
+            );
+            assert_eq!(r.verdict, Verdict::Degraded, "{}", said(r));
+            assert!(truth_error(r) < 0.003, "{off:?}/{seed}: {}", said(r));
+        }
+    }
 }

@@ -319,11 +319,25 @@ impl PreparedScene {
 const MAX_OFF_PLAN: usize = 3;
 
 /// A wall left out of the pose because its offset is beyond its tolerance.
-fn off_plan_wall(id: &str, b: &crate::localize::walls::joint::OffsetBelief) -> Excluded {
+fn off_plan_wall(
+    id: &str,
+    b: &crate::localize::walls::joint::OffsetBelief,
+    z: f64,
+    gross: (f64, f64),
+) -> Excluded {
+    let why = if z.is_finite() {
+        format!("{z:.2}σ off for a wall within its tolerance (the limit is {OFF_PLAN_SIGMAS}σ)")
+    } else {
+        format!(
+            "beyond the gross limit ({:.0} mm, {:.1}°)",
+            gross.0 * 1000.0,
+            gross.1.to_degrees()
+        )
+    };
     Excluded {
         id: id.to_string(),
         reason: format!(
-            "it stands {:.1} mm and {:.2}° off the drawing, beyond {OFF_PLAN_SIGMAS}σ of the wall tolerance (or a gross error): built off-plan? (its offset is measured, but it does not place the robot)",
+            "it stands {:.1} mm and {:.2}° off the drawing, {why}: built off-plan? (its offset is measured, but it does not place the robot)",
             b.mean[0] * 1000.0,
             b.mean[2].to_degrees(),
         ),
@@ -453,12 +467,12 @@ impl SceneRef<'_> {
                     break;
                 };
                 let gross = (params.wall_outlier_m, params.gross_wall_rad);
-                let Some((id, b)) =
+                let Some((id, b, z)) =
                     j.most_off_plan(&f.pose, &f.covariance, sigmas, OFF_PLAN_SIGMAS, gross)
                 else {
                     break;
                 };
-                walls_left_out.push(off_plan_wall(&id, &b));
+                walls_left_out.push(off_plan_wall(&id, &b, z, gross));
                 free.push(id);
                 let Some(again) = joint_fit(&j.pose, &free) else {
                     break;

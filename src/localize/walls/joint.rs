@@ -1045,9 +1045,11 @@ impl JointFit {
             .collect()
     }
 
-    /// The wall whose offset at `p` is most beyond `limit_sigmas` × its
-    /// tolerance (or beyond the gross limits), if any: built off-plan. Walls
-    /// already left out and fixed structures are not judged.
+    /// The wall whose offset at `p` is most beyond `limit_sigmas` of what a
+    /// wall within its tolerance would show (see `off_plan_z`), or beyond the
+    /// gross limits, if any: built off-plan. With its offset and that many σ
+    /// (infinite beyond a gross limit). Walls already left out and fixed
+    /// structures are not judged.
     pub fn most_off_plan(
         &self,
         p: &Pose,
@@ -1055,7 +1057,7 @@ impl JointFit {
         sigmas: &ReferenceSigmas,
         limit_sigmas: f64,
         gross: (f64, f64),
-    ) -> Option<(String, OffsetBelief)> {
+    ) -> Option<(String, OffsetBelief, f64)> {
         self.offsets_at(p, cov)
             .into_iter()
             .filter(|(w, _)| !w.free && !w.fixed && w.points >= MIN_POINTS)
@@ -1066,7 +1068,7 @@ impl JointFit {
             })
             .filter(|(_, _, z)| *z > limit_sigmas)
             .max_by(|a, b| a.2.total_cmp(&b.2))
-            .map(|(w, b, _)| (w.id.clone(), b))
+            .map(|(w, b, z)| (w.id.clone(), b, z))
     }
 }
 
