@@ -207,7 +207,7 @@ struct Limits {
 }
 
 /// Demo floor, both lidars, 100 runs: measured median ≤ 0.87 mm, p95 ≤ 2.14 mm,
-/// median heading ≤ 0.0021°, |bias| ≤ 0.45 CRLB σ (S7 y, 0.17°); about 2× that.
+/// median heading ≤ 0.0020°, |bias| ≤ 0.40 CRLB σ (S7 y, 0.17°); about 2× that.
 const DEMO_LIMITS: Limits = Limits {
     median_m: 0.0018,
     p95_m: 0.0043,
@@ -215,14 +215,15 @@ const DEMO_LIMITS: Limits = Limits {
     bias_crlb: 0.75,
 };
 
-/// Seed site g, i, k (plates only), 100 runs: measured median ≤ 0.56 mm, p95
-/// ≤ 1.40 mm, median heading ≤ 0.0364°, |bias| ≤ 0.80 CRLB σ (i x, 0.31 mm);
-/// about 2× that (the bias 1.5×: a 1.5 mm bias is ≥ 2.5 CRLB σ on every axis).
+/// Seed site g, i, k (plates only), 100 runs: measured median ≤ 0.51 mm, p95
+/// ≤ 1.43 mm, median heading ≤ 0.0356°, |bias| ≤ 0.21 CRLB σ (i x, 0.08 mm);
+/// about 2× that. With the points at the plates' joints kept, the bias was
+/// 0.8 CRLB σ; with the rotation's lever at the points, 0.3 in heading.
 const SEED_LIMITS: Limits = Limits {
     median_m: 0.0012,
     p95_m: 0.0028,
     median_heading_deg: 0.075,
-    bias_crlb: 1.2,
+    bias_crlb: 0.45,
 };
 
 /// The checks both sites share: accuracy against `limits`, the bias, the

@@ -177,6 +177,10 @@ struct Match {
     beyond2: f64,
     /// ML × Huber at the current weighting; 0 outside the gate.
     weight: f64,
+    /// Where the beam crosses the face's line, as a share of the point's
+    /// range, at the association: the rotation's lever is taken there (see
+    /// [`Moments`]).
+    kappa: f64,
     owner: usize,
     /// The matched segment (a face): its points share its model error.
     face: usize,
@@ -205,6 +209,8 @@ struct Buffers {
     matches: Vec<Match>,
     facing: Vec<bool>,
     abs: Vec<f64>,
+    /// Per face, which of its ends meet another structure ([`ends_meeting`]).
+    ends: Vec<u8>,
 }
 
 thread_local! {
@@ -285,7 +291,10 @@ pub fn register_points_to_lines(
         matches,
         facing,
         abs,
+        ends,
     } = &mut buffers;
+    ends.clear();
+    ends.resize(grid.segments().len(), 0);
     let range_sum = scan_points(
         points,
         (5.0 * params.sigma_m).max(0.03),
@@ -294,7 +303,7 @@ pub fn register_points_to_lines(
         prefix,
         scan,
     );
-    let (scan, matches, facing, abs) = (&*scan, matches, facing, abs);
+    let (scan, matches, facing, abs, ends) = (&*scan, matches, facing, abs, ends);
     let mean_range = (range_sum / points.len().max(1) as f64).max(0.5);
     let (mut associations, mut full_passes, mut lookups, mut converged) = (0, 0, (0, 0), false);
     let still = REASSOCIATE_SIGMA * params.sigma_m;
@@ -320,7 +329,7 @@ pub fn register_points_to_lines(
             grid,
             solver.pose,
             params,
-            facing,
+            (facing, ends),
             matches,
             &mut lookups,
         );
@@ -371,7 +380,7 @@ fn motion(a: (f64, f64, f64), b: (f64, f64, f64), mean_range: f64) -> f64 {
 
 /// One association settled: its moments, inliers, and whether the step and
 /// the gate settled.
-type Settled = ([[f64; 5]; 5], usize, bool, bool);
+type Settled = (Moments, usize, bool, bool);
 
 /// The state one association's reweighting works on.
 struct Solver<'a> {
@@ -443,7 +452,7 @@ impl Solver<'_> {
 #[allow(clippy::too_many_arguments)]
 fn finish(
     (x, y, th): (f64, f64, f64),
-    m: &[[f64; 5]; 5],
+    m: &Moments,
     matches: &[Match],
     inliers: usize,
     offered: usize,
@@ -456,7 +465,7 @@ fn finish(
     let v = pose_vector(x, y, th);
     let (h, _) = normal_equations(m, x, y, th);
     let n = inliers as f64;
-    let chi2 = quadratic(m, &v).max(0.0);
+    let chi2 = quadratic(&m.m, &v).max(0.0);
     let scale = (chi2 / (n - 3.0).max(1.0)).max(1.0);
     let (cov, degenerate) = covariance_and_degeneracy(&h, mean_range, scale);
     let cov = cov + face_bias_covariance(matches, &h, (x, y, th), mean_range);
@@ -588,7 +597,7 @@ fn well_conditioned_inverse(h: &Matrix3<f64>) -> Option<Matrix3<f64>> {
 /// Gauss–Newton on fixed weights from the moments, to the step tolerances (true)
 /// or the iteration limit (false).
 fn gauss_newton(
-    m: &[[f64; 5]; 5],
+    m: &Moments,
     (x, y, th): (&mut f64, &mut f64, &mut f64),
     gate: f64,
     mean_range: f64,
@@ -668,10 +677,27 @@ fn robust_gate(
     (6.0 * 1.4826 * median).clamp(params.min_gate_m, params.initial_gate_m)
 }
 
-/// M = Σ w u uᵀ (see [`Match`]), its 15 distinct entries accumulated
+/// What one association's Gauss–Newton steps need, from one pass over its
+/// matches: M = Σ w u uᵀ (see [`Match`]) and L = Σ w κ u₀,₁ uᵀ.
+///
+/// The range noise moves a point along its beam: across its face (the
+/// residual) and along it at once, so the rotation's lever at the point,
+/// n·(R p)⊥, is correlated with the residual, and every face seen at a
+/// slant biases the heading and, through it, the position (errors in
+/// variables). Where the beam crosses the face's line, κ R p, carries no
+/// range noise: the gradient takes its lever there (L). The Hessian keeps
+/// the point's (M): they differ by r/ρ, which moves the steps, not where
+/// they end.
+struct Moments {
+    m: [[f64; 5]; 5],
+    lever: [[f64; 5]; 2],
+}
+
+/// [`Moments`] of the weighted matches, M's 15 distinct entries accumulated
 /// unrolled (the loop nest with bounds checks cost twice as much).
-fn moments(matches: &[Match]) -> [[f64; 5]; 5] {
+fn moments(matches: &[Match]) -> Moments {
     let mut a = [0.0f64; 15];
+    let mut l = [0.0f64; 10];
     for mt in matches.iter().filter(|mt| mt.weight > 0.0) {
         let [u0, u1, u2, u3, u4] = mt.u;
         let w = mt.weight;
@@ -691,14 +717,28 @@ fn moments(matches: &[Match]) -> [[f64; 5]; 5] {
         a[12] += w3 * u3;
         a[13] += w3 * u4;
         a[14] += w4 * u4;
+        let (k0, k1) = (mt.kappa * w0, mt.kappa * w1);
+        l[0] += k0 * u0;
+        l[1] += k0 * u1;
+        l[2] += k0 * u2;
+        l[3] += k0 * u3;
+        l[4] += k0 * u4;
+        l[5] += k1 * u0;
+        l[6] += k1 * u1;
+        l[7] += k1 * u2;
+        l[8] += k1 * u3;
+        l[9] += k1 * u4;
     }
-    [
-        [a[0], a[1], a[2], a[3], a[4]],
-        [a[1], a[5], a[6], a[7], a[8]],
-        [a[2], a[6], a[9], a[10], a[11]],
-        [a[3], a[7], a[10], a[12], a[13]],
-        [a[4], a[8], a[11], a[13], a[14]],
-    ]
+    Moments {
+        m: [
+            [a[0], a[1], a[2], a[3], a[4]],
+            [a[1], a[5], a[6], a[7], a[8]],
+            [a[2], a[6], a[9], a[10], a[11]],
+            [a[3], a[7], a[10], a[12], a[13]],
+            [a[4], a[8], a[11], a[13], a[14]],
+        ],
+        lever: [[l[0], l[1], l[2], l[3], l[4]], [l[5], l[6], l[7], l[8], l[9]]],
+    }
 }
 
 /// vᵀ M v = Σ w r².
@@ -710,8 +750,10 @@ fn quadratic(m: &[[f64; 5]; 5], v: &[f64; 5]) -> f64 {
 
 /// H = Σ w JᵀJ and g = Σ w r J at (x, y, θ), from the moments: the Jacobian
 /// is J = A u with rows (0,0,1,0,0), (0,0,0,1,0), (−sin θ, cos θ, 0,0,0), so
-/// H = A M Aᵀ and g = A M v.
-fn normal_equations(m: &[[f64; 5]; 5], x: f64, y: f64, th: f64) -> (Matrix3<f64>, Vector3<f64>) {
+/// H = A M Aᵀ and g = A M v, but for g's heading row, whose lever is the
+/// beam's crossing (L, see [`Moments`]).
+fn normal_equations(mom: &Moments, x: f64, y: f64, th: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let m = &mom.m;
     let v = pose_vector(x, y, th);
     let (c, s) = (v[0], v[1]);
     let a = [
@@ -734,6 +776,8 @@ fn normal_equations(m: &[[f64; 5]; 5], x: f64, y: f64, th: f64) -> (Matrix3<f64>
         }
         g[r] = (0..5).map(|k| am[r][k] * v[k]).sum();
     }
+    let l = &mom.lever;
+    g[2] = (0..5).map(|k| (-s * l[0][k] + c * l[1][k]) * v[k]).sum();
     (h, g)
 }
 
@@ -885,10 +929,11 @@ fn collect_matches(
     grid: &SegmentGrid,
     (x, y, th): (f64, f64, f64),
     params: &PointToLineParams,
-    facing: &mut Vec<bool>,
+    (facing, ends): (&mut Vec<bool>, &mut [u8]),
     out: &mut Vec<Match>,
     lookups: &mut (usize, usize),
 ) {
+    let joint_margin = JOINT_MARGIN_SIGMAS * params.sigma_m;
     out.clear();
     let (s, c) = th.sin_cos();
     let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
@@ -924,7 +969,7 @@ fn collect_matches(
                 && !grid.screened(k, &sensor, &w)
         };
         lookups.0 += 1;
-        let Some((k, d2)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
+        let Some((k, _)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
             continue;
         };
         let seg = grid.hot(k);
@@ -934,6 +979,35 @@ fn collect_matches(
             continue;
         }
         let cos2 = n.dot(&beam).powi(2).max(params.weight_cos2_floor);
+        // The beam crosses the face's line at κ R p: n·(κ R p) = n·(a − t).
+        // The incidence limit keeps n·R p away from 0.
+        let den = n.dot(&rp);
+        let kappa = if den.abs() > 1e-9 {
+            (1.0 - r / den).clamp(0.5, 1.5)
+        } else {
+            1.0
+        };
+        // Past the face's end, judged where the beam crosses its line: the
+        // point's own foot moves along the face with the range noise, and
+        // choosing points by it near an end would bias that end.
+        let q = sensor + rp * kappa;
+        let t = (q - seg.a).dot(&seg.d) * seg.inv_l2;
+        let past = (-t).max(t - 1.0).max(0.0);
+        // Near a joint with another structure a point cannot tell which face
+        // it is on: the range noise carries it across the corner.
+        let e = match ends[k] {
+            0 => {
+                ends[k] = ENDS_KNOWN | ends_meeting(grid, k);
+                ends[k]
+            }
+            e => e,
+        };
+        if e & 3 != 0 {
+            let margin = joint_margin * seg.inv_l2.sqrt();
+            if (e & 1 != 0 && t < margin) || (e & 2 != 0 && t > 1.0 - margin) {
+                continue;
+            }
+        }
         let p = sp.p;
         out.push(Match {
             u: [
@@ -944,12 +1018,35 @@ fn collect_matches(
                 n.dot(&seg.a.coords),
             ],
             ml: inv_sigma2 / cos2,
-            beyond2: (d2 - r * r).max(0.0),
+            beyond2: past * past / seg.inv_l2,
             weight: 0.0,
+            kappa,
             owner: seg.owner,
             face: k,
         });
     }
+}
+
+/// Points within this many range σ of a face's end where it meets another
+/// structure are left out (2σ keeps 95 % of the other face's points out).
+/// Without it, the seed site's corners between plates biased x by
+/// 0.4–0.8 of the Cramér–Rao σ at g, i and k.
+const JOINT_MARGIN_SIGMAS: f64 = 2.0;
+
+/// [`Buffers::ends`]: looked up.
+const ENDS_KNOWN: u8 = 0x80;
+
+/// How near two structures' faces must come to meet, metres: the drawing's
+/// abutting walls share a vertex or a face.
+const MEET_M: f64 = 0.002;
+
+/// Which ends of face `k` meet another structure's face (bit 0: `a`, bit 1: `b`).
+fn ends_meeting(grid: &SegmentGrid, k: usize) -> u8 {
+    let s = &grid.segments()[k];
+    let meets = |p: &Point| {
+        (grid.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
+    };
+    u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
 }
 
 /// Solves H δ = g in the well-constrained subspace only: eigen-directions whose
