@@ -178,8 +178,8 @@ struct Match {
     /// ML × Huber at the current weighting; 0 outside the gate.
     weight: f64,
     /// Where the beam crosses the face's line, as a share of the point's
-    /// range, at the association: the rotation's lever is taken there (see
-    /// [`Moments`]).
+    /// range, at the association (1 on the coarse passes): the rotation's
+    /// lever is taken there (see [`Moments`]).
     kappa: f64,
     owner: usize,
     /// The matched segment (a face): its points share its model error.
@@ -737,7 +737,10 @@ fn moments(matches: &[Match]) -> Moments {
             [a[3], a[7], a[10], a[12], a[13]],
             [a[4], a[8], a[11], a[13], a[14]],
         ],
-        lever: [[l[0], l[1], l[2], l[3], l[4]], [l[5], l[6], l[7], l[8], l[9]]],
+        lever: [
+            [l[0], l[1], l[2], l[3], l[4]],
+            [l[5], l[6], l[7], l[8], l[9]],
+        ],
     }
 }
 
@@ -980,9 +983,12 @@ fn collect_matches(
         }
         let cos2 = n.dot(&beam).powi(2).max(params.weight_cos2_floor);
         // The beam crosses the face's line at κ R p: n·(κ R p) = n·(a − t).
-        // The incidence limit keeps n·R p away from 0.
+        // The incidence limit keeps n·R p away from 0. Only on the passes
+        // over every point: on the coarse ones the residual still holds the
+        // pose's error, and a κ from it slowed the convergence (seed g: 12
+        // iterations where 9 had done).
         let den = n.dot(&rp);
-        let kappa = if den.abs() > 1e-9 {
+        let kappa = if stride == 1 && den.abs() > 1e-9 {
             (1.0 - r / den).clamp(0.5, 1.5)
         } else {
             1.0
