@@ -93,7 +93,14 @@ fn a_room_drawn_as_one_closed_outline_localizes_the_robot_inside_it() {
             pose(2.0, 6.5, 1.2),
         ] {
             let e = errors(&s, &plan, 9);
-            // Measured 0.26–0.41 mm median, 0.99 mm worst of 9.
+            println!(
+                "room, {name}, at ({:.1}, {:.1}): median {:.2} mm, worst {:.2} mm of 9",
+                plan.translation.x,
+                plan.translation.y,
+                median(&e) * 1e3,
+                e[e.len() - 1] * 1e3
+            );
+            // Measured 0.26–0.41 mm median, 0.97 mm worst of 9.
             assert!(median(&e) <= 0.0008, "{name} {plan:?}: median {e:?}");
             assert!(e[e.len() - 1] <= 0.002, "{name} {plan:?}: worst {e:?}");
         }
@@ -114,6 +121,13 @@ fn exterior_walls_drawn_as_two_closed_rings_are_seen_from_inside() {
     ]);
     for plan in [pose(4.0, 3.0, 0.0), pose(15.0, 9.0, 2.5)] {
         let e = errors(&s, &plan, 9);
+        println!(
+            "two rings, at ({:.1}, {:.1}): median {:.2} mm, worst {:.2} mm of 9",
+            plan.translation.x,
+            plan.translation.y,
+            median(&e) * 1e3,
+            e[e.len() - 1] * 1e3
+        );
         // Measured 0.27–0.30 mm median, 0.59 mm worst of 9.
         assert!(median(&e) <= 0.0006, "{plan:?}: median {e:?}");
         assert!(e[e.len() - 1] <= 0.0012, "{plan:?}: worst {e:?}");

@@ -137,10 +137,10 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
             b[0].1,
             b[1].1
         );
-        // The bias: measured |mean| ≤ 0.27 mm (demo S1, 0.1°) and ≤ 0.63 σ
-        // (seed i, x; elsewhere ≤ 0.40 σ; 100 runs: sampling error 0.1 σ).
+        // The bias: measured |mean| ≤ 0.26 mm (demo S1, 0.1°) and ≤ 0.28 σ
+        // (demo S7, y; 100 runs: sampling error 0.1 σ).
         for (axis, (m, ratio)) in ["x", "y"].iter().zip(b) {
-            if m.abs() > 0.00055 || ratio.abs() > 0.8 {
+            if m.abs() > 0.00055 || ratio.abs() > 0.6 {
                 failures.push(format!(
                     "{}: bias in {axis} {:.3} mm = {ratio:.2} σ",
                     s.task,
@@ -166,8 +166,8 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
     assert!(failures.is_empty(), "{name}: {failures:#?}");
 }
 
-/// Measured: b (1) 1.48 / 2.99 mm / 0.0258°; c–i (2) ≤ 1.42 / 3.77 mm /
-/// 0.0392°; k (3) 0.43 / 1.37 mm / 0.0323°.
+/// Measured: b (1) 1.48 / 3.09 mm / 0.0250°; c–i (2) ≤ 1.47 / 3.61 mm /
+/// 0.0385°; k (3) 0.46 / 1.35 mm / 0.0307°.
 #[test]
 fn seed_site_fused_is_within_millimetres_at_every_station() {
     let limits = Limits {
@@ -179,8 +179,8 @@ fn seed_site_fused_is_within_millimetres_at_every_station() {
 }
 
 /// On the paper's 0.17° lidar (the setting) ... Measured: S1 (1)
-/// 1.36 / 2.84 mm / 0.0033°; condition 2 ≤ 0.72 / 1.80 mm / 0.0015°; S10, S11
-/// (3) ≤ 0.37 / 0.87 mm / 0.0009°.
+/// 1.28 / 2.73 mm / 0.0030°; condition 2 ≤ 0.74 / 1.82 mm / 0.0016°; S10, S11
+/// (3) ≤ 0.36 / 0.89 mm / 0.0009°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_at_every_station() {
     let limits = Limits {
@@ -191,9 +191,9 @@ fn demo_floor_fused_is_within_millimetres_at_every_station() {
     check_site("demo-floor", |_| RUNS, Some(0.17), limits);
 }
 
-/// ... and on the demo floor's own 0.1° lidar. Measured: S1 (1) 1.01 / 2.85 mm
-/// / 0.0032°; condition 2 ≤ 0.64 / 1.48 mm / 0.0014°; S10 (3) 0.28 / 0.66 mm /
-/// 0.0006°.
+/// ... and on the demo floor's own 0.1° lidar. Measured: S1 (1) 1.05 / 2.81 mm
+/// / 0.0032°; condition 2 ≤ 0.60 / 1.43 mm / 0.0013°; S10 (3) 0.27 / 0.70 mm /
+/// 0.0007°.
 #[test]
 fn demo_floor_fused_is_within_millimetres_on_its_own_lidar() {
     let limits = Limits {

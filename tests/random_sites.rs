@@ -18,8 +18,8 @@
 //! (a reflector excluded as inconsistent, or a verdict other than PASS).
 //!
 //! Measured (1200 stations, 3–5 s on two cores): before the fixes NEES 3.18
-//! with 0.58 % outside the ellipse, 7 false alarms of 400; after, NEES 2.65,
-//! 0.17 % outside, none; median 0.47 mm, p95 1.26 mm. (Two other seeds:
+//! with 0.58 % outside the ellipse, 7 false alarms of 400; now NEES 2.56,
+//! 0.17 % outside, none; median 0.46 mm, p95 1.17 mm. (Two other seeds:
 //! NEES 2.57 and 2.58, 0.50 % and 0.42 % outside. A consistent estimator has
 //! 0.3 % outside; on 1200 stations it exceeds 0.5 % about one seed in twelve.)
 

@@ -74,6 +74,12 @@ fn a_driven_seed_site_is_tracked_from_its_bag() {
     let (stdout, _) = expect(&args, 0);
     let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let scans = summary["scans"].as_u64().unwrap() as usize;
+    println!(
+        "seed site driven: {scans} scans, {}% OK; error median {:.2} mm, max {:.2} mm",
+        summary["ok_percent"],
+        summary["error"]["median_mm"].as_f64().unwrap_or(f64::NAN),
+        summary["error"]["max_mm"].as_f64().unwrap_or(f64::NAN)
+    );
     assert_eq!(summary["lost"], 0);
     assert!(summary["ok_percent"].as_f64().unwrap() >= 99.0, "{summary}");
     assert!(
