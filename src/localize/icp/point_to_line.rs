@@ -181,9 +181,10 @@ struct Match {
     /// range, at the association (1 on the coarse passes): the rotation's
     /// lever is taken there (see [`Moments`]).
     kappa: f64,
-    owner: usize,
+    /// The matched structure (u32, as `face`: the match stays 80 bytes).
+    owner: u32,
     /// The matched segment (a face): its points share its model error.
-    face: usize,
+    face: u32,
 }
 
 impl Match {
@@ -412,14 +413,14 @@ impl Solver<'_> {
             let inliers = reweight(matches, &pose_vector(x, y, th), self.gate, params);
             if inliers < MIN_MATCHES {
                 if coarse {
-                    return Ok((moments(matches), inliers, false, false));
+                    return Ok((moments(matches, !coarse), inliers, false, false));
                 }
                 return Err(IcpError::TooFewMatches {
                     matched: inliers,
                     needed: MIN_MATCHES,
                 });
             }
-            let m = moments(matches);
+            let m = moments(matches, !coarse);
             let start = self.pose;
             let (mut x, mut y, mut th) = self.pose;
             let settled = gauss_newton(
@@ -530,12 +531,12 @@ fn face_bias_covariance(
     for m in matches.iter().filter(|m| m.weight > 0.0) {
         let j = Vector3::new(m.u[2], m.u[3], -s * m.u[0] + co * m.u[1]);
         match per.last_mut() {
-            Some(f) if f.0 == m.face => {
+            Some(f) if f.0 == m.face as usize => {
                 f.1 += j * m.weight;
                 f.2 += 1.0 / m.ml;
                 f.3 += 1;
             }
-            _ => per.push((m.face, j * m.weight, 1.0 / m.ml, 1)),
+            _ => per.push((m.face as usize, j * m.weight, 1.0 / m.ml, 1)),
         }
     }
     per.sort_by_key(|f| f.0);
@@ -694,8 +695,9 @@ struct Moments {
 }
 
 /// [`Moments`] of the weighted matches, M's 15 distinct entries accumulated
-/// unrolled (the loop nest with bounds checks cost twice as much).
-fn moments(matches: &[Match]) -> Moments {
+/// unrolled (the loop nest with bounds checks cost twice as much); L only
+/// with `lever` (the passes over every point: κ = 1 on the others).
+fn moments(matches: &[Match], lever: bool) -> Moments {
     let mut a = [0.0f64; 15];
     let mut l = [0.0f64; 10];
     for mt in matches.iter().filter(|mt| mt.weight > 0.0) {
@@ -717,6 +719,9 @@ fn moments(matches: &[Match]) -> Moments {
         a[12] += w3 * u3;
         a[13] += w3 * u4;
         a[14] += w4 * u4;
+        if !lever {
+            continue;
+        }
         let (k0, k1) = (mt.kappa * w0, mt.kappa * w1);
         l[0] += k0 * u0;
         l[1] += k0 * u1;
@@ -729,19 +734,23 @@ fn moments(matches: &[Match]) -> Moments {
         l[8] += k1 * u3;
         l[9] += k1 * u4;
     }
-    Moments {
-        m: [
-            [a[0], a[1], a[2], a[3], a[4]],
-            [a[1], a[5], a[6], a[7], a[8]],
-            [a[2], a[6], a[9], a[10], a[11]],
-            [a[3], a[7], a[10], a[12], a[13]],
-            [a[4], a[8], a[11], a[13], a[14]],
-        ],
-        lever: [
+    let m = [
+        [a[0], a[1], a[2], a[3], a[4]],
+        [a[1], a[5], a[6], a[7], a[8]],
+        [a[2], a[6], a[9], a[10], a[11]],
+        [a[3], a[7], a[10], a[12], a[13]],
+        [a[4], a[8], a[11], a[13], a[14]],
+    ];
+    // κ = 1 throughout: L is M's first two rows.
+    let lever = if lever {
+        [
             [l[0], l[1], l[2], l[3], l[4]],
             [l[5], l[6], l[7], l[8], l[9]],
-        ],
-    }
+        ]
+    } else {
+        [m[0], m[1]]
+    };
+    Moments { m, lever }
 }
 
 /// vᵀ M v = Σ w r².
@@ -936,7 +945,7 @@ fn collect_matches(
     out: &mut Vec<Match>,
     lookups: &mut (usize, usize),
 ) {
-    let joint_margin = JOINT_MARGIN_SIGMAS * params.sigma_m;
+    let joint_margin2 = (JOINT_MARGIN_SIGMAS * params.sigma_m).powi(2);
     out.clear();
     let (s, c) = th.sin_cos();
     let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
@@ -972,7 +981,7 @@ fn collect_matches(
                 && !grid.screened(k, &sensor, &w)
         };
         lookups.0 += 1;
-        let Some((k, _)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
+        let Some((k, d2)) = grid.nearest_by_index_counted(&w, accept, &mut lookups.1) else {
             continue;
         };
         let seg = grid.hot(k);
@@ -982,38 +991,44 @@ fn collect_matches(
             continue;
         }
         let cos2 = n.dot(&beam).powi(2).max(params.weight_cos2_floor);
-        // The beam crosses the face's line at κ R p: n·(κ R p) = n·(a − t).
-        // The incidence limit keeps n·R p away from 0. Only on the passes
-        // over every point: on the coarse ones the residual still holds the
-        // pose's error, and a κ from it slowed the convergence (seed g: 12
-        // iterations where 9 had done).
-        let den = n.dot(&rp);
-        let kappa = if stride == 1 && den.abs() > 1e-9 {
-            (1.0 - r / den).clamp(0.5, 1.5)
-        } else {
-            1.0
-        };
-        // Past the face's end, judged where the beam crosses its line: the
-        // point's own foot moves along the face with the range noise, and
-        // choosing points by it near an end would bias that end.
-        let q = sensor + rp * kappa;
-        let t = (q - seg.a).dot(&seg.d) * seg.inv_l2;
-        let past = (-t).max(t - 1.0).max(0.0);
-        // Near a joint with another structure a point cannot tell which face
-        // it is on: the range noise carries it across the corner.
-        let e = match ends[k] {
-            0 => {
-                ends[k] = ENDS_KNOWN | ends_meeting(grid, k);
-                ends[k]
-            }
-            e => e,
-        };
-        if e & 3 != 0 {
-            let margin = joint_margin * seg.inv_l2.sqrt();
-            if (e & 1 != 0 && t < margin) || (e & 2 != 0 && t > 1.0 - margin) {
+        // On the passes over every point (the answer's), the rotation's
+        // lever, the past-the-end check and the joints are taken where the
+        // beam crosses the face's line, κ R p with n·(κ R p) = n·(a − t)
+        // (the incidence limit keeps n·R p away from 0). The coarse passes
+        // only walk the pose in and take the point as it is: their residual
+        // still holds the pose's error, and a κ from it slowed the
+        // convergence (seed g: 12 iterations where 9 had done).
+        let (kappa, beyond2) = if stride == 1 {
+            let den = n.dot(&rp);
+            let kappa = if den.abs() > 1e-9 {
+                (1.0 - r / den).clamp(0.5, 1.5)
+            } else {
+                1.0
+            };
+            // The point's own foot moves along the face with the range
+            // noise: choosing points by it near an end would bias that end.
+            let q = sensor + rp * kappa;
+            let t = (q - seg.a).dot(&seg.d) * seg.inv_l2;
+            // Near a joint with another structure a point cannot tell which
+            // face it is on: the range noise carries it across the corner.
+            let e = match ends[k] {
+                0 => {
+                    ends[k] = ENDS_KNOWN | ends_meeting(grid, k);
+                    ends[k]
+                }
+                e => e,
+            };
+            // Within the margin of an end, in shares of the face's length
+            // and squared (no root per point): s < m/|d| ⇔ s < 0 or s² < m²/|d|².
+            let near = |s: f64| s < 0.0 || s * s < joint_margin2 * seg.inv_l2;
+            if (e & 1 != 0 && near(t)) || (e & 2 != 0 && near(1.0 - t)) {
                 continue;
             }
-        }
+            let past = (-t).max(t - 1.0).max(0.0);
+            (kappa, past * past * seg.d.norm_squared())
+        } else {
+            (1.0, (d2 - r * r).max(0.0))
+        };
         let p = sp.p;
         out.push(Match {
             u: [
@@ -1024,11 +1039,11 @@ fn collect_matches(
                 n.dot(&seg.a.coords),
             ],
             ml: inv_sigma2 / cos2,
-            beyond2: past * past / seg.inv_l2,
+            beyond2,
             weight: 0.0,
             kappa,
-            owner: seg.owner,
-            face: k,
+            owner: seg.owner as u32,
+            face: k as u32,
         });
     }
 }
@@ -1096,12 +1111,16 @@ pub(crate) fn covariance_and_degeneracy(
 }
 
 fn owner_stats(matches: &[Match], v: &[f64; 5]) -> Vec<OwnerResidual> {
-    let owners = matches.iter().map(|m| m.owner + 1).max().unwrap_or(0);
+    let owners = matches
+        .iter()
+        .map(|m| m.owner as usize + 1)
+        .max()
+        .unwrap_or(0);
     // Indexed by owner (few structures): no map, one allocation.
     let mut by = vec![(0usize, 0.0f64, 0.0f64); owners];
     for m in matches.iter().filter(|m| m.weight > 0.0) {
         let r = m.residual(v);
-        let e = &mut by[m.owner];
+        let e = &mut by[m.owner as usize];
         e.0 += 1;
         e.1 += r;
         e.2 += r * r;
