@@ -167,7 +167,7 @@ fn check_site(name: &str, runs: impl Fn(&str) -> u64, resolution_deg: Option<f64
 }
 
 /// Measured: b (1) 1.48 / 3.09 mm / 0.0250°; c–i (2) ≤ 1.47 / 3.61 mm /
-/// 0.0385°; k (3) 0.46 / 1.35 mm / 0.0307°.
+/// 0.0382°; k (3) 0.46 / 1.36 mm / 0.0315°.
 #[test]
 fn seed_site_fused_is_within_millimetres_at_every_station() {
     let limits = Limits {

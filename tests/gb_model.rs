@@ -215,8 +215,8 @@ const DEMO_LIMITS: Limits = Limits {
     bias_crlb: 0.75,
 };
 
-/// Seed site g, i, k (plates only), 100 runs: measured median ≤ 0.51 mm, p95
-/// ≤ 1.43 mm, median heading ≤ 0.0356°, |bias| ≤ 0.21 CRLB σ (i x, 0.08 mm);
+/// Seed site g, i, k (plates only), 100 runs: measured median ≤ 0.53 mm, p95
+/// ≤ 1.41 mm, median heading ≤ 0.0357°, |bias| ≤ 0.22 CRLB σ (i x, 0.09 mm);
 /// about 2× that. With the points at the plates' joints kept, the bias was
 /// 0.8 CRLB σ; with the rotation's lever at the points, 0.3 in heading.
 const SEED_LIMITS: Limits = Limits {
