@@ -109,7 +109,34 @@ pub(crate) struct HotSegment {
     pub owner: usize,
 }
 
+/// How near two structures' faces must come to meet, metres: the drawing's
+/// abutting walls share a vertex or a face.
+pub(crate) const MEET_M: f64 = 0.002;
+
+/// Points within this many range σ of a face's end where it meets another
+/// structure cannot tell which face they are on: the range noise carries
+/// them across the corner, or onto an end face bared where abutting walls
+/// were built apart. Both matchers leave them out: 2σ keeps 95 % of the
+/// other face's points out and costs a 0.4 m plate on a 10 mm lidar a tenth
+/// of its points. With them, the seed site's corners between plates biased
+/// `gb-model`'s x by 0.4–0.8 of the Cramér–Rao σ at g, i and k.
+pub(crate) const JOINT_MARGIN_SIGMAS: f64 = 2.0;
+
+/// Set in a cache of [`SegmentGrid::ends_meeting`] once looked up.
+pub(crate) const ENDS_KNOWN: u8 = 0x80;
+
 impl SegmentGrid {
+    /// Which ends of segment `k` meet another structure's face, or a point
+    /// `also` takes as met (bit 0: `a`, bit 1: `b`).
+    pub(crate) fn ends_meeting(&self, k: usize, also: impl Fn(&Point) -> bool) -> u8 {
+        let s = &self.segments[k];
+        let meets = |p: &Point| {
+            (self.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
+                || also(p)
+        };
+        u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
+    }
+
     /// Builds the grid for segments `(segment, owner)`. `gate` is the largest
     /// point-to-segment distance a query will accept; `cell` the cell size (metres).
     /// Zero-length segments are dropped (they carry no normal).

@@ -13,6 +13,7 @@ pub use clouds::{
     CloudFileError, parse_cloud_csv, parse_segments_csv, read_cloud_csv, read_segments_csv,
 };
 pub use crlb::{wall_crlb, wall_fisher_information};
+pub(crate) use grid::{ENDS_KNOWN, JOINT_MARGIN_SIGMAS, MEET_M};
 pub use grid::{ModelSegment, SegmentGrid};
 pub use model::{
     FaceKey, LabelTolerance, ModelCells, ModelOwner, WallModel, building_points, locate_on_walls,

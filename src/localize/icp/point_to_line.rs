@@ -7,7 +7,7 @@
 //! of iterations because the residual is linear in t and nearly so in θ
 //! (Censi, ICRA 2008; the notes' §3a).
 
-use super::grid::SegmentGrid;
+use super::grid::{ENDS_KNOWN, JOINT_MARGIN_SIGMAS, SegmentGrid};
 use crate::geom::{Point, Pose, Vec2, pose, wrap_angle};
 use nalgebra::{Matrix3, Vector3};
 
@@ -210,7 +210,8 @@ struct Buffers {
     matches: Vec<Match>,
     facing: Vec<bool>,
     abs: Vec<f64>,
-    /// Per face, which of its ends meet another structure ([`ends_meeting`]).
+    /// Per face, which of its ends meet another structure
+    /// ([`SegmentGrid::ends_meeting`]).
     ends: Vec<u8>,
 }
 
@@ -1013,7 +1014,7 @@ fn collect_matches(
             // face it is on: the range noise carries it across the corner.
             let e = match ends[k] {
                 0 => {
-                    ends[k] = ENDS_KNOWN | ends_meeting(grid, k);
+                    ends[k] = ENDS_KNOWN | grid.ends_meeting(k, |_| false);
                     ends[k]
                 }
                 e => e,
@@ -1046,28 +1047,6 @@ fn collect_matches(
             face: k as u32,
         });
     }
-}
-
-/// Points within this many range σ of a face's end where it meets another
-/// structure are left out (2σ keeps 95 % of the other face's points out).
-/// Without it, the seed site's corners between plates biased x by
-/// 0.4–0.8 of the Cramér–Rao σ at g, i and k.
-const JOINT_MARGIN_SIGMAS: f64 = 2.0;
-
-/// [`Buffers::ends`]: looked up.
-const ENDS_KNOWN: u8 = 0x80;
-
-/// How near two structures' faces must come to meet, metres: the drawing's
-/// abutting walls share a vertex or a face.
-const MEET_M: f64 = 0.002;
-
-/// Which ends of face `k` meet another structure's face (bit 0: `a`, bit 1: `b`).
-fn ends_meeting(grid: &SegmentGrid, k: usize) -> u8 {
-    let s = &grid.segments()[k];
-    let meets = |p: &Point| {
-        (grid.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
-    };
-    u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
 }
 
 /// Solves H δ = g in the well-constrained subspace only: eigen-directions whose

@@ -23,8 +23,8 @@
 //! the linearized problem, because the reflectors measure the pose only.
 
 use super::super::icp::{
-    Degeneracy, ModelOwner, ModelSegment, PointToLineParams, WallModel, covariance_and_degeneracy,
-    pseudo_inverse, scan_tangents,
+    Degeneracy, ENDS_KNOWN, JOINT_MARGIN_SIGMAS, MEET_M, ModelOwner, ModelSegment,
+    PointToLineParams, WallModel, covariance_and_degeneracy, pseudo_inverse, scan_tangents,
 };
 use super::map::{JointBelief, WallMap};
 use crate::geom::{Point, Pose, Segment, Vec2, pose, wrap_angle};
@@ -205,19 +205,6 @@ struct Association {
     /// (bit 0: `a`, bit 1: `b`; [`ENDS_KNOWN`] once looked up).
     ends: Vec<u8>,
 }
-
-/// Points within this many range σ of a face's end where it meets another
-/// structure are left out of the fit: a bared end face's points scatter
-/// along the face by the range noise (2σ keeps 95 % of them out and costs a
-/// 0.4 m plate on a 10 mm lidar a tenth of its points).
-const JOINT_MARGIN_SIGMAS: f64 = 2.0;
-
-/// [`Association::ends`]: looked up.
-const ENDS_KNOWN: u8 = 0x80;
-
-/// How near two structures must come to meet (metres): the drawing's walls
-/// that abut share a vertex or a face.
-const MEET_M: f64 = 0.002;
 
 impl Association {
     /// How far `at` is from where the faces were found (metres, the
@@ -496,13 +483,7 @@ impl Problem<'_> {
     /// does not hold, and its points land on the neighbour's face at the
     /// joint. Near such an end a point cannot tell which face it is on.
     fn meeting_ends(&self, k: usize) -> u8 {
-        let grid = self.model.grid();
-        let s = &grid.segments()[k];
-        let meets = |p: &Point| {
-            (grid.nearest_where(p, |o| o.owner != s.owner)).is_some_and(|(_, d)| d <= MEET_M)
-                || self.aside.iter().any(|f| f.distance(p) <= MEET_M)
-        };
-        u8::from(meets(&s.segment.a)) | (u8::from(meets(&s.segment.b)) << 1)
+        (self.model.grid()).ends_meeting(k, |p| self.aside.iter().any(|f| f.distance(p) <= MEET_M))
     }
 
     /// Accumulates the normal equations at `at` (Huber-weighted, residuals
