@@ -80,6 +80,18 @@ fn median(v: &[f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// Prints the sorted errors `e` of the stops at `plan` (`--nocapture`).
+fn print_errors(what: &str, plan: &Pose, e: &[f64]) {
+    println!(
+        "{what}, at ({:.1}, {:.1}): median {:.2} mm, worst {:.2} mm of {}",
+        plan.translation.x,
+        plan.translation.y,
+        median(e) * 1e3,
+        e[e.len() - 1] * 1e3,
+        e.len()
+    );
+}
+
 #[test]
 fn a_room_drawn_as_one_closed_outline_localizes_the_robot_inside_it() {
     // Both windings: the front must not depend on how the outline was drawn.
@@ -93,13 +105,7 @@ fn a_room_drawn_as_one_closed_outline_localizes_the_robot_inside_it() {
             pose(2.0, 6.5, 1.2),
         ] {
             let e = errors(&s, &plan, 9);
-            println!(
-                "room, {name}, at ({:.1}, {:.1}): median {:.2} mm, worst {:.2} mm of 9",
-                plan.translation.x,
-                plan.translation.y,
-                median(&e) * 1e3,
-                e[e.len() - 1] * 1e3
-            );
+            print_errors(&format!("room, {name}"), &plan, &e);
             // Measured 0.26–0.41 mm median, 0.97 mm worst of 9.
             assert!(median(&e) <= 0.0008, "{name} {plan:?}: median {e:?}");
             assert!(e[e.len() - 1] <= 0.002, "{name} {plan:?}: worst {e:?}");
@@ -121,13 +127,7 @@ fn exterior_walls_drawn_as_two_closed_rings_are_seen_from_inside() {
     ]);
     for plan in [pose(4.0, 3.0, 0.0), pose(15.0, 9.0, 2.5)] {
         let e = errors(&s, &plan, 9);
-        println!(
-            "two rings, at ({:.1}, {:.1}): median {:.2} mm, worst {:.2} mm of 9",
-            plan.translation.x,
-            plan.translation.y,
-            median(&e) * 1e3,
-            e[e.len() - 1] * 1e3
-        );
+        print_errors("two rings", &plan, &e);
         // Measured 0.27–0.30 mm median, 0.59 mm worst of 9.
         assert!(median(&e) <= 0.0006, "{plan:?}: median {e:?}");
         assert!(e[e.len() - 1] <= 0.0012, "{plan:?}: worst {e:?}");

@@ -414,7 +414,7 @@ impl Solver<'_> {
             let inliers = reweight(matches, &pose_vector(x, y, th), self.gate, params);
             if inliers < MIN_MATCHES {
                 if coarse {
-                    return Ok((moments(matches, !coarse), inliers, false, false));
+                    return Ok((moments(matches, false), inliers, false, false));
                 }
                 return Err(IcpError::TooFewMatches {
                     matched: inliers,
